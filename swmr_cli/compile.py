@@ -1,0 +1,400 @@
+"""Pure compilation: model + state + reference window -> sparse conic data (P, q, A, b, cones).
+
+The decision vector is x = (nu^1..nu^K, e^1..e^K) (stacked formulation): the dynamics of eq. (19)
+are equality rows, so every cone row stays short and the data grow linearly in K and N.
+
+Row blocks, in Clarabel's order:
+  zero    the dynamics e^k = e^(k-1) + tau * Rot(psi_0) nu^(k-1) - (xi_r^k - xi_r^(k-1)), then
+          plugin equalities;
+  nonneg  the exact step-1 steering half-planes (eq. 12 about each wheel's held heading), then
+          plugin inequalities;
+  soc     the contracted steering balls of Prop. 1 for k = 2..K (size 5), then plugin cones.
+
+The ball of eq. (15) for a' R b >= 0 (a = H_n nu^(k-1), b = H_n nu^k) around (a_hat, b_hat) is
+||[a - w; b - R' w]|| <= ||w|| with w = a_hat + R b_hat, so its A rows never change; only b does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import PluginError
+from .expressions import Cone, Horizon, Square
+from .kinematics import steer_rotations
+from .model import Model
+from .terms import Array
+
+#: Relative tightening of the core's steering limit inside the solver, so that an interior-point
+#: solution sitting on its boundary still lies strictly inside the true limit.
+SOLVER_TIGHTEN = 1e-6
+
+
+@dataclass(frozen=True)
+class Block:
+    """Rows of one plugin cone block, as COO triplets of A and the b vector."""
+
+    kind: str
+    dim: int
+    rows: np.ndarray
+    cols: np.ndarray
+    vals: Array
+    b: Array
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What is fixed for a model and horizon: sparsity pattern, cones, P.
+
+    Attributes:
+        K: Horizon.
+        n: Length of x.
+        m: Number of constraint rows.
+        P: Upper triangle of the constant quadratic cost, CSC.
+        A: Constraint matrix with the pattern and the constant values, CSC.
+        perm: ``A.data == coo_vals[perm]``.
+        coo_vals: Values of A in assembly order (constant entries filled).
+        cones: Clarabel cone list.
+        b_const: Constant part of b.
+        rot_idx: Positions in ``coo_vals`` of the rotation entries of the dynamics, (K-1, 4).
+        step1_idx: Positions in ``coo_vals`` of the step-1 half-plane rows, (2N, 3).
+        step1_row0: First row of the step-1 block.
+        ball_row0: First row of the ball block.
+        Mu: Increments u = Mu x + cu (with cu from nu^0), over the whole x.
+        varying: For each time-varying constraint term: its index and, per block,
+            (block index, first row, first COO entry, COO entries).
+        rotations: R_1, R_2 of eq. (12) with the solver's tightened delta.
+    """
+
+    K: int
+    n: int
+    m: int
+    P: sp.csc_matrix
+    A: sp.csc_matrix
+    perm: np.ndarray
+    coo_vals: Array
+    cones: list[object]
+    b_const: Array
+    rot_idx: np.ndarray
+    step1_idx: np.ndarray
+    step1_row0: int
+    ball_row0: int
+    Mu: sp.csr_array
+    varying: tuple[tuple[int, tuple[tuple[int, int, int, int], ...]], ...]
+    rotations: tuple[Array, Array]
+
+
+@dataclass(frozen=True)
+class StepData:
+    """Numbers of one control period that stay fixed over its iterations.
+
+    Attributes:
+        A_data: Values of A in CSC order.
+        b: b with everything but the contracted balls filled.
+        q: Linear cost without the proximal term.
+        squares: The cost term's squares (for evaluating g).
+        cu: Constant of the increments u = Mu x + cu.
+        horizon: The handles this step was built on.
+    """
+
+    A_data: Array
+    b: Array
+    q: Array
+    squares: tuple[Square, ...]
+    cu: Array
+    horizon: Horizon
+
+
+def horizon_for(model: Model, nu0: Array, pose0: Array, reference: Array) -> Horizon:
+    """Handles of one horizon (reference has K+1 rows: xi_r at t_0..t_K)."""
+    return Horizon(model.K, model.tau, model.positions, nu0, pose0, reference)
+
+
+def _blocks(cones: list[Cone] | tuple[Cone, ...], term: str) -> list[Block]:
+    out = []
+    for cone in cones:
+        if not isinstance(cone, Cone):
+            raise PluginError(f"constraint {term!r} returned {type(cone).__name__}, not a Cone")
+        coo = sp.coo_array(cone.expr.M)
+        out.append(Block(cone.kind, cone.dim, coo.row, coo.col, -coo.data, cone.expr.c.copy()))
+    return out
+
+
+def _term_blocks(model: Model, h: Horizon) -> list[list[Block]]:
+    out = []
+    for term in model.constraints:
+        name = type(term).__name__
+        try:
+            cones = list(term.cones(h))
+        except Exception as err:  # a plugin may fail in any way; name it
+            raise PluginError(f"constraint {name} failed to build its cones: {err}") from None
+        blocks = _blocks(cones, name)
+        for b in blocks:
+            if b.cols.size and b.cols.max() >= h.n:
+                raise PluginError(f"constraint {name} wrote outside the decision vector")
+        out.append(blocks)
+    return out
+
+
+def build_structure(model: Model, h: Horizon) -> Structure:
+    """Compile the pattern and constant data for one horizon length (done once per K).
+
+    Args:
+        model: The planner model.
+        h: Handles of any step with this horizon (constants are not kept, except for
+            time-invariant plugin terms).
+    """
+    K, N = model.K, model.N
+    n = 6 * K
+    H = model.H
+    term_blocks = _term_blocks(model, h)
+
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    vals: list[Array] = []
+    cursor = 0  # running count of COO entries
+
+    def add(r: np.ndarray, c: np.ndarray, v: Array) -> np.ndarray:
+        nonlocal cursor
+        rows.append(np.asarray(r, dtype=np.int64).ravel())
+        cols.append(np.asarray(c, dtype=np.int64).ravel())
+        vals.append(np.asarray(v, dtype=float).ravel())
+        idx = np.arange(cursor, cursor + rows[-1].size)
+        cursor += rows[-1].size
+        return idx
+
+    b_parts: list[Array] = []
+    row = 0
+    varying_offsets: dict[int, list[tuple[int, int, int, int]]] = {}
+
+    # -- zero block: dynamics (3K rows) -------------------------------------------------
+    k = np.arange(K)
+    comp = np.arange(3)
+    eq_rows = 3 * k[:, None] + comp[None, :]
+    add(eq_rows, 3 * K + eq_rows, np.ones((K, 3)))  # +e^k
+    if K > 1:
+        add(eq_rows[1:], 3 * K + eq_rows[:-1], -np.ones((K - 1, 3)))  # -e^(k-1)
+        r = eq_rows[1:]
+        nu_prev = 3 * (k[1:, None] - 1)
+        rot_idx = add(
+            np.stack([r[:, 0], r[:, 0], r[:, 1], r[:, 1]], axis=1),
+            np.stack([nu_prev[:, 0], nu_prev[:, 0] + 1, nu_prev[:, 0], nu_prev[:, 0] + 1], 1),
+            np.zeros((K - 1, 4)),
+        ).reshape(K - 1, 4)
+        add(r[:, 2], nu_prev[:, 0] + 2, -model.tau * np.ones(K - 1))
+    else:
+        rot_idx = np.zeros((0, 4), dtype=np.int64)
+    b_parts.append(np.zeros(3 * K))
+    row += 3 * K
+    m_zero = 3 * K
+
+    def add_plugin(kind: str) -> int:
+        nonlocal row
+        count = 0
+        for t, blocks in enumerate(term_blocks):
+            for j, blk in enumerate(blocks):
+                if blk.kind != kind:
+                    continue
+                size = blk.b.size
+                start = cursor
+                add(row + blk.rows, blk.cols, blk.vals)
+                varying_offsets.setdefault(t, []).append((j, row, start, blk.vals.size))
+                b_parts.append(blk.b)
+                row += size
+                count += size
+        return count
+
+    m_zero += add_plugin("zero")
+
+    # -- nonneg block: step-1 half-planes (2N rows), then plugins ------------------------
+    step1_row0 = row
+    r1 = row + np.arange(2 * N)
+    step1_idx = add(np.repeat(r1, 3), np.tile(np.arange(3), 2 * N), np.zeros(6 * N))
+    step1_idx = step1_idx.reshape(2 * N, 3)
+    b_parts.append(np.zeros(2 * N))
+    row += 2 * N
+    m_nonneg = 2 * N + add_plugin("nonneg")
+
+    # -- soc block: contracted balls (2N(K-1) cones of size 5), then plugins ------------
+    ball_row0 = row
+    cones: list[object] = []
+    if m_zero:
+        cones.append(clarabel.ZeroConeT(m_zero))
+    cones.append(clarabel.NonnegativeConeT(m_nonneg))
+    if K > 1:
+        # ball index (j, k, n) with k = 2..K; its rows: t, a(2), b(2)
+        jj, kk, nn = np.meshgrid(np.arange(2), np.arange(2, K + 1), np.arange(N), indexing="ij")
+        base = ball_row0 + 5 * np.arange(jj.size).reshape(jj.shape)
+        negH = -H[nn]  # (2, K-1, N, 2, 3)
+        for part, step in ((1, kk - 1), (3, kk)):
+            r = base[..., None, None] + part + np.arange(2)[:, None] + np.zeros(3, dtype=int)
+            c = 3 * (step[..., None, None] - 1) + np.arange(3) + np.zeros((2, 1), dtype=int)
+            add(r, c, negH)
+        nballs = jj.size
+        b_parts.append(np.zeros(5 * nballs))
+        row += 5 * nballs
+        cones.extend(clarabel.SecondOrderConeT(5) for _ in range(nballs))
+    for t, blocks in enumerate(term_blocks):
+        for j, blk in enumerate(blocks):
+            if blk.kind != "soc":
+                continue
+            start = cursor
+            add(row + blk.rows, blk.cols, blk.vals)
+            varying_offsets.setdefault(t, []).append((j, row, start, blk.vals.size))
+            b_parts.append(blk.b)
+            cones.extend(clarabel.SecondOrderConeT(blk.dim) for _ in range(blk.b.size // blk.dim))
+            row += blk.b.size
+    m = row
+
+    all_rows = np.concatenate(rows)
+    all_cols = np.concatenate(cols)
+    coo_vals = np.concatenate(vals)
+    # Map assembly order to CSC order once; explicit zeros stay in the pattern.
+    tag = sp.coo_matrix(
+        (np.arange(1, coo_vals.size + 1, dtype=float), (all_rows, all_cols)), shape=(m, n)
+    ).tocsc()
+    tag.sort_indices()
+    if tag.nnz != coo_vals.size:
+        raise PluginError("two constraint entries share a position; a term wrote a row twice")
+    perm = tag.data.astype(np.int64) - 1
+    A = tag.copy()
+    A.data = coo_vals[perm]
+
+    # -- constant quadratic: cost squares + proximal term ---------------------------------
+    squares = tuple(model.cost.squares(h))
+    P = sp.csc_matrix((n, n))
+    for sq in squares:
+        P = P + 2.0 * (sq.expr.M.T @ sp.diags_array(sq.weights) @ sq.expr.M)
+    Mu = h.increments().M
+    P = P + 2.0 * model.rho * (Mu.T @ Mu)
+    P = sp.triu(sp.csc_matrix(P), format="csc")
+    P.sort_indices()
+
+    varying = tuple(
+        (t, tuple(varying_offsets.get(t, ())))
+        for t, term in enumerate(model.constraints)
+        if term.time_varying
+    )
+    return Structure(
+        K=K,
+        n=n,
+        m=m,
+        P=P,
+        A=A,
+        perm=perm,
+        coo_vals=coo_vals,
+        cones=cones,
+        b_const=np.concatenate(b_parts) if b_parts else np.zeros(0),
+        rot_idx=rot_idx,
+        step1_idx=step1_idx,
+        step1_row0=step1_row0,
+        ball_row0=ball_row0,
+        Mu=sp.csr_array(Mu),
+        varying=varying,
+        rotations=steer_rotations(model.delta * (1.0 - SOLVER_TIGHTEN)),
+    )
+
+
+def step_directions_rows(model: Model, s: Structure, directions: Array) -> Array:
+    """Coefficients of the step-1 half-planes (R_j d_n)' H_n nu^1 >= 0, shape (2N, 3)."""
+    R1, R2 = s.rotations
+    g = np.concatenate([directions @ R1.T, directions @ R2.T])  # (2N, 2): R_j d_n
+    Hs = np.concatenate([model.H, model.H])  # (2N, 2, 3)
+    return np.einsum("ri,rij->rj", g, Hs)
+
+
+def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> StepData:
+    """Numbers of one control period.
+
+    Args:
+        model: The planner model.
+        s: The structure for this horizon.
+        h: Handles with this period's nu^0, pose and reference window.
+        directions: Unit heading of each wheel for the step-1 half-planes (its held angle,
+            signed by its roll direction), shape (N, 2).
+    """
+    K, tau = model.K, model.tau
+    vals = s.coo_vals.copy()
+    c, si = np.cos(h.pose0[2]), np.sin(h.pose0[2])
+    if K > 1:
+        vals[s.rot_idx] = np.array([-tau * c, tau * si, -tau * si, -tau * c])
+    vals[s.step1_idx] = -step_directions_rows(model, s, directions)
+    b = s.b_const.copy()
+    rot = np.array([[c, -si, 0.0], [si, c, 0.0], [0.0, 0.0, 1.0]])
+    dref = np.diff(h.reference, axis=0)  # (K, 3)
+    b[: 3 * K] = -dref.ravel()
+    b[:3] = h.pose0 + tau * rot @ h.nu0 - h.reference[1]
+    if s.varying:
+        for t, offsets in s.varying:
+            blocks = _term_blocks_one(model, t, h)
+            for j, row0, coo0, ncoo in offsets:
+                blk = blocks[j]
+                if blk.vals.size != ncoo:
+                    name = type(model.constraints[t]).__name__
+                    raise PluginError(f"constraint {name} changed its sparsity between steps")
+                vals[coo0 : coo0 + ncoo] = blk.vals
+                b[row0 : row0 + blk.b.size] = blk.b
+    squares = tuple(model.cost.squares(h))
+    q = np.zeros(s.n)
+    for sq in squares:
+        q += 2.0 * (sq.expr.M.T @ (sq.weights * sq.expr.c))
+    cu = h.increments().c
+    q += 2.0 * model.rho * (s.Mu.T @ cu)
+    return StepData(vals[s.perm], b, q, squares, cu, h)
+
+
+def _term_blocks_one(model: Model, t: int, h: Horizon) -> list[Block]:
+    term = model.constraints[t]
+    return _blocks(list(term.cones(h)), type(term).__name__)
+
+
+def iteration_data(model: Model, s: Structure, step: StepData, nu_hat: Array) -> tuple[Array, Array]:
+    """b and q of the contracted subproblem Q^K(u_hat) of eq. (17).
+
+    Args:
+        nu_hat: The current iterate as velocities nu_hat^1..nu_hat^K, shape (K, 3).
+
+    Returns:
+        (b, q) for Clarabel.
+    """
+    b = step.b
+    if model.K > 1:
+        b = b.copy()
+        Z = np.einsum("nij,kj->kni", model.H, nu_hat)  # (K, N, 2)
+        a_hat, b_hat = Z[:-1], Z[1:]
+        parts = []
+        for R in s.rotations:
+            w = a_hat + b_hat @ R.T  # w = a_hat + R b_hat
+            rw = w @ R  # R' w
+            parts.append(
+                np.concatenate([np.linalg.norm(w, axis=-1)[..., None], -w, -rw], axis=-1)
+            )
+        ball = np.stack(parts)  # (2, K-1, N, 5)
+        b[s.ball_row0 : s.ball_row0 + ball.size] = ball.ravel()
+    u_hat = np.diff(np.vstack([step.horizon.nu0, nu_hat]), axis=0).ravel()
+    q = step.q - 2.0 * model.rho * (s.Mu.T @ u_hat)
+    return b, q
+
+
+def complete(model: Model, step: StepData, nu: Array) -> Array:
+    """The full decision vector for velocities nu^1..nu^K with exact errors of eq. (19)."""
+    h = step.horizon
+    c, si = np.cos(h.pose0[2]), np.sin(h.pose0[2])
+    rot = np.array([[c, -si, 0.0], [si, c, 0.0], [0.0, 0.0, 1.0]])
+    nus = np.vstack([h.nu0, nu[:-1]])  # nu^0..nu^(K-1)
+    moves = model.tau * nus @ rot.T  # (K, 3)
+    poses = h.pose0 + np.cumsum(moves, axis=0)
+    e = poses - h.reference[1:]
+    return np.concatenate([nu.ravel(), e.ravel()])
+
+
+def cost_value(step: StepData, x: Array) -> float:
+    """g at a decision vector: sum of the cost term's weighted squares."""
+    total = 0.0
+    for sq in step.squares:
+        r = sq.expr.M @ x + sq.expr.c
+        total += float(sq.weights @ (r * r))
+    return total

@@ -1,0 +1,1 @@
+"""Built-in constraint terms, one file per entry point of the ``swmr.constraints`` group."""

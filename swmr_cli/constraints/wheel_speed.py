@@ -1,0 +1,43 @@
+"""``wheel_speed``: ||H_n nu^k|| <= z_max for every wheel and step (eq. 20b)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from pydantic import PositiveFloat
+
+from ..expressions import Affine, Cone, Horizon, soc, soc_batch
+from ..kinematics import wheel_velocities
+from ..terms import ConstraintTerm, Evaluation, Options, Trajectory
+
+
+class WheelSpeedOptions(Options):
+    """Options of ``wheel_speed``.
+
+    Attributes:
+        max: Largest ground speed of any wheel [m/s].
+    """
+
+    max: PositiveFloat
+
+
+class WheelSpeed(ConstraintTerm):
+    """Bound every wheel's ground speed (a second-order cone per wheel and step)."""
+
+    Options = WheelSpeedOptions
+    options: WheelSpeedOptions
+
+    def cones(self, h: Horizon) -> Sequence[Cone]:
+        limit = Affine.constant(np.array([self.options.max]), h.n)
+        return [
+            soc_batch([soc(limit, h.wheel(n, k)) for k in range(1, h.K + 1) for n in range(h.N)])
+        ]
+
+    def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
+        z = wheel_velocities(traj.nu, self.positions)
+        speed = np.hypot(z[..., 0], z[..., 1])
+        return [
+            Evaluation(f"wheel_speed[{name}]", speed[:, n], self.options.max, "m/s")
+            for n, name in enumerate(self.wheel_names)
+        ]

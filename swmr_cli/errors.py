@@ -1,0 +1,42 @@
+"""The project's own exceptions; only ``cli.py`` turns them into messages and exit codes."""
+
+
+class SwmrError(Exception):
+    """Base of every error the project raises on purpose.
+
+    Args:
+        message: One line naming what is wrong and how to fix it.
+        source: The file (or other input) the error is about, if any.
+        field: Dotted path of the offending field inside that input, if any.
+    """
+
+    def __init__(self, message: str, *, source: str | None = None, field: str | None = None):
+        super().__init__(message)
+        self.message = message
+        self.source = source
+        self.field = field
+
+    def one_line(self) -> str:
+        """Render as ``source: field: message`` with the parts that are known."""
+        parts = [p for p in (self.source, self.field) if p]
+        return ": ".join([*parts, self.message])
+
+
+class ConfigError(SwmrError):
+    """A layout/config TOML file is missing, malformed or inconsistent."""
+
+
+class ReferenceFileError(SwmrError):
+    """A reference trajectory file is missing, malformed or unusable."""
+
+
+class PluginError(SwmrError):
+    """A plugin could not be found, imported, or broke the plugin contract."""
+
+
+class PlanError(SwmrError):
+    """A plan file handed to ``swmr check`` is unusable."""
+
+
+class SolverError(SwmrError):
+    """The conic solver failed in a way the planner could not recover from."""

@@ -1,0 +1,251 @@
+"""Affine handles on the planner's quantities (nu^k, u^k, xi^k, z_n^k) that terms write cones on."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Affine:
+    """An affine expression ``M @ x + c`` of the core's decision vector x.
+
+    Terms never see x itself: they combine the handles a :class:`Horizon` gives them, so the core
+    may change its formulation without breaking a plugin.
+
+    Attributes:
+        M: Sparse coefficient matrix, shape (m, n).
+        c: Constant part, shape (m,).
+    """
+
+    M: sp.csr_array
+    c: Array
+
+    # Make ``ndarray @ Affine`` call __rmatmul__ instead of numpy's own matmul.
+    __array_ufunc__ = None
+
+    @property
+    def size(self) -> int:
+        """Number of rows m."""
+        return int(self.c.shape[0])
+
+    def __add__(self, other: Affine | Array | float) -> Affine:
+        if isinstance(other, Affine):
+            return Affine(sp.csr_array(self.M + other.M), self.c + other.c)
+        return Affine(self.M, self.c + np.broadcast_to(np.asarray(other, float), self.c.shape))
+
+    def __sub__(self, other: Affine | Array | float) -> Affine:
+        return self + (-1.0) * other if isinstance(other, Affine) else self + (-np.asarray(other))
+
+    def __rmul__(self, scale: float) -> Affine:
+        return Affine(sp.csr_array(self.M * float(scale)), self.c * float(scale))
+
+    def __neg__(self) -> Affine:
+        return (-1.0) * self
+
+    def __rmatmul__(self, G: Array) -> Affine:
+        G = np.atleast_2d(np.asarray(G, float))
+        return Affine(sp.csr_array(sp.csr_array(G) @ self.M), G @ self.c)
+
+    def __getitem__(self, rows: int | slice | Sequence[int]) -> Affine:
+        idx = np.arange(self.size)[rows]
+        idx = np.atleast_1d(idx)
+        return Affine(sp.csr_array(self.M[idx]), self.c[idx])
+
+    def value(self, x: Array) -> Array:
+        """Evaluate at a decision vector x."""
+        return np.asarray(self.M @ x + self.c)
+
+    @staticmethod
+    def constant(c: Array, n: int) -> Affine:
+        """An expression that does not depend on x."""
+        c = np.atleast_1d(np.asarray(c, float))
+        return Affine(sp.csr_array((c.shape[0], n)), c.copy())
+
+    @staticmethod
+    def vstack(parts: Sequence[Affine]) -> Affine:
+        """Stack rows of several expressions."""
+        return Affine(
+            sp.csr_array(sp.vstack([p.M for p in parts], format="csr")),
+            np.concatenate([p.c for p in parts]),
+        )
+
+
+@dataclass(frozen=True)
+class Cone:
+    """Rows of a convex cone constraint ``expr in K``.
+
+    Attributes:
+        kind: ``"zero"`` (expr == 0), ``"nonneg"`` (expr >= 0) or ``"soc"`` (second-order cones).
+        expr: The stacked expression.
+        dim: Size of each second-order cone (rows ``t, v_1..v_{dim-1}`` meaning ``||v|| <= t``);
+            1 for the other kinds.
+    """
+
+    kind: str
+    expr: Affine
+    dim: int = 1
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("zero", "nonneg", "soc"):
+            raise ValueError(f"unknown cone kind {self.kind!r}")
+        if self.kind == "soc" and (self.dim < 2 or self.expr.size % self.dim):
+            raise ValueError("soc rows must be a multiple of dim >= 2")
+
+    @property
+    def count(self) -> int:
+        """Number of cones of size ``dim`` in this block."""
+        return self.expr.size // self.dim
+
+
+def zero(expr: Affine) -> Cone:
+    """``expr == 0``."""
+    return Cone("zero", expr)
+
+
+def nonneg(expr: Affine) -> Cone:
+    """``expr >= 0`` element-wise."""
+    return Cone("nonneg", expr)
+
+
+def soc(t: Affine, v: Affine) -> Cone:
+    """One second-order cone ``||v|| <= t`` (t a single row)."""
+    if t.size != 1:
+        raise ValueError("t must be a single row")
+    return Cone("soc", Affine.vstack([t, v]), dim=1 + v.size)
+
+
+def soc_batch(cones: Sequence[Cone]) -> Cone:
+    """Merge second-order cones of one size into a single block."""
+    dims = {c.dim for c in cones}
+    if len(dims) != 1 or any(c.kind != "soc" for c in cones):
+        raise ValueError("soc_batch needs second-order cones of one size")
+    return Cone("soc", Affine.vstack([c.expr for c in cones]), dim=dims.pop())
+
+
+@dataclass(frozen=True)
+class Square:
+    """A convex quadratic cost term ``sum_i w_i * expr_i^2`` (w_i >= 0).
+
+    Attributes:
+        expr: The expression being penalised.
+        weights: Non-negative weights, shape (expr.size,).
+    """
+
+    expr: Affine
+    weights: Array
+
+    def __post_init__(self) -> None:
+        if self.weights.shape != (self.expr.size,) or np.any(self.weights < 0):
+            raise ValueError("weights must be non-negative, one per row")
+
+
+@dataclass
+class Horizon:
+    """The quantities of one planning horizon as affine handles (eq. 8, 9 and 19).
+
+    The decision vector stacks nu^1..nu^K and the tracking errors e^1..e^K; terms reach it only
+    through the methods below.
+
+    Attributes:
+        K: Horizon length (steps).
+        tau: Step [s].
+        positions: Wheel positions d_n, shape (N, 2) [m].
+        nu0: Current chassis velocity nu^0, shape (3,) [m/s, m/s, rad/s].
+        pose0: Current pose xi(t_0) in the world frame, shape (3,) [m, m, rad].
+        reference: Reference poses xi_r^0..xi_r^K, shape (K+1, 3) [m, m, rad].
+    """
+
+    K: int
+    tau: float
+    positions: Array
+    nu0: Array
+    pose0: Array
+    reference: Array
+
+    @property
+    def n(self) -> int:
+        """Length of the decision vector."""
+        return 6 * self.K
+
+    @property
+    def N(self) -> int:
+        """Number of wheels."""
+        return int(self.positions.shape[0])
+
+    def _select(self, start: int) -> sp.csr_array:
+        return _selector(self.K, start, 3)
+
+    def nus(self) -> Affine:
+        """nu^1..nu^K stacked, shape (3K,)."""
+        return Affine(_selector(self.K, 0, 3 * self.K), np.zeros(3 * self.K))
+
+    def increments(self) -> Affine:
+        """u^1..u^K stacked (eq. 9), shape (3K,)."""
+        c = np.zeros(3 * self.K)
+        c[:3] = -self.nu0
+        return Affine(_difference(self.K), c)
+
+    def errors(self) -> Affine:
+        """e^1..e^K stacked (eq. 19), shape (3K,)."""
+        return Affine(_selector(self.K, 3 * self.K, 3 * self.K), np.zeros(3 * self.K))
+
+    def poses(self) -> Affine:
+        """Predicted poses xi^1..xi^K stacked (eq. 19), shape (3K,)."""
+        return Affine(_selector(self.K, 3 * self.K, 3 * self.K), self.reference[1:].ravel())
+
+    def nu(self, k: int) -> Affine:
+        """Chassis velocity nu^k, k = 0..K (nu^0 is a constant) [m/s, m/s, rad/s]."""
+        self._check(k, 0)
+        if k == 0:
+            return Affine.constant(self.nu0, self.n)
+        return Affine(self._select(3 * (k - 1)), np.zeros(3))
+
+    def u(self, k: int) -> Affine:
+        """Increment u^k = nu^k - nu^(k-1), k = 1..K (eq. 9)."""
+        self._check(k, 1)
+        return self.nu(k) - self.nu(k - 1)
+
+    def error(self, k: int) -> Affine:
+        """Tracking error e^k = xi^k - xi_r^k of eq. (19), k = 1..K [m, m, rad]."""
+        self._check(k, 1)
+        return Affine(self._select(3 * self.K + 3 * (k - 1)), np.zeros(3))
+
+    def pose(self, k: int) -> Affine:
+        """Predicted world pose xi^k (first-order SO(2) prediction of eq. 19), k = 0..K."""
+        self._check(k, 0)
+        if k == 0:
+            return Affine.constant(self.pose0, self.n)
+        return self.error(k) + self.reference[k]
+
+    def wheel(self, n: int, k: int) -> Affine:
+        """Wheel velocity z_n^k = H_n nu^k in the chassis frame [m/s]."""
+        dx, dy = self.positions[n]
+        H = np.array([[1.0, 0.0, -dy], [0.0, 1.0, dx]])
+        return H @ self.nu(k)
+
+    def _check(self, k: int, lo: int) -> None:
+        if not lo <= k <= self.K:
+            raise IndexError(f"step {k} outside {lo}..{self.K}")
+
+
+@lru_cache(maxsize=64)
+def _selector(K: int, start: int, size: int) -> sp.csr_array:
+    rows = np.arange(size)
+    return sp.csr_array((np.ones(size), (rows, start + rows)), shape=(size, 6 * K))
+
+
+@lru_cache(maxsize=16)
+def _difference(K: int) -> sp.csr_array:
+    """Rows u^k = nu^k - nu^(k-1) over the nu block (nu^0 enters through the constant)."""
+    n = 3 * K
+    main = sp.eye_array(n, 6 * K, format="csr")
+    sub = sp.eye_array(n, 6 * K, k=-3, format="csr")
+    return sp.csr_array(main - sub)

@@ -1,0 +1,136 @@
+"""Turn a validated config into the planner's model: numbers, plugin terms and settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import ValidationError
+
+from .config import Config, TermSpec, format_validation_error
+from .errors import ConfigError, PluginError
+from .kinematics import characteristic_matrices
+from .registry import resolve
+from .terms import Array, ConstraintTerm, CostTerm
+
+
+@dataclass(frozen=True)
+class Model:
+    """Everything the planner needs, independent of files.
+
+    Attributes:
+        name: Robot name.
+        wheel_names: Wheel names in layout order.
+        positions: Wheel positions d_n, shape (N, 2) [m].
+        H: Characteristic matrices of eq. (3), shape (N, 2, 3).
+        steer_rate: omega_max [rad/s].
+        tau: Step [s].
+        K: Horizon.
+        rho: Proximal weight of eq. (17).
+        max_iterations: Iteration cap of Algorithm 1.
+        tolerance: Step-size stopping threshold of Algorithm 1.
+        time_budget_ms: Wall-clock budget per step [ms], or None.
+        cost: The cost term g.
+        constraints: Convex constraint terms U_j.
+        initial_velocity: nu^0 of the default start [m/s, m/s, rad/s].
+        initial_angles: Steering angles of the default start [rad], or None (aligned).
+    """
+
+    name: str
+    wheel_names: tuple[str, ...]
+    positions: Array
+    H: Array
+    steer_rate: float
+    tau: float
+    K: int
+    rho: float
+    max_iterations: int
+    tolerance: float
+    time_budget_ms: float | None
+    cost: CostTerm
+    constraints: tuple[ConstraintTerm, ...]
+    initial_velocity: Array
+    initial_angles: Array | None
+
+    @property
+    def N(self) -> int:
+        """Number of wheels."""
+        return len(self.wheel_names)
+
+    @property
+    def delta(self) -> float:
+        """delta_omega = omega_max * tau of eq. (11) [rad]."""
+        return self.steer_rate * self.tau
+
+    def with_settings(self, **changes: object) -> Model:
+        """A copy with some settings replaced (e.g. ``K``, ``max_iterations``, ``rho``)."""
+        from dataclasses import replace
+
+        return replace(self, **changes)  # type: ignore[arg-type]
+
+
+def _term(
+    spec: TermSpec,
+    group: str,
+    base: type,
+    field: str,
+    source: str,
+    positions: Array,
+    names: tuple[str, ...],
+) -> object:
+    found, cls = resolve(group, spec.type)
+    if not (isinstance(cls, type) and issubclass(cls, base)):
+        raise PluginError(
+            f"plugin {spec.type!r} from {found.distribution} {found.version} is not a "
+            f"{base.__name__} subclass; fix the entry point",
+            source=source,
+            field=field,
+        )
+    try:
+        options = cls.Options.model_validate(spec.options)
+    except ValidationError as err:
+        loc, msg = format_validation_error(err)
+        raise ConfigError(msg, source=source, field=f"{field}.{loc}" if loc else field) from None
+    return cls(options, positions, names)
+
+
+def build_model(config: Config, source: str = "<config>") -> Model:
+    """Compile a config into a :class:`Model`, loading its plugins.
+
+    Raises:
+        ConfigError: invalid plugin options (field path included).
+        PluginError: unknown or broken plugin.
+    """
+    names = tuple(w.name for w in config.robot.wheels)
+    positions = np.array([w.position for w in config.robot.wheels], dtype=float)
+
+    def term(spec: TermSpec, group: str, base: type, field: str) -> object:
+        try:
+            return _term(spec, group, base, field, source, positions, names)
+        except PluginError as err:
+            raise PluginError(err.message, source=source, field=f"{field}.type") from None
+
+    cost = term(config.cost, "swmr.costs", CostTerm, "cost")
+    constraints = tuple(
+        term(c, "swmr.constraints", ConstraintTerm, f"constraints[{i}]")
+        for i, c in enumerate(config.constraints)
+    )
+    p = config.planner
+    angles = config.initial.angles
+    return Model(
+        name=config.robot.name,
+        wheel_names=names,
+        positions=positions,
+        H=characteristic_matrices(positions),
+        steer_rate=config.limits.steer_rate,
+        tau=p.tau,
+        K=p.horizon,
+        rho=p.rho,
+        max_iterations=p.max_iterations,
+        tolerance=p.tolerance,
+        time_budget_ms=p.time_budget_ms,
+        cost=cost,  # type: ignore[arg-type]
+        constraints=constraints,  # type: ignore[arg-type]
+        initial_velocity=np.array(config.initial.velocity, dtype=float),
+        initial_angles=None if angles is None else np.array(angles, dtype=float),
+    )

@@ -1,0 +1,221 @@
+"""The stateful planner step: first iterate (warm start, hold, start from rest), Algorithm 1."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+from .compile import Structure, build_step, build_structure, horizon_for
+from .kinematics import STOP_SPEED, next_angles, signed_speeds, steer_rotations, wrap_half_pi
+from .model import Model
+from .solve import CHECK_TIGHTEN, ConicSolver, Outcome, algorithm1, is_feasible
+from .terms import Array
+
+#: At rest, drive off along the best motion the held angles allow when it achieves at least this
+#: fraction of the desired velocity; otherwise turn the wheels in place first.
+DRIVE_FIT = 0.5
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """One control period's plan.
+
+    Attributes:
+        nu: Planned nu^0..nu^K, shape (K+1, 3); nu[1] is the command [m/s, m/s, rad/s].
+        angles: Steering angles after executing nu[1], shape (N,) [rad].
+        iterations: Subproblems solved.
+        status: How the step ended (see :class:`swmr_cli.solve.Outcome`), or ``rest``
+            (nothing to do), ``turn`` (wheels turning in place), ``start:<kind>`` prefixes.
+        cost: g of the returned plan (0 when no optimisation ran).
+        solve_ms: Wall time of the whole step [ms].
+        solver_ms: Clarabel's own solve time [ms].
+        history: g of every accepted iterate.
+    """
+
+    nu: Array
+    angles: Array
+    iterations: int
+    status: str
+    cost: float
+    solve_ms: float
+    solver_ms: float
+    history: tuple[float, ...]
+
+
+class Planner:
+    """MPC planner with the actuator state a real robot has: velocity, wheel angles, last plan.
+
+    Args:
+        model: The planner model.
+        nu0: Initial chassis velocity [m/s, m/s, rad/s].
+        angles: Initial steering angles [rad]; default aligned with ``nu0`` (0 when at rest).
+    """
+
+    def __init__(self, model: Model, nu0: Array | None = None, angles: Array | None = None):
+        self.model = model
+        self.nu0 = np.zeros(3) if nu0 is None else np.asarray(nu0, dtype=float).copy()
+        z0 = np.einsum("nij,j->ni", model.H, self.nu0)
+        start = np.zeros(model.N) if angles is None else np.asarray(angles, dtype=float).copy()
+        self.angles = next_angles(start, z0) if angles is None else start
+        speeds = signed_speeds(z0, self.angles)
+        self.signs = np.where(speeds < 0, -1.0, 1.0)
+        self.previous: Array | None = None  # last plan nu^1..nu^K
+        self._structure: Structure | None = None
+        self._solver: ConicSolver | None = None
+        self.trace: list[object] | None = None
+
+    # -- helpers --------------------------------------------------------------------------
+    def _wheels(self, nu: Array) -> Array:
+        return np.einsum("nij,...j->...ni", self.model.H, nu)
+
+    def _directions(self, z1: Array) -> Array:
+        """Step-1 headings: held angle, signed by roll direction (chosen by z1 when stopped)."""
+        e = np.stack([np.cos(self.angles), np.sin(self.angles)], axis=1)
+        moving = np.hypot(*self._wheels(self.nu0).T) > STOP_SPEED
+        along = np.sum(e * z1, axis=1)
+        signs = np.where(moving, self.signs, np.where(along < 0, -1.0, 1.0))
+        return signs[:, None] * e
+
+    def desired_velocity(self, pose: Array, reference: Array) -> Array:
+        """Mean chassis velocity that reaches the horizon's last reference pose."""
+        span = self.model.K * self.model.tau
+        d = (reference[-1] - pose) / span
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+
+    # -- the step -------------------------------------------------------------------------
+    def step(self, pose: Array, reference: Array, trace: list[object] | None = None) -> StepResult:
+        """Plan one control period and commit its first command.
+
+        Args:
+            pose: Current world pose (x, y, psi) [m, m, rad].
+            reference: Reference poses at t_0..t_K, shape (K+1, 3).
+            trace: Optional list receiving Algorithm 1's iteration records.
+
+        Returns:
+            The plan; the planner's velocity and wheel angles advance to its first command.
+        """
+        t0 = time.perf_counter()
+        m = self.model
+        deadline = None if m.time_budget_ms is None else t0 + 1e-3 * m.time_budget_ms
+        pose = np.asarray(pose, dtype=float)
+        reference = np.asarray(reference, dtype=float)
+        h = horizon_for(m, self.nu0, pose, reference)
+        if self._structure is None:
+            self._structure = build_structure(m, h)
+            self._solver = ConicSolver(self._structure)
+        assert self._solver is not None
+
+        z0 = self._wheels(self.nu0)
+        at_rest = bool(np.all(np.hypot(z0[:, 0], z0[:, 1]) <= STOP_SPEED))
+        kind = "warm"
+        init: Array | None = None
+        directions = self._directions(np.zeros((m.N, 2)))
+        step = None
+        if at_rest:
+            desired = self.desired_velocity(pose, reference)
+            if np.linalg.norm(desired) <= 1e-9:
+                return self._finish(np.zeros((m.K, 3)), None, "rest", t0)
+            z_d = self._wheels(desired)
+            directions = self._directions(z_d)
+            drive = self._best_motion(desired, directions)
+            fit = float(drive @ desired) / float(desired @ desired)
+            if fit < DRIVE_FIT:
+                return self._turn_in_place(z_d, t0)
+            step = build_step(m, self._structure, h, directions)
+            init = self._scaled_hold(drive, step, directions)
+            if init is None:
+                return self._turn_in_place(z_d, t0)
+            kind = "rest"
+        else:
+            candidates = []
+            if self.previous is not None:
+                candidates.append(("warm", np.vstack([self.previous[1:], self.previous[-1:]])))
+            candidates.append(("hold", np.tile(self.nu0, (m.K, 1))))
+            for name, cand in candidates:
+                dirs = self._directions(self._wheels(cand[0]))
+                st = build_step(m, self._structure, h, dirs)
+                if is_feasible(m, st, dirs, cand):
+                    kind, init, directions, step = name, cand, dirs, st
+                    break
+            if init is None:  # nu0 itself breaks a limit: brake along it (keeps every heading)
+                directions = self._directions(z0)
+                step = build_step(m, self._structure, h, directions)
+                init = self._scaled_hold(self.nu0, step, directions)
+                kind = "brake"
+                if init is None:
+                    init = np.zeros((m.K, 3))
+        assert step is not None and init is not None
+        outcome = algorithm1(
+            m, self._structure, step, self._solver, init, directions, deadline,
+            trace,  # type: ignore[arg-type]
+        )
+        return self._finish(outcome.nu, outcome, f"{kind}:{outcome.status}", t0)
+
+    def _finish(self, plan: Array, outcome: Outcome | None, status: str, t0: float,
+                angles: Array | None = None) -> StepResult:
+        m = self.model
+        nu = np.vstack([self.nu0, plan])
+        z1 = self._wheels(plan[0])
+        new_angles = next_angles(self.angles, z1) if angles is None else angles
+        speeds = signed_speeds(z1, new_angles)
+        moving = np.hypot(z1[:, 0], z1[:, 1]) > STOP_SPEED
+        self.signs = np.where(moving, np.where(speeds < 0, -1.0, 1.0), self.signs)
+        self.angles = new_angles
+        self.nu0 = plan[0].copy()
+        self.previous = plan.copy()
+        return StepResult(
+            nu=nu,
+            angles=new_angles.copy(),
+            iterations=0 if outcome is None else outcome.iterations,
+            status=status,
+            cost=0.0 if outcome is None else outcome.cost,
+            solve_ms=1e3 * (time.perf_counter() - t0),
+            solver_ms=0.0 if outcome is None else outcome.solver_ms,
+            history=() if outcome is None else tuple(outcome.history),
+        )
+
+    def _turn_in_place(self, z_target: Array, t0: float) -> StepResult:
+        """Rotate each stopped wheel toward its target heading at up to omega_max."""
+        m = self.model
+        limit = m.delta * (1.0 - CHECK_TIGHTEN)
+        moving = np.hypot(z_target[:, 0], z_target[:, 1]) > STOP_SPEED
+        target = np.arctan2(z_target[:, 1], z_target[:, 0])
+        turn = np.clip(wrap_half_pi(target - self.angles), -limit, limit)
+        angles = self.angles + np.where(moving, turn, 0.0)
+        return self._finish(np.zeros((m.K, 3)), None, "turn", t0, angles)
+
+    def _best_motion(self, desired: Array, directions: Array) -> Array:
+        """Velocity closest to ``desired`` whose wheels all lie within delta/2 of their headings."""
+        m = self.model
+        R1, R2 = steer_rotations(0.5 * m.delta)
+        G = np.concatenate(
+            [
+                np.einsum("ni,nij->nj", directions @ R1.T, m.H),
+                np.einsum("ni,nij->nj", directions @ R2.T, m.H),
+            ]
+        )
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        P = sp.csc_matrix(np.eye(3))
+        solver = clarabel.DefaultSolver(
+            P, -desired, sp.csc_matrix(-G), np.zeros(G.shape[0]),
+            [clarabel.NonnegativeConeT(G.shape[0])], settings,
+        )
+        sol = solver.solve()
+        if str(sol.status) not in ("Solved", "AlmostSolved"):
+            return np.zeros(3)
+        return np.asarray(sol.x)
+
+    def _scaled_hold(self, nu: Array, step: object, directions: Array) -> Array | None:
+        """Hold ``nu`` over the horizon, scaled down until every limit holds strictly."""
+        m = self.model
+        for scale in (1.0, 0.9, 0.75, 0.5, 0.25, 0.1, 0.01):
+            cand = np.tile(scale * nu, (m.K, 1))
+            if is_feasible(m, step, directions, cand):  # type: ignore[arg-type]
+                return cand
+        return None

@@ -1,0 +1,139 @@
+"""Reference trajectories: read/resample ``t,x,y,psi`` CSV files, and the paper's Bezier curve."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ReferenceFileError
+from .terms import Array
+
+COLUMNS = ("t", "x", "y", "psi")
+
+
+def read_reference(path: str | Path) -> Array:
+    """Read a reference CSV with header ``t,x,y,psi`` (world frame, psi unwrapped).
+
+    Returns:
+        Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
+
+    Raises:
+        ReferenceFileError: naming the file, the row/column and the fix.
+    """
+    p = Path(path)
+    src = str(p)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ReferenceFileError("file not found; check the path", source=src) from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ReferenceFileError(f"cannot read: {err}", source=src) from None
+    rows = list(csv.reader(text.splitlines()))
+    rows = [r for r in rows if r and any(c.strip() for c in r)]
+    if not rows:
+        raise ReferenceFileError("empty file; write a t,x,y,psi header and rows", source=src)
+    header = [c.strip() for c in rows[0]]
+    missing = [c for c in COLUMNS if c not in header]
+    if missing:
+        raise ReferenceFileError(
+            f"missing column(s) {', '.join(missing)}; the header must include t,x,y,psi",
+            source=src,
+            field="header",
+        )
+    idx = [header.index(c) for c in COLUMNS]
+    data = np.empty((len(rows) - 1, 4))
+    for i, r in enumerate(rows[1:], start=2):
+        for j, (col, name) in enumerate(zip(idx, COLUMNS, strict=True)):
+            try:
+                v = float(r[col])
+            except (IndexError, ValueError):
+                raise ReferenceFileError(
+                    "not a number; every row needs numeric t,x,y,psi",
+                    source=src,
+                    field=f"line {i}, column {name}",
+                ) from None
+            if not math.isfinite(v):
+                raise ReferenceFileError(
+                    f"{v} is not finite; replace NaN/inf with a value",
+                    source=src,
+                    field=f"line {i}, column {name}",
+                )
+            data[i - 2, j] = v
+    if data.shape[0] < 2:
+        raise ReferenceFileError("needs at least 2 samples", source=src)
+    dt = np.diff(data[:, 0])
+    if np.any(dt <= 0):
+        bad = int(np.argmax(dt <= 0)) + 3
+        raise ReferenceFileError(
+            "t must increase strictly; sort the rows or remove duplicates",
+            source=src,
+            field=f"line {bad}, column t",
+        )
+    return data
+
+
+def resample(data: Array, tau: float) -> Array:
+    """Resample (t, x, y, psi) rows onto t_0 + k*tau by linear interpolation.
+
+    Returns:
+        Array of shape (T+1, 4) covering [t_0, t_end] (the last sample at or before t_end).
+    """
+    t0, t1 = float(data[0, 0]), float(data[-1, 0])
+    T = int(math.floor((t1 - t0) / tau + 1e-9))
+    t = t0 + tau * np.arange(T + 1)
+    cols = [np.interp(t, data[:, 0], data[:, j]) for j in (1, 2, 3)]
+    return np.column_stack([t, *cols])
+
+
+def window(samples: Array, k: int, K: int) -> Array:
+    """Reference poses at steps k..k+K, held at the last pose beyond the end, shape (K+1, 3)."""
+    idx = np.minimum(np.arange(k, k + K + 1), samples.shape[0] - 1)
+    return samples[idx, 1:4]
+
+
+BEZIER_POINTS = ((0.0, 0.0), (0.75, 0.25), (0.25, 0.75), (1.25, -1.0), (1.0, 0.0))
+
+
+def bezier(points: Array, s: Array) -> tuple[Array, Array]:
+    """Bezier curve and its derivative with respect to s in [0, 1]."""
+    P = np.asarray(points, dtype=float)
+    n = P.shape[0] - 1
+    s = np.asarray(s, dtype=float)[:, None]
+    pos = sum(math.comb(n, i) * (1 - s) ** (n - i) * s**i * P[i] for i in range(n + 1))
+    dP = n * np.diff(P, axis=0)
+    vel = sum(
+        math.comb(n - 1, i) * (1 - s) ** (n - 1 - i) * s**i * dP[i] for i in range(n)
+    )
+    return np.asarray(pos), np.asarray(vel)
+
+
+def arc_length(points: Array, s: Array, nodes: int = 20) -> Array:
+    """Arc length of the Bezier curve from 0 to each s (Gauss-Legendre per interval) [m]."""
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    s = np.asarray(s, dtype=float)
+    lo, hi = s[:-1], s[1:]
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    pts = (mid[:, None] + half[:, None] * x[None, :]).ravel()
+    _, vel = bezier(points, pts)
+    speed = np.hypot(vel[:, 0], vel[:, 1]).reshape(lo.size, nodes)
+    pieces = half * (speed @ w)
+    return np.concatenate([[0.0], np.cumsum(pieces)])
+
+
+def paper_bezier(duration: float = 1.0, samples: int = 101, turns: float = 1.0) -> Array:
+    """The reference of Section IV-A.
+
+    Five control points, ``samples`` samples uniform in the Bezier parameter over ``duration``,
+    heading rising from 0 to 2*pi*turns with the square of the normalised arc length.
+
+    Returns:
+        Array of shape (samples, 4): t [s], x [m], y [m], psi [rad].
+    """
+    s = np.linspace(0.0, 1.0, samples)
+    pos, _ = bezier(np.array(BEZIER_POINTS), s)
+    L = arc_length(np.array(BEZIER_POINTS), s)
+    psi = 2 * math.pi * turns * (L / L[-1]) ** 2
+    return np.column_stack([duration * s, pos, psi])

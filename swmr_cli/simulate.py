@@ -1,0 +1,125 @@
+"""Closed loop over a reference: one planner step per control period, poses by eq. (19)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import signed_speeds, wheel_velocities
+from .model import Model
+from .planner import Planner, StepResult
+from .reference import window
+from .terms import Array
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """An executed plan, one row per step k = 0..T (row 0 is the start).
+
+    Attributes:
+        t: Times t_k [s].
+        poses: World poses (x, y, psi) at t_k [m, m, rad].
+        nu: Chassis velocity nu^k, held over [t_k, t_k+1) [m/s, m/s, rad/s].
+        angles: Steering angle per wheel [rad], shape (T+1, N).
+        speeds: Signed ground speed per wheel along its heading [m/s].
+        rates: (angle_k - angle_(k-1)) / tau [rad/s] (0 in row 0).
+        reference: Reference poses at t_k.
+        iterations, solve_ms, cost, status: Per row, from the step that planned nu^k.
+        predictions: Planned nu^1..nu^K of each step, shape (T, K, 3).
+    """
+
+    t: Array
+    poses: Array
+    nu: Array
+    angles: Array
+    speeds: Array
+    rates: Array
+    reference: Array
+    iterations: np.ndarray
+    solve_ms: Array
+    solver_ms: Array
+    cost: Array
+    status: list[str]
+    predictions: Array
+
+    def metric(self, q: Array, r: Array) -> float:
+        """Metric (21): sum over k = 1..T of e_k' Q e_k + u_k' R u_k."""
+        e = self.poses[1:] - self.reference[1:]
+        u = np.diff(self.nu, axis=0)
+        return float(np.sum(e * e * q) + np.sum(u * u * r))
+
+
+def integrate(pose: Array, nu: Array, tau: float) -> Array:
+    """Pose after holding chassis velocity nu for tau (first order, as eq. 19)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return pose + tau * np.array([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2]])
+
+
+def start_state(model: Model, samples: Array, start: str) -> tuple[Array, Array, Array | None]:
+    """Initial (pose, nu0, angles) for ``start`` = ``rest`` (config's [initial]) or ``reference``.
+
+    ``reference`` starts on the reference's first pose at its first finite-difference velocity
+    with the wheels aligned to it (the paper's setting).
+    """
+    pose = samples[0, 1:4].copy()
+    if start == "reference":
+        d = (samples[1, 1:4] - samples[0, 1:4]) / model.tau
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        nu0 = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+        return pose, nu0, None
+    return pose, model.initial_velocity.copy(), model.initial_angles
+
+
+def simulate(
+    model: Model,
+    samples: Array,
+    start: str = "rest",
+    progress: Callable[[int, int], None] | None = None,
+    trace: list[object] | None = None,
+) -> Simulation:
+    """Follow a resampled reference (rows t, x, y, psi on the tau grid) in closed loop.
+
+    Args:
+        model: The planner model.
+        samples: Reference on the planner's grid, shape (T+1, 4).
+        start: ``rest`` or ``reference``, see :func:`start_state`.
+        progress: Called with (done, total) after every step.
+        trace: Optional list receiving every iteration record of every step.
+    """
+    T = samples.shape[0] - 1
+    pose, nu0, angles0 = start_state(model, samples, start)
+    planner = Planner(model, nu0, angles0)
+    poses = [pose]
+    nus = [planner.nu0.copy()]
+    angles = [planner.angles.copy()]
+    results: list[StepResult] = []
+    for k in range(T):
+        res = planner.step(pose, window(samples, k, model.K), trace)
+        pose = integrate(pose, nus[-1], model.tau)
+        results.append(res)
+        poses.append(pose)
+        nus.append(res.nu[1].copy())
+        angles.append(res.angles.copy())
+        if progress is not None:
+            progress(k + 1, T)
+    nu = np.array(nus)
+    ang = np.array(angles)
+    z = wheel_velocities(nu, model.positions)
+    rates = np.vstack([np.zeros((1, model.N)), np.diff(ang, axis=0) / model.tau])
+    return Simulation(
+        t=samples[:, 0].copy(),
+        poses=np.array(poses),
+        nu=nu,
+        angles=ang,
+        speeds=signed_speeds(z, ang),
+        rates=rates,
+        reference=samples[:, 1:4].copy(),
+        iterations=np.array([0] + [r.iterations for r in results]),
+        solve_ms=np.array([0.0] + [r.solve_ms for r in results]),
+        solver_ms=np.array([0.0] + [r.solver_ms for r in results]),
+        cost=np.array([0.0] + [r.cost for r in results]),
+        status=["start"] + [r.status for r in results],
+        predictions=np.array([r.nu[1:] for r in results]).reshape(T, model.K, 3),
+    )

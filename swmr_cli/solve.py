@@ -1,0 +1,206 @@
+"""Algorithm 1: contract, solve with Clarabel, back off to strict feasibility, stop anytime."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import clarabel
+import numpy as np
+
+from .compile import StepData, Structure, complete, cost_value, iteration_data
+from .kinematics import steer_rotations
+from .model import Model
+from .terms import Array, Trajectory
+
+#: Relative margin of the exact float64 check: a plan passes only if it satisfies every limit
+#: tightened by this much, so an independent audit (with its own rounding) sees no violation.
+CHECK_TIGHTEN = 1e-9
+#: Step lengths tried, in order, when a solver answer misses strict feasibility or descent.
+BACKOFF = (1.0, 1.0 - 1e-6, 1.0 - 1e-4, 1.0 - 1e-2, 0.9, 0.5, 0.25, 0.1)
+
+
+@dataclass
+class IterationRecord:
+    """What one iteration did (kept only when a trace is asked for, e.g. by the tests)."""
+
+    nu_hat: Array
+    nu_solver: Array | None
+    nu_next: Array
+    cost_hat: float
+    cost_solver: float | None
+    cost_next: float
+    step: float
+
+
+@dataclass
+class Outcome:
+    """Result of Algorithm 1 for one control period.
+
+    Attributes:
+        nu: Planned nu^1..nu^K, shape (K, 3).
+        cost: g at ``nu``.
+        iterations: Subproblems solved.
+        status: ``converged``, ``max_iterations``, ``time_budget``, ``backoff`` (the last
+            answer was shortened to stay strictly feasible) or ``kept:<why>`` (the last answer
+            was rejected and the previous iterate returned).
+        solver_ms: Time Clarabel reported for its own solves [ms].
+        history: g of every accepted iterate, starting with the initial one.
+    """
+
+    nu: Array
+    cost: float
+    iterations: int
+    status: str
+    solver_ms: float
+    history: list[float] = field(default_factory=list)
+
+
+class ConicSolver:
+    """A Clarabel solver kept across iterations and control periods (numbers refreshed only)."""
+
+    def __init__(self, structure: Structure):
+        self.structure = structure
+        self._solver: object | None = None
+
+    def solve(
+        self, A_data: Array | None, b: Array, q: Array, time_limit: float | None
+    ) -> tuple[Array | None, str, float]:
+        """Solve ``min 1/2 x'Px + q'x, Ax + s = b, s in K``.
+
+        Returns:
+            (x or None when not solved, Clarabel status, Clarabel's solve time [s]).
+        """
+        s = self.structure
+        if self._solver is None:
+            settings = clarabel.DefaultSettings()
+            settings.verbose = False
+            settings.presolve_enable = False
+            settings.input_sparse_dropzeros = False
+            A = s.A.copy()
+            if A_data is not None:
+                A.data = A_data
+            if time_limit is not None:
+                # One subproblem may use at most the whole budget of a period.
+                settings.time_limit = max(time_limit, 1e-4)
+            self._solver = clarabel.DefaultSolver(s.P, q, A, b, s.cones, settings)
+        else:
+            solver = self._solver
+            if A_data is not None:
+                solver.update(A=A_data, b=b, q=q)  # type: ignore[attr-defined]
+            else:
+                solver.update(b=b, q=q)  # type: ignore[attr-defined]
+        sol = self._solver.solve()  # type: ignore[attr-defined]
+        status = str(sol.status)
+        x = np.asarray(sol.x) if status in ("Solved", "AlmostSolved") else None
+        return x, status, float(sol.solve_time)
+
+
+def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> bool:
+    """Exact float64 check of P^K (eq. 14) at velocities nu^1..nu^K, with a tiny margin.
+
+    Args:
+        directions: Step-1 headings of the wheels (unit), shape (N, 2).
+        nu: Velocities, shape (K, 3).
+    """
+    if not np.all(np.isfinite(nu)):
+        return False
+    R1, R2 = steer_rotations(model.delta * (1.0 - CHECK_TIGHTEN))
+    Z = np.einsum("nij,kj->kni", model.H, nu)  # (K, N, 2)
+    prev = np.concatenate([directions[None], Z[:-1]])  # heading / velocity before each step
+    for R in (R1, R2):
+        if np.any(np.sum((prev @ R.T) * Z, axis=-1) < 0.0):  # (R a)' b >= 0, eq. (12)
+            return False
+    x = complete(model, step, nu)
+    K = model.K
+    traj = Trajectory(
+        nu=nu,
+        u=np.diff(np.vstack([step.horizon.nu0, nu]), axis=0),
+        poses=x[3 * K :].reshape(K, 3) + step.horizon.reference[1:],
+        positions=model.positions,
+        tau=model.tau,
+    )
+    for term in model.constraints:
+        for ev in term.evaluate(traj):
+            bound = ev.limit - CHECK_TIGHTEN * abs(ev.limit)
+            if np.any(ev.used > bound):
+                return False
+    return True
+
+
+def algorithm1(
+    model: Model,
+    structure: Structure,
+    step: StepData,
+    solver: ConicSolver,
+    nu_init: Array,
+    directions: Array,
+    deadline: float | None = None,
+    trace: list[IterationRecord] | None = None,
+) -> Outcome:
+    """Iterate u_(m+1) = S(u_(m)) from a strictly feasible ``nu_init`` (Algorithm 1).
+
+    Every returned iterate satisfies P^K exactly (checked by :func:`is_feasible`) and g never
+    increases (Theorem 2.2): a solver answer that misses either is shortened along the segment
+    from the previous iterate (the contracted set is convex and contains it) or rejected.
+
+    Args:
+        nu_init: Strictly feasible first iterate nu^1..nu^K, shape (K, 3).
+        directions: Step-1 wheel headings, shape (N, 2).
+        deadline: ``time.perf_counter()`` value after which no new iteration starts.
+        trace: If given, one :class:`IterationRecord` is appended per iteration.
+    """
+    K = model.K
+    nu_hat = np.array(nu_init, dtype=float)
+    g_hat = cost_value(step, complete(model, step, nu_hat))
+    history = [g_hat]
+    status = "max_iterations"
+    solver_s = 0.0
+    iterations = 0
+    A_pending: Array | None = step.A_data
+    for _ in range(model.max_iterations):
+        remaining = None
+        if deadline is not None:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                status = "time_budget"
+                break
+        b, q = iteration_data(model, structure, step, nu_hat)
+        x, solver_status, t = solver.solve(A_pending, b, q, remaining)
+        A_pending = None
+        solver_s += t
+        iterations += 1
+        if x is None:
+            status = f"kept:{solver_status}"
+            if trace is not None:
+                trace.append(IterationRecord(nu_hat, None, nu_hat, g_hat, None, g_hat, 0.0))
+            break
+        nu_new = x[: 3 * K].reshape(K, 3)
+        g_new = cost_value(step, complete(model, step, nu_new))
+        accepted = None
+        for t_len in BACKOFF:
+            cand = nu_hat + t_len * (nu_new - nu_hat)
+            g_c = g_new if t_len == 1.0 else cost_value(step, complete(model, step, cand))
+            if g_c <= g_hat and is_feasible(model, step, directions, cand):
+                accepted = (cand, g_c, t_len)
+                break
+        if accepted is None:
+            status = "kept:infeasible"
+            if trace is not None:
+                trace.append(IterationRecord(nu_hat, nu_new, nu_hat, g_hat, g_new, g_hat, 0.0))
+            break
+        cand, g_c, t_len = accepted
+        du = np.diff(np.vstack([np.zeros(3), cand - nu_hat]), axis=0)
+        size = float(np.linalg.norm(du))
+        if trace is not None:
+            trace.append(IterationRecord(nu_hat, nu_new, cand, g_hat, g_new, g_c, size))
+        nu_hat, g_hat = cand, g_c
+        history.append(g_hat)
+        if t_len < 1.0:
+            status = "backoff"
+        if size <= model.tolerance:
+            status = "converged"
+            break
+        if t_len == 1.0:
+            status = "max_iterations"
+    return Outcome(nu_hat, g_hat, iterations, status, 1e3 * solver_s, history)

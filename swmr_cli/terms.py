@@ -1,0 +1,102 @@
+"""The plugin contract: base classes of constraint and cost terms, and what they evaluate on."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict
+
+from .expressions import Cone, Horizon, Square
+
+Array = NDArray[np.float64]
+
+
+class Options(BaseModel):
+    """Base of every term's options model: unknown keys are errors."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A velocity sequence with its poses, as terms evaluate it.
+
+    Used both on a predicted horizon (by the planner's feasibility check) and on a finished plan
+    (by ``swmr check``).
+
+    Attributes:
+        nu: Chassis velocities, shape (T, 3) [m/s, m/s, rad/s].
+        u: Increments nu^k - nu^(k-1), shape (T, 3).
+        poses: World poses at the same samples, shape (T, 3) [m, m, rad].
+        positions: Wheel positions, shape (N, 2) [m].
+        tau: Step [s].
+    """
+
+    nu: Array
+    u: Array
+    poses: Array
+    positions: Array
+    tau: float
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One check of a term on a trajectory: feasible where ``used <= limit``.
+
+    Attributes:
+        name: What is checked, e.g. ``"wheel_speed[fl]"``.
+        used: Value per row, shape (T,).
+        limit: The bound the value must not exceed.
+        unit: Unit of ``used`` and ``limit``, for reports.
+    """
+
+    name: str
+    used: Array
+    limit: float
+    unit: str = ""
+
+
+class ConstraintTerm(ABC):
+    """A convex constraint set U_j (eq. 10b) over the whole horizon.
+
+    Subclasses set ``Options`` to their pydantic options model and implement :meth:`cones`
+    (what the solver sees) and :meth:`evaluate` (what the feasibility check and the audit see).
+    Both must describe the same convex set.
+    """
+
+    Options: ClassVar[type[Options]] = Options
+    #: False when :meth:`cones` depends only on the layout and options, so it is built once.
+    time_varying: ClassVar[bool] = False
+
+    def __init__(self, options: Options, positions: Array, wheel_names: Sequence[str]):
+        self.options = options
+        self.positions = positions
+        self.wheel_names = list(wheel_names)
+
+    @abstractmethod
+    def cones(self, h: Horizon) -> Sequence[Cone]:
+        """Cone blocks for steps 1..K, written on the handles of ``h``."""
+
+    @abstractmethod
+    def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
+        """Evaluate the constraint on every row of ``traj``."""
+
+
+class CostTerm(ABC):
+    """A convex quadratic cost g(u) of the planner."""
+
+    Options: ClassVar[type[Options]] = Options
+
+    def __init__(self, options: Options, positions: Array, wheel_names: Sequence[str]):
+        self.options = options
+        self.positions = positions
+        self.wheel_names = list(wheel_names)
+
+    @abstractmethod
+    def squares(self, h: Horizon) -> Sequence[Square]:
+        """Weighted squares whose sum is the cost over steps 1..K."""
