@@ -64,6 +64,11 @@ class Structure:
         step1_row0: First row of the step-1 block.
         ball_row0: First row of the ball block.
         Mu: Increments u = Mu x + cu (with cu from nu^0), over the whole x.
+        MuT2: 2 * rho * Mu', for the proximal part of q.
+        cost_rows: Per cost square (its M, 2 M' diag(w)), so q is one product per step.
+        ball_map: Maps nu_hat^1..nu_hat^K to every ball's (w, R' w), stacked.
+        ball_lin: Rows of b that receive -(w, R' w).
+        ball_norm: Rows of b that receive ||w||.
         varying: For each time-varying constraint term: its index and, per block,
             (block index, first row, first COO entry, COO entries).
         rotations: R_1, R_2 of eq. (12) with the solver's tightened delta.
@@ -83,6 +88,11 @@ class Structure:
     step1_row0: int
     ball_row0: int
     Mu: sp.csr_array
+    MuT2: sp.csr_array
+    cost_rows: tuple[tuple[sp.csr_array, sp.csr_array], ...]
+    ball_map: sp.csr_array
+    ball_lin: np.ndarray
+    ball_norm: np.ndarray
     varying: tuple[tuple[int, tuple[tuple[int, int, int, int], ...]], ...]
     rotations: tuple[Array, Array]
 
@@ -272,6 +282,12 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     P = P + 2.0 * model.rho * (Mu.T @ Mu)
     P = sp.triu(sp.csc_matrix(P), format="csc")
     P.sort_indices()
+    cost_rows = tuple(
+        (sq.expr.M, sp.csr_array(2.0 * (sq.expr.M.T @ sp.diags_array(sq.weights))))
+        for sq in squares
+    )
+    R_pair = steer_rotations(model.delta * (1.0 - SOLVER_TIGHTEN))
+    ball_map, ball_lin, ball_norm = _ball_map(model, R_pair, ball_row0)
 
     varying = tuple(
         (t, tuple(varying_offsets.get(t, ())))
@@ -293,9 +309,40 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         step1_row0=step1_row0,
         ball_row0=ball_row0,
         Mu=sp.csr_array(Mu),
+        MuT2=sp.csr_array(2.0 * model.rho * Mu.T),
+        cost_rows=cost_rows,
+        ball_map=ball_map,
+        ball_lin=ball_lin,
+        ball_norm=ball_norm,
         varying=varying,
-        rotations=steer_rotations(model.delta * (1.0 - SOLVER_TIGHTEN)),
+        rotations=R_pair,
     )
+
+
+def _ball_map(
+    model: Model, rotations: tuple[Array, Array], row0: int
+) -> tuple[sp.csr_array, np.ndarray, np.ndarray]:
+    """Linear map nu_hat -> (w, R' w) of every ball, with the b rows they fill.
+
+    For ball (j, k, n): w = H_n nu_hat^(k-1) + R_j H_n nu_hat^k (eq. 15 expanded).
+    """
+    K, N = model.K, model.N
+    if K < 2:
+        return sp.csr_array((0, 3 * K)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    blocks = []
+    for R in rotations:
+        for k in range(2, K + 1):
+            for n in range(N):
+                Hn = model.H[n]
+                W = np.zeros((2, 3 * K))
+                W[:, 3 * (k - 2) : 3 * (k - 1)] = Hn
+                W[:, 3 * (k - 1) : 3 * k] = R @ Hn
+                blocks.append(np.vstack([W, R.T @ W]))
+    ball_map = sp.csr_array(np.vstack(blocks))
+    count = len(blocks)
+    base = row0 + 5 * np.arange(count)
+    lin = (base[:, None] + np.arange(1, 5)[None, :]).ravel()
+    return ball_map, lin, base
 
 
 def step_directions_rows(model: Model, s: Structure, directions: Array) -> Array:
@@ -338,11 +385,16 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
                 vals[coo0 : coo0 + ncoo] = blk.vals
                 b[row0 : row0 + blk.b.size] = blk.b
     squares = tuple(model.cost.squares(h))
+    if len(squares) != len(s.cost_rows):
+        raise PluginError(f"cost {type(model.cost).__name__} changed its terms between steps")
     q = np.zeros(s.n)
-    for sq in squares:
-        q += 2.0 * (sq.expr.M.T @ (sq.weights * sq.expr.c))
+    for sq, (M, MtW2) in zip(squares, s.cost_rows, strict=True):
+        if sq.expr.M is M:
+            q += MtW2 @ sq.expr.c
+        else:  # a cost term that builds new matrices every step: correct, only slower
+            q += 2.0 * (sq.expr.M.T @ (sq.weights * sq.expr.c))
     cu = h.increments().c
-    q += 2.0 * model.rho * (s.Mu.T @ cu)
+    q += s.MuT2 @ cu
     return StepData(vals[s.perm], b, q, squares, cu, h)
 
 
@@ -363,19 +415,13 @@ def iteration_data(model: Model, s: Structure, step: StepData, nu_hat: Array) ->
     b = step.b
     if model.K > 1:
         b = b.copy()
-        Z = np.einsum("nij,kj->kni", model.H, nu_hat)  # (K, N, 2)
-        a_hat, b_hat = Z[:-1], Z[1:]
-        parts = []
-        for R in s.rotations:
-            w = a_hat + b_hat @ R.T  # w = a_hat + R b_hat
-            rw = w @ R  # R' w
-            parts.append(
-                np.concatenate([np.linalg.norm(w, axis=-1)[..., None], -w, -rw], axis=-1)
-            )
-        ball = np.stack(parts)  # (2, K-1, N, 5)
-        b[s.ball_row0 : s.ball_row0 + ball.size] = ball.ravel()
-    u_hat = np.diff(np.vstack([step.horizon.nu0, nu_hat]), axis=0).ravel()
-    q = step.q - 2.0 * model.rho * (s.Mu.T @ u_hat)
+        wr = s.ball_map @ nu_hat.ravel()  # per ball: w (2), R' w (2)
+        b[s.ball_lin] = -wr
+        w = wr.reshape(-1, 4)[:, :2]
+        b[s.ball_norm] = np.sqrt(np.einsum("ij,ij->i", w, w))
+    flat = nu_hat.ravel()
+    u_hat = flat - np.concatenate([step.horizon.nu0, flat[:-3]])
+    q = step.q - s.MuT2 @ u_hat
     return b, q
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import clarabel
 import numpy as np
@@ -77,6 +78,11 @@ class ConicSolver:
             settings.verbose = False
             settings.presolve_enable = False
             settings.input_sparse_dropzeros = False
+            # Every answer is re-checked exactly in float64 and backed off if needed, so the
+            # KKT refinement need not go to 1e-13: 1e-8 keeps the same IPM iterations and
+            # answer on the paper scenario and saves about a fifth of the solve time.
+            settings.iterative_refinement_reltol = 1e-8
+            settings.iterative_refinement_abstol = 1e-8
             A = s.A.copy()
             if A_data is not None:
                 A.data = A_data
@@ -96,22 +102,34 @@ class ConicSolver:
         return x, status, float(sol.solve_time)
 
 
-def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> bool:
+@lru_cache(maxsize=32)
+def _check_rotations(delta: float) -> Array:
+    R1, R2 = steer_rotations(delta * (1.0 - CHECK_TIGHTEN))
+    return np.stack([R1, R2])
+
+
+def is_feasible(
+    model: Model, step: StepData, directions: Array, nu: Array, x: Array | None = None
+) -> bool:
     """Exact float64 check of P^K (eq. 14) at velocities nu^1..nu^K, with a tiny margin.
 
     Args:
         directions: Step-1 headings of the wheels (unit), shape (N, 2).
         nu: Velocities, shape (K, 3).
+        x: ``complete(model, step, nu)`` if already computed.
     """
     if not np.all(np.isfinite(nu)):
         return False
-    R1, R2 = steer_rotations(model.delta * (1.0 - CHECK_TIGHTEN))
+    Rs = _check_rotations(model.delta)
     Z = np.einsum("nij,kj->kni", model.H, nu)  # (K, N, 2)
     prev = np.concatenate([directions[None], Z[:-1]])  # heading / velocity before each step
-    for R in (R1, R2):
-        if np.any(np.sum((prev @ R.T) * Z, axis=-1) < 0.0):  # (R a)' b >= 0, eq. (12)
-            return False
-    x = complete(model, step, nu)
+    # (R_i a)' b >= 0 for i = 1, 2 (eq. 12), all wheels and steps at once
+    if np.any(np.einsum("ixy,kny,knx->ikn", Rs, prev, Z) < 0.0):
+        return False
+    if not model.constraints:
+        return True
+    if x is None:
+        x = complete(model, step, nu)
     K = model.K
     traj = Trajectory(
         nu=nu,
@@ -176,12 +194,15 @@ def algorithm1(
                 trace.append(IterationRecord(nu_hat, None, nu_hat, g_hat, None, g_hat, 0.0))
             break
         nu_new = x[: 3 * K].reshape(K, 3)
-        g_new = cost_value(step, complete(model, step, nu_new))
+        g_new = float("nan")
         accepted = None
         for t_len in BACKOFF:
-            cand = nu_hat + t_len * (nu_new - nu_hat)
-            g_c = g_new if t_len == 1.0 else cost_value(step, complete(model, step, cand))
-            if g_c <= g_hat and is_feasible(model, step, directions, cand):
+            cand = nu_new if t_len == 1.0 else nu_hat + t_len * (nu_new - nu_hat)
+            x_c = complete(model, step, cand)
+            g_c = cost_value(step, x_c)
+            if t_len == 1.0:
+                g_new = g_c
+            if g_c <= g_hat and is_feasible(model, step, directions, cand, x_c):
                 accepted = (cand, g_c, t_len)
                 break
         if accepted is None:

@@ -1,0 +1,57 @@
+"""Plan files: the CSV contract, written atomically (temporary file, then rename)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .simulate import Simulation
+
+
+def plan_columns(wheel_names: Sequence[str]) -> list[str]:
+    """Header of the plan CSV contract."""
+    cols = ["k", "t", "x", "y", "psi", "vx", "vy", "omega"]
+    for name in wheel_names:
+        cols += [f"{name}_angle", f"{name}_speed", f"{name}_rate"]
+    return [*cols, "ref_x", "ref_y", "ref_psi", "iterations", "solve_ms", "cost", "status"]
+
+
+def plan_rows(sim: Simulation) -> list[list[object]]:
+    """Rows of the plan CSV (floats kept at full precision, so an audit sees what was planned)."""
+    rows: list[list[object]] = []
+    wheels = np.stack([sim.angles, sim.speeds, sim.rates], axis=2).reshape(sim.t.size, -1)
+    for k in range(sim.t.size):
+        numbers = [sim.t[k], *sim.poses[k], *sim.nu[k], *wheels[k], *sim.reference[k]]
+        row: list[object] = [k, *(repr(float(v)) for v in numbers)]
+        row += [int(sim.iterations[k]), repr(float(sim.solve_ms[k])), repr(float(sim.cost[k]))]
+        row.append(sim.status[k])
+        rows.append(row)
+    return rows
+
+
+def atomic_write(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that readers see the old file or the whole new one."""
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_plan_csv(path: str | Path, sim: Simulation, wheel_names: Sequence[str]) -> None:
+    """Write a simulation as a plan CSV (the contract of ``swmr plan``)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(plan_columns(wheel_names))
+    w.writerows(plan_rows(sim))
+    atomic_write(path, buf.getvalue())
