@@ -18,6 +18,8 @@ from .terms import Array, Trajectory
 #: tightened by this much, so an independent audit (with its own rounding) sees no violation.
 CHECK_TIGHTEN = 1e-9
 #: Step lengths tried, in order, when a solver answer misses strict feasibility or descent.
+#: Clarabel's gap and feasibility tolerances (its defaults are 1e-8).
+SOLVER_TOLERANCE = 1e-6
 BACKOFF = (1.0, 1.0 - 1e-6, 1.0 - 1e-4, 1.0 - 1e-2, 0.9, 0.5, 0.25, 0.1)
 
 
@@ -60,9 +62,11 @@ class Outcome:
 class ConicSolver:
     """A Clarabel solver kept across iterations and control periods (numbers refreshed only)."""
 
-    def __init__(self, structure: Structure):
+    def __init__(self, structure: Structure, reuse: bool = True):
         self.structure = structure
+        self.reuse = reuse  # False rebuilds Clarabel for every solve (a benchmark baseline)
         self._solver: object | None = None
+        self._A_data: Array | None = None
 
     def solve(
         self, A_data: Array | None, b: Array, q: Array, time_limit: float | None
@@ -73,6 +77,11 @@ class ConicSolver:
             (x or None when not solved, Clarabel status, Clarabel's solve time [s]).
         """
         s = self.structure
+        if A_data is not None:
+            self._A_data = A_data
+        if not self.reuse:
+            self._solver = None
+            A_data = self._A_data
         if self._solver is None:
             settings = clarabel.DefaultSettings()
             settings.verbose = False
@@ -83,6 +92,11 @@ class ConicSolver:
             # answer on the paper scenario and saves about a fifth of the solve time.
             settings.iterative_refinement_reltol = 1e-8
             settings.iterative_refinement_abstol = 1e-8
+            # Same reason: a 1e-6 duality gap saves an interior-point iteration or two; the
+            # answer is still verified exactly and the cost checked for descent.
+            for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+                setattr(settings, name, SOLVER_TOLERANCE)
+            settings.tol_ktratio = 10 * SOLVER_TOLERANCE
             A = s.A.copy()
             if A_data is not None:
                 A.data = A_data

@@ -1,0 +1,60 @@
+"""Shared fixtures: the shipped paper layout, its reference, and an independent plan audit."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swmr_cli.config import load_config
+from swmr_cli.model import Model, build_model
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_REF = ROOT.parent / "shared" / "reference" / "paper_bezier.csv"
+
+
+@pytest.fixture(scope="session")
+def imoro() -> Model:
+    return build_model(load_config(ROOT / "layouts" / "imoro.toml"))
+
+
+def read_plan(path: Path) -> dict[str, np.ndarray]:
+    """Columns of a plan CSV; numeric columns as float arrays."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    out: dict[str, np.ndarray] = {}
+    for key in rows[0]:
+        try:
+            out[key] = np.array([float(r[key]) for r in rows])
+        except ValueError:
+            out[key] = np.array([r[key] for r in rows])
+    return out
+
+
+def audit_plan(cols: dict[str, np.ndarray], positions: np.ndarray, names: list[str],
+               steer_rate: float, speed_max: float | None, tau: float) -> list[str]:
+    """Recompute every limit from a plan's own columns (shares no code with the planner)."""
+    problems = []
+    vx, vy, om = cols["vx"], cols["vy"], cols["omega"]
+    for n, name in enumerate(names):
+        dx, dy = positions[n]
+        zx, zy = vx - om * dy, vy + om * dx
+        ang, spd, rate = cols[f"{name}_angle"], cols[f"{name}_speed"], cols[f"{name}_rate"]
+        # alignment: the wheel's heading and signed speed reproduce H_n nu
+        if np.max(np.hypot(spd * np.cos(ang) - zx, spd * np.sin(ang) - zy)) > 1e-9:
+            problems.append(f"{name}: wheel columns disagree with H_n nu")
+        if not np.allclose(rate[1:], np.diff(ang) / tau, rtol=0, atol=1e-9):
+            problems.append(f"{name}: rate column is not the angle difference")
+        if np.max(np.abs(np.diff(ang))) / tau > steer_rate:
+            problems.append(f"{name}: steering rate over the limit")
+        if speed_max is not None and np.max(np.hypot(zx, zy)) > speed_max:
+            problems.append(f"{name}: wheel speed over the limit")
+    # poses follow from the velocities (eq. 19, held over each period)
+    x, y, psi = cols["x"], cols["y"], cols["psi"]
+    ex = x[:-1] + tau * (np.cos(psi[:-1]) * vx[:-1] - np.sin(psi[:-1]) * vy[:-1])
+    ey = y[:-1] + tau * (np.sin(psi[:-1]) * vx[:-1] + np.cos(psi[:-1]) * vy[:-1])
+    if max(np.max(np.abs(ex - x[1:])), np.max(np.abs(ey - y[1:]))) > 1e-9:
+        problems.append("poses do not follow from the velocities")
+    return problems

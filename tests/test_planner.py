@@ -1,0 +1,109 @@
+"""Planner behaviour a robot sees: start from rest, parked wheels, stopped wheels, budgets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swmr_cli.config import parse_config
+from swmr_cli.kinematics import wheel_velocities
+from swmr_cli.model import Model, build_model
+from swmr_cli.planner import Planner
+from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.simulate import Simulation, simulate
+
+
+def _line(duration: float = 1.0, speed: float = 1.0, heading: float = 0.0) -> np.ndarray:
+    t = np.linspace(0.0, duration, int(round(duration / 0.01)) + 1)
+    return np.column_stack(
+        [t, speed * t * np.cos(heading), speed * t * np.sin(heading), np.zeros_like(t)]
+    )
+
+
+def _no_violation(sim: Simulation, model: Model, speed_max: float = 5.0) -> None:
+    assert np.max(np.abs(sim.rates)) <= model.steer_rate
+    z = wheel_velocities(sim.nu, model.positions)
+    assert np.max(np.hypot(z[..., 0], z[..., 1])) <= speed_max
+
+
+def test_start_from_rest_moves_and_tracks(imoro: Model) -> None:
+    sim = simulate(imoro, resample(paper_bezier(), imoro.tau), "rest")
+    _no_violation(sim, imoro)
+    assert sim.nu[0].tolist() == [0.0, 0.0, 0.0]
+    assert np.linalg.norm(sim.nu[1]) > 0.1  # it actually drives off
+    err = np.hypot(*(sim.poses[:, :2] - sim.reference[:, :2]).T)
+    assert np.mean(err) < 0.05
+    # the reference ends at ~2.5 m/s and then holds, so the last poses overshoot a little
+    assert err[-1] < 0.15
+
+
+def test_wheels_parked_in_x_turn_in_place_then_track(imoro: Model) -> None:
+    # every wheel points at the chassis centre: no rigid motion fits these angles
+    angles = np.arctan2(imoro.positions[:, 1], imoro.positions[:, 0])
+    model = imoro.with_settings(initial_angles=angles)
+    sim = simulate(model, resample(_line(1.0, 1.0, np.pi / 2), model.tau), "rest")
+    _no_violation(sim, model)
+    turning = [s == "turn" for s in sim.status]
+    assert turning[1]  # first it turns in place
+    first_drive = turning.index(False, 1)
+    assert np.all(sim.nu[:first_drive] == 0.0)
+    assert np.any(sim.rates[1:first_drive] != 0.0)
+    err = np.hypot(*(sim.poses[:, :2] - sim.reference[:, :2]).T)
+    assert err[-1] < 0.01  # tracking by the end
+
+
+def test_stopped_wheel_keeps_angle(imoro: Model) -> None:
+    planner = Planner(imoro, np.zeros(3), np.full(imoro.N, 0.3))
+    ref = np.zeros((imoro.K + 1, 3))  # stay where you are
+    res = planner.step(np.zeros(3), ref)
+    assert res.status == "rest"
+    assert np.all(res.angles == 0.3)
+    assert np.all(res.nu == 0.0)
+
+
+@pytest.mark.parametrize("sideways", [False, True])
+def test_rest_default_angles_zero_drives_feasibly(imoro: Model, sideways: bool) -> None:
+    heading = np.pi / 2 if sideways else 0.3
+    sim = simulate(imoro, resample(_line(0.6, 1.0, heading), imoro.tau), "rest")
+    _no_violation(sim, imoro)
+    assert np.hypot(*(sim.poses[-1, :2] - sim.reference[-1, :2])) < 0.05
+
+
+def test_initial_velocity_over_limit_brakes_feasibly() -> None:
+    cfg = parse_config(
+        {
+            "robot": {"wheels": [{"name": "a", "position": [0.3, 0.2]},
+                                 {"name": "b", "position": [-0.3, 0.2]},
+                                 {"name": "c", "position": [0.0, -0.3]}]},
+            "limits": {"steer_rate": 10.0},
+            "constraints": [{"type": "wheel_speed", "max": 1.0}],
+        },
+        "test",
+    )
+    model = build_model(cfg)
+    planner = Planner(model, np.array([2.0, 0.0, 0.0]))  # twice the wheel-speed limit
+    res = planner.step(np.zeros(3), np.tile([0.05, 0.0, 0.0], (model.K + 1, 1)))
+    z = wheel_velocities(res.nu[1:], model.positions)
+    assert np.max(np.hypot(z[..., 0], z[..., 1])) <= 1.0
+    assert res.status.startswith("brake")
+
+
+def test_time_budget_is_anytime(imoro: Model) -> None:
+    tight = imoro.with_settings(max_iterations=50, tolerance=0.0, time_budget_ms=0.5)
+    sim = simulate(tight, resample(paper_bezier(), tight.tau), "reference")
+    _no_violation(sim, tight)
+    assert sim.iterations[1:].max() < 50
+    assert any("time_budget" in s for s in sim.status)
+
+
+def test_more_iterations_never_cost_more_within_a_step(imoro: Model) -> None:
+    samples = resample(paper_bezier(), imoro.tau)
+    for it in (1, 2, 5):
+        p1 = Planner(imoro.with_settings(max_iterations=it), *_ref_start(imoro, samples))
+        res = p1.step(samples[0, 1:], samples[: imoro.K + 1, 1:])
+        assert all(b <= a for a, b in zip(res.history, res.history[1:], strict=False))
+
+
+def _ref_start(model: Model, samples: np.ndarray) -> tuple[np.ndarray, None]:
+    d = (samples[1, 1:] - samples[0, 1:]) / model.tau
+    return d, None
