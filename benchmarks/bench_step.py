@@ -25,16 +25,20 @@ def polygon_model(base: Model, count: int, radius: float = 0.37) -> Model:
     """The paper's limits and cost on ``count`` wheels on a circle."""
     phase = np.pi / count
     wheels = [
-        {"name": f"w{i}", "position": [radius * np.cos(phase + 2 * np.pi * i / count),
-                                       radius * np.sin(phase + 2 * np.pi * i / count)]}
+        {
+            "name": f"w{i}",
+            "position": [
+                radius * np.cos(phase + 2 * np.pi * i / count),
+                radius * np.sin(phase + 2 * np.pi * i / count),
+            ],
+        }
         for i in range(count)
     ]
     cfg = parse_config(
         {
             "robot": {"name": f"poly{count}", "wheels": wheels},
             "limits": {"steer_rate": base.steer_rate},
-            "planner": {"tau": base.tau, "horizon": base.K, "max_iterations": 1,
-                        "rho": base.rho},
+            "planner": {"tau": base.tau, "horizon": base.K, "max_iterations": 1, "rho": base.rho},
             "constraints": [{"type": "wheel_speed", "max": 5.0}],
         },
         "bench",
@@ -63,18 +67,22 @@ def main() -> None:
 
     one = base.with_settings(max_iterations=1)
     step, clar, n = measure(one, samples, args.repeats)
-    print(f"paper scenario, 1 iteration, {n} steps: median step {step:.3f} ms, "
-          f"Clarabel {clar:.3f} ms, outside Clarabel {100 * (step - clar) / step:.1f}%")
+    print(
+        f"paper scenario, 1 iteration, {n} steps: median step {step:.3f} ms, "
+        f"Clarabel {clar:.3f} ms, outside Clarabel {100 * (step - clar) / step:.1f}%"
+    )
 
     # baseline in the same run: the same subproblems, Clarabel rebuilt for every solve
     original = planner_mod.ConicSolver
     planner_mod.ConicSolver = lambda s: ConicSolver(s, reuse=False)  # type: ignore[misc,assignment]
     try:
-        rstep, rclar, _ = measure(one, samples, args.repeats)
+        rstep, _rclar, _ = measure(one, samples, args.repeats)
     finally:
         planner_mod.ConicSolver = original  # type: ignore[misc]
-    print(f"baseline (solver rebuilt per solve): median step {rstep:.3f} ms; "
-          f"update path is {rstep / step:.2f}x faster")
+    print(
+        f"baseline (solver rebuilt per solve): median step {rstep:.3f} ms; "
+        f"update path is {rstep / step:.2f}x faster"
+    )
 
     three = base.with_settings(max_iterations=3)
     step3, clar3, _ = measure(three, samples, args.repeats)
@@ -84,8 +92,10 @@ def main() -> None:
     ref6 = step
     for K in (6, 12, 25, 50):
         s, c, _ = measure(one.with_settings(K=K), samples, max(1, args.repeats // 2))
-        print(f"  K = {K:3d}: step {s:7.3f} ms  Clarabel {c:7.3f} ms  "
-              f"step/K ratio vs K=6: {(s / K) / (ref6 / 6):.2f}")
+        print(
+            f"  K = {K:3d}: step {s:7.3f} ms  Clarabel {c:7.3f} ms  "
+            f"step/K ratio vs K=6: {(s / K) / (ref6 / 6):.2f}"
+        )
     print("\ngrowth in N (K = 6, 1 iteration, wheels on a 0.37 m circle)")
     ref4 = None
     for N in (3, 4, 6, 8):

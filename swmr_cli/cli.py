@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -20,13 +20,14 @@ from .model import Model, build_model
 from .planio import write_plan_csv
 from .reference import paper_bezier, read_reference, resample
 from .simulate import Simulation, simulate
+from .terms import Trajectory
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 out = Console()
 err = Console(stderr=True)
 
 
-class Start(str, Enum):
+class Start(StrEnum):
     """Initial state of ``swmr plan``."""
 
     rest = "rest"
@@ -47,10 +48,17 @@ def summary(model: Model, sim: Simulation) -> list[tuple[str, str]]:
         rows.append(("metric (21)", f"{sim.metric(np.array(q), np.array(r)):.4f}"))
     rate = np.abs(sim.rates).max() / model.steer_rate
     rows.append(("worst steering rate", f"{100 * rate:.4f} % of limit"))
+    traj = Trajectory(
+        sim.nu[1:], np.diff(sim.nu, axis=0), sim.poses[1:], model.positions, model.tau
+    )
+    worst: dict[str, float] = {}
     for term in model.constraints:
-        limit = getattr(term.options, "max", None)
-        if type(term).__name__ == "WheelSpeed" and limit:
-            rows.append(("worst wheel speed", f"{100 * np.abs(sim.speeds).max() / limit:.4f} % of limit"))
+        for ev in term.evaluate(traj):
+            key = ev.name.split("[")[0]
+            use = float(np.max(ev.used)) / ev.limit if ev.limit else float(np.max(ev.used))
+            worst[key] = max(worst.get(key, -np.inf), use)
+    for key, use in worst.items():
+        rows.append((f"worst {key}", f"{100 * use:.4f} % of limit"))
     ms = sim.solve_ms[1:]
     if ms.size:
         rows.append(("solve ms median / p90", f"{np.median(ms):.3f} / {np.percentile(ms, 90):.3f}"))
@@ -81,24 +89,39 @@ def plan(
             model = model.with_settings(K=horizon)
         samples = resample(read_reference(ref), model.tau)
         if samples.shape[0] < 2:
-            raise ReferenceFileError("shorter than one planner.tau; give a longer reference",
-                                     source=str(ref))
+            raise ReferenceFileError(
+                "shorter than one planner.tau; give a longer reference", source=str(ref)
+            )
         if output.suffix.lower() not in (".csv", ""):
-            raise ConfigError("only .csv plans are written by this version; use -o NAME.csv",
-                              source=str(output), field="--output")
+            raise ConfigError(
+                "only .csv plans are written by this version; use -o NAME.csv",
+                source=str(output),
+                field="--output",
+            )
         if not output.parent.exists():
-            raise ConfigError("folder does not exist; create it or choose another -o",
-                              source=str(output.parent), field="--output")
+            raise ConfigError(
+                "folder does not exist; create it or choose another -o",
+                source=str(output.parent),
+                field="--output",
+            )
         if quiet:
             sim = simulate(model, samples, start.value)
         else:
             with Progress(
-                TextColumn("planning"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                console=err, transient=True,
+                TextColumn("planning"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                console=err,
+                transient=True,
             ) as bar:
                 task = bar.add_task("plan", total=samples.shape[0] - 1)
-                sim = simulate(model, samples, start.value,
-                               progress=lambda done, _t: bar.update(task, completed=done))
+                sim = simulate(
+                    model,
+                    samples,
+                    start.value,
+                    progress=lambda done, _t: bar.update(task, completed=done),
+                )
         write_plan_csv(output, sim, model.wheel_names)
     except SwmrError as e:
         raise _fail(e) from None

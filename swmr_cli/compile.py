@@ -350,7 +350,7 @@ def step_directions_rows(model: Model, s: Structure, directions: Array) -> Array
     R1, R2 = s.rotations
     g = np.concatenate([directions @ R1.T, directions @ R2.T])  # (2N, 2): R_j d_n
     Hs = np.concatenate([model.H, model.H])  # (2N, 2, 3)
-    return np.einsum("ri,rij->rj", g, Hs)
+    return np.asarray(np.einsum("ri,rij->rj", g, Hs))
 
 
 def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> StepData:
@@ -403,7 +403,9 @@ def _term_blocks_one(model: Model, t: int, h: Horizon) -> list[Block]:
     return _blocks(list(term.cones(h)), type(term).__name__)
 
 
-def iteration_data(model: Model, s: Structure, step: StepData, nu_hat: Array) -> tuple[Array, Array]:
+def iteration_data(
+    model: Model, s: Structure, step: StepData, nu_hat: Array
+) -> tuple[Array, Array]:
     """b and q of the contracted subproblem Q^K(u_hat) of eq. (17).
 
     Args:

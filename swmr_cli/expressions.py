@@ -223,13 +223,13 @@ class Horizon:
         self._check(k, 0)
         if k == 0:
             return Affine.constant(self.pose0, self.n)
-        return self.error(k) + self.reference[k]
+        return self.error(k) + np.asarray(self.reference[k], dtype=float)
 
     def wheel(self, n: int, k: int) -> Affine:
         """Wheel velocity z_n^k = H_n nu^k in the chassis frame [m/s]."""
         dx, dy = self.positions[n]
         H = np.array([[1.0, 0.0, -dy], [0.0, 1.0, dx]])
-        return H @ self.nu(k)
+        return self.nu(k).__rmatmul__(H)
 
     def _check(self, k: int, lo: int) -> None:
         if not lo <= k <= self.K:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
@@ -78,14 +79,15 @@ def _term(
     positions: Array,
     names: tuple[str, ...],
 ) -> object:
-    found, cls = resolve(group, spec.type)
-    if not (isinstance(cls, type) and issubclass(cls, base)):
+    found, cls_obj = resolve(group, spec.type)
+    if not (isinstance(cls_obj, type) and issubclass(cls_obj, base)):
         raise PluginError(
             f"plugin {spec.type!r} from {found.distribution} {found.version} is not a "
             f"{base.__name__} subclass; fix the entry point",
             source=source,
             field=field,
         )
+    cls: Any = cls_obj
     try:
         options = cls.Options.model_validate(spec.options)
     except ValidationError as err:

@@ -70,7 +70,7 @@ class Planner:
 
     # -- helpers --------------------------------------------------------------------------
     def _wheels(self, nu: Array) -> Array:
-        return np.einsum("nij,...j->...ni", self.model.H, nu)
+        return np.asarray(np.einsum("nij,...j->...ni", self.model.H, nu))
 
     def _directions(self, z1: Array) -> Array:
         """Step-1 headings: held angle, signed by roll direction (chosen by z1 when stopped)."""
@@ -78,7 +78,7 @@ class Planner:
         moving = np.hypot(*self._wheels(self.nu0).T) > STOP_SPEED
         along = np.sum(e * z1, axis=1)
         signs = np.where(moving, self.signs, np.where(along < 0, -1.0, 1.0))
-        return signs[:, None] * e
+        return np.asarray(signs[:, None] * e)
 
     def desired_velocity(self, pose: Array, reference: Array) -> Array:
         """Mean chassis velocity that reaches the horizon's last reference pose."""
@@ -151,14 +151,25 @@ class Planner:
                     init = np.zeros((m.K, 3))
         assert step is not None and init is not None
         outcome = algorithm1(
-            m, self._structure, step, self._solver, init, directions, deadline,
+            m,
+            self._structure,
+            step,
+            self._solver,
+            init,
+            directions,
+            deadline,
             trace,  # type: ignore[arg-type]
         )
         return self._finish(outcome.nu, outcome, f"{kind}:{outcome.status}", t0)
 
-    def _finish(self, plan: Array, outcome: Outcome | None, status: str, t0: float,
-                angles: Array | None = None) -> StepResult:
-        m = self.model
+    def _finish(
+        self,
+        plan: Array,
+        outcome: Outcome | None,
+        status: str,
+        t0: float,
+        angles: Array | None = None,
+    ) -> StepResult:
         nu = np.vstack([self.nu0, plan])
         z1 = self._wheels(plan[0])
         new_angles = next_angles(self.angles, z1) if angles is None else angles
@@ -203,8 +214,12 @@ class Planner:
         settings.verbose = False
         P = sp.csc_matrix(np.eye(3))
         solver = clarabel.DefaultSolver(
-            P, -desired, sp.csc_matrix(-G), np.zeros(G.shape[0]),
-            [clarabel.NonnegativeConeT(G.shape[0])], settings,
+            P,
+            -desired,
+            sp.csc_matrix(-G),
+            np.zeros(G.shape[0]),
+            [clarabel.NonnegativeConeT(G.shape[0])],
+            settings,
         )
         sol = solver.solve()
         if str(sol.status) not in ("Solved", "AlmostSolved"):

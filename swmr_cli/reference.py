@@ -82,7 +82,7 @@ def resample(data: Array, tau: float) -> Array:
         Array of shape (T+1, 4) covering [t_0, t_end] (the last sample at or before t_end).
     """
     t0, t1 = float(data[0, 0]), float(data[-1, 0])
-    T = int(math.floor((t1 - t0) / tau + 1e-9))
+    T = math.floor((t1 - t0) / tau + 1e-9)
     t = t0 + tau * np.arange(T + 1)
     cols = [np.interp(t, data[:, 0], data[:, j]) for j in (1, 2, 3)]
     return np.column_stack([t, *cols])
@@ -104,9 +104,7 @@ def bezier(points: Array, s: Array) -> tuple[Array, Array]:
     s = np.asarray(s, dtype=float)[:, None]
     pos = sum(math.comb(n, i) * (1 - s) ** (n - i) * s**i * P[i] for i in range(n + 1))
     dP = n * np.diff(P, axis=0)
-    vel = sum(
-        math.comb(n - 1, i) * (1 - s) ** (n - 1 - i) * s**i * dP[i] for i in range(n)
-    )
+    vel = sum(math.comb(n - 1, i) * (1 - s) ** (n - 1 - i) * s**i * dP[i] for i in range(n))
     return np.asarray(pos), np.asarray(vel)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Any
 
 import clarabel
 import numpy as np
@@ -65,7 +66,7 @@ class ConicSolver:
     def __init__(self, structure: Structure, reuse: bool = True):
         self.structure = structure
         self.reuse = reuse  # False rebuilds Clarabel for every solve (a benchmark baseline)
-        self._solver: object | None = None
+        self._solver: Any = None
         self._A_data: Array | None = None
 
     def solve(
@@ -107,10 +108,10 @@ class ConicSolver:
         else:
             solver = self._solver
             if A_data is not None:
-                solver.update(A=A_data, b=b, q=q)  # type: ignore[attr-defined]
+                solver.update(A=A_data, b=b, q=q)
             else:
-                solver.update(b=b, q=q)  # type: ignore[attr-defined]
-        sol = self._solver.solve()  # type: ignore[attr-defined]
+                solver.update(b=b, q=q)
+        sol = self._solver.solve()
         status = str(sol.status)
         x = np.asarray(sol.x) if status in ("Solved", "AlmostSolved") else None
         return x, status, float(sol.solve_time)

@@ -16,7 +16,7 @@ from .expressions import Cone, Horizon, Square
 Array = NDArray[np.float64]
 
 
-class Options(BaseModel):
+class TermOptions(BaseModel):
     """Base of every term's options model: unknown keys are errors."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -69,11 +69,11 @@ class ConstraintTerm(ABC):
     Both must describe the same convex set.
     """
 
-    Options: ClassVar[type[Options]] = Options
+    Options: ClassVar[type[TermOptions]] = TermOptions
     #: False when :meth:`cones` depends only on the layout and options, so it is built once.
     time_varying: ClassVar[bool] = False
 
-    def __init__(self, options: Options, positions: Array, wheel_names: Sequence[str]):
+    def __init__(self, options: TermOptions, positions: Array, wheel_names: Sequence[str]):
         self.options = options
         self.positions = positions
         self.wheel_names = list(wheel_names)
@@ -90,9 +90,9 @@ class ConstraintTerm(ABC):
 class CostTerm(ABC):
     """A convex quadratic cost g(u) of the planner."""
 
-    Options: ClassVar[type[Options]] = Options
+    Options: ClassVar[type[TermOptions]] = TermOptions
 
-    def __init__(self, options: Options, positions: Array, wheel_names: Sequence[str]):
+    def __init__(self, options: TermOptions, positions: Array, wheel_names: Sequence[str]):
         self.options = options
         self.positions = positions
         self.wheel_names = list(wheel_names)

@@ -33,8 +33,14 @@ def read_plan(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def audit_plan(cols: dict[str, np.ndarray], positions: np.ndarray, names: list[str],
-               steer_rate: float, speed_max: float | None, tau: float) -> list[str]:
+def audit_plan(
+    cols: dict[str, np.ndarray],
+    positions: np.ndarray,
+    names: list[str],
+    steer_rate: float,
+    speed_max: float | None,
+    tau: float,
+) -> list[str]:
     """Recompute every limit from a plan's own columns (shares no code with the planner)."""
     problems = []
     vx, vy, om = cols["vx"], cols["vy"], cols["omega"]

@@ -32,8 +32,24 @@ def test_plan_writes_contract(tmp_path: Path, start: str) -> None:
     assert "metric (21)" in text
     header = out.read_text().splitlines()[0].split(",")
     wheel_cols = [f"{n}_{c}" for n in NAMES for c in ("angle", "speed", "rate")]
-    assert header == ["k", "t", "x", "y", "psi", "vx", "vy", "omega", *wheel_cols,
-                      "ref_x", "ref_y", "ref_psi", "iterations", "solve_ms", "cost", "status"]
+    assert header == [
+        "k",
+        "t",
+        "x",
+        "y",
+        "psi",
+        "vx",
+        "vy",
+        "omega",
+        *wheel_cols,
+        "ref_x",
+        "ref_y",
+        "ref_psi",
+        "iterations",
+        "solve_ms",
+        "cost",
+        "status",
+    ]
     cols = read_plan(out)
     assert cols["k"].tolist() == list(range(101))
     assert audit_plan(cols, POS, NAMES, 5 * np.pi, 5.0, 0.01) == []
@@ -42,8 +58,9 @@ def test_plan_writes_contract(tmp_path: Path, start: str) -> None:
 
 def test_overrides(tmp_path: Path) -> None:
     out = tmp_path / "p.csv"
-    code, text = plan(str(LAYOUT), "--ref", str(REF), "-o", str(out), "--iterations", "2",
-                      "--horizon", "4", "-q")
+    code, text = plan(
+        str(LAYOUT), "--ref", str(REF), "-o", str(out), "--iterations", "2", "--horizon", "4", "-q"
+    )
     assert code == 0, text
     cols = read_plan(out)
     assert set(cols["iterations"][1:]) <= {1.0, 2.0}
@@ -69,13 +86,14 @@ GOOD = LAYOUT.read_text()
         (lambda s: s.replace("tau = 0.01", "tau = 0.2"), "limits.steer_rate"),
         (lambda s: s.replace("max = 5.0", "max = -5.0"), "constraints[0].max"),
         (lambda s: s.replace("max = 5.0", "maxx = 5.0"), "constraints[0].maxx"),
-        (lambda s: s.replace('type = "wheel_speed"', 'type = "wheel_sped"'),
-         "constraints[0].type"),
+        (lambda s: s.replace('type = "wheel_speed"', 'type = "wheel_sped"'), "constraints[0].type"),
         (lambda s: s.replace('type = "tracking"', 'type = "trackin"'), "cost.type"),
         (lambda s: s.replace("q = [30.0, 30.0, 1.0]", "q = [30.0, 30.0]"), "cost.q"),
         (lambda s: s + "\n[initial]\nangles = [0.0, 0.0]\n", "initial.angles"),
-        (lambda s: s.replace("position = [0.3275, 0.1675]", "position = [nan, 0.1]"),
-         "robot.wheels[0].position"),
+        (
+            lambda s: s.replace("position = [0.3275, 0.1675]", "position = [nan, 0.1]"),
+            "robot.wheels[0].position",
+        ),
     ],
 )
 def test_bad_layout_exit_2(tmp_path: Path, edit: object, needle: str) -> None:

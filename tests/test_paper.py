@@ -16,8 +16,9 @@ R = np.array([0.3, 0.3, 0.3])
 @pytest.fixture(scope="module")
 def runs(imoro: Model) -> dict[int, Simulation]:
     samples = resample(paper_bezier(), imoro.tau)
-    return {it: simulate(imoro.with_settings(max_iterations=it), samples, "reference")
-            for it in (1, 3)}
+    return {
+        it: simulate(imoro.with_settings(max_iterations=it), samples, "reference") for it in (1, 3)
+    }
 
 
 def test_hundred_steps(runs: dict[int, Simulation]) -> None:

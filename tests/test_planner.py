@@ -14,7 +14,7 @@ from swmr_cli.simulate import Simulation, simulate
 
 
 def _line(duration: float = 1.0, speed: float = 1.0, heading: float = 0.0) -> np.ndarray:
-    t = np.linspace(0.0, duration, int(round(duration / 0.01)) + 1)
+    t = np.linspace(0.0, duration, round(duration / 0.01) + 1)
     return np.column_stack(
         [t, speed * t * np.cos(heading), speed * t * np.sin(heading), np.zeros_like(t)]
     )
@@ -72,9 +72,13 @@ def test_rest_default_angles_zero_drives_feasibly(imoro: Model, sideways: bool) 
 def test_initial_velocity_over_limit_brakes_feasibly() -> None:
     cfg = parse_config(
         {
-            "robot": {"wheels": [{"name": "a", "position": [0.3, 0.2]},
-                                 {"name": "b", "position": [-0.3, 0.2]},
-                                 {"name": "c", "position": [0.0, -0.3]}]},
+            "robot": {
+                "wheels": [
+                    {"name": "a", "position": [0.3, 0.2]},
+                    {"name": "b", "position": [-0.3, 0.2]},
+                    {"name": "c", "position": [0.0, -0.3]},
+                ]
+            },
             "limits": {"steer_rate": 10.0},
             "constraints": [{"type": "wheel_speed", "max": 1.0}],
         },

@@ -8,10 +8,10 @@ import numpy as np
 from pydantic import PositiveFloat, model_validator
 
 from ..expressions import Affine, Cone, Horizon, nonneg, soc, soc_batch
-from ..terms import ConstraintTerm, Evaluation, Options, Trajectory
+from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory
 
 
-class ChassisVelocityOptions(Options):
+class ChassisVelocityOptions(TermOptions):
     """Options of ``chassis_velocity``; give at least one limit.
 
     Attributes:

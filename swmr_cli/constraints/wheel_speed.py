@@ -9,10 +9,10 @@ from pydantic import PositiveFloat
 
 from ..expressions import Affine, Cone, Horizon, soc, soc_batch
 from ..kinematics import wheel_velocities
-from ..terms import ConstraintTerm, Evaluation, Options, Trajectory
+from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory
 
 
-class WheelSpeedOptions(Options):
+class WheelSpeedOptions(TermOptions):
     """Options of ``wheel_speed``.
 
     Attributes:

@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-
 from typing import Annotated
 
 import numpy as np
 from pydantic import Field
 
 from ..expressions import Horizon, Square
-from ..terms import CostTerm, Options
+from ..terms import CostTerm, TermOptions
 
 Weight = Annotated[float, Field(ge=0.0)]
 
 
-class TrackingOptions(Options):
+class TrackingOptions(TermOptions):
     """Options of ``tracking``.
 
     Attributes:
