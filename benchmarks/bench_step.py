@@ -46,15 +46,18 @@ def polygon_model(base: Model, count: int, radius: float = 0.37) -> Model:
     return build_model(cfg)
 
 
-def measure(model: Model, samples: np.ndarray, repeats: int) -> tuple[float, float, int]:
-    """Median step ms, median Clarabel ms, steps (first step of each run excluded)."""
+def measure(model: Model, samples: np.ndarray, repeats: int) -> tuple[float, float, float]:
+    """Median step ms, median Clarabel ms, median share of the step outside Clarabel.
+
+    The first step of each run (which builds the solver) is left out.
+    """
     steps, solver = [], []
     for _ in range(repeats):
         sim = simulate(model, samples, "reference")
         steps.append(sim.solve_ms[2:])
         solver.append(sim.solver_ms[2:])
     a, b = np.concatenate(steps), np.concatenate(solver)
-    return float(np.median(a)), float(np.median(b)), a.size
+    return float(np.median(a)), float(np.median(b)), float(np.median((a - b) / a))
 
 
 def main() -> None:
@@ -66,10 +69,10 @@ def main() -> None:
     print(f"# {platform.processor() or platform.machine()}, python {platform.python_version()}")
 
     one = base.with_settings(max_iterations=1)
-    step, clar, n = measure(one, samples, args.repeats)
+    step, clar, outside = measure(one, samples, args.repeats)
     print(
-        f"paper scenario, 1 iteration, {n} steps: median step {step:.3f} ms, "
-        f"Clarabel {clar:.3f} ms, outside Clarabel {100 * (step - clar) / step:.1f}%"
+        f"paper scenario, 1 iteration, {args.repeats} x 99 steps: median step {step:.3f} ms, "
+        f"Clarabel {clar:.3f} ms, outside Clarabel {100 * outside:.1f}% (median per step)"
     )
 
     # baseline in the same run: the same subproblems, Clarabel rebuilt for every solve

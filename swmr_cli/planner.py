@@ -32,7 +32,7 @@ class StepResult:
             (nothing to do), ``turn`` (wheels turning in place), ``start:<kind>`` prefixes.
         cost: g of the returned plan (0 when no optimisation ran).
         solve_ms: Wall time of the whole step [ms].
-        solver_ms: Clarabel's own solve time [ms].
+        solver_ms: Wall time inside Clarabel (update and solve calls) [ms].
         history: g of every accepted iterate.
     """
 
@@ -114,7 +114,7 @@ class Planner:
         at_rest = bool(np.all(np.hypot(z0[:, 0], z0[:, 1]) <= STOP_SPEED))
         kind = "warm"
         init: Array | None = None
-        directions = self._directions(np.zeros((m.N, 2)))
+        directions = np.zeros((m.N, 2))
         step = None
         if at_rest:
             desired = self.desired_velocity(pose, reference)

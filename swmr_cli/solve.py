@@ -48,7 +48,7 @@ class Outcome:
         status: ``converged``, ``max_iterations``, ``time_budget``, ``backoff`` (the last
             answer was shortened to stay strictly feasible) or ``kept:<why>`` (the last answer
             was rejected and the previous iterate returned).
-        solver_ms: Time Clarabel reported for its own solves [ms].
+        solver_ms: Wall time inside Clarabel (update and solve calls) [ms].
         history: g of every accepted iterate, starting with the initial one.
     """
 
@@ -75,8 +75,10 @@ class ConicSolver:
         """Solve ``min 1/2 x'Px + q'x, Ax + s = b, s in K``.
 
         Returns:
-            (x or None when not solved, Clarabel status, Clarabel's solve time [s]).
+            (x or None when not solved, Clarabel status, wall time of Clarabel's setup or
+            update and solve [s]).
         """
+        started = time.perf_counter()
         s = self.structure
         if A_data is not None:
             self._A_data = A_data
@@ -112,15 +114,15 @@ class ConicSolver:
             else:
                 solver.update(b=b, q=q)
         sol = self._solver.solve()
+        elapsed = time.perf_counter() - started
         status = str(sol.status)
         x = np.asarray(sol.x) if status in ("Solved", "AlmostSolved") else None
-        return x, status, float(sol.solve_time)
+        return x, status, elapsed
 
 
 @lru_cache(maxsize=32)
-def _check_rotations(delta: float) -> Array:
-    R1, R2 = steer_rotations(delta * (1.0 - CHECK_TIGHTEN))
-    return np.stack([R1, R2])
+def _check_rotations(delta: float) -> tuple[Array, Array]:
+    return steer_rotations(delta * (1.0 - CHECK_TIGHTEN))
 
 
 def is_feasible(
@@ -135,12 +137,13 @@ def is_feasible(
     """
     if not np.all(np.isfinite(nu)):
         return False
-    Rs = _check_rotations(model.delta)
-    Z = np.einsum("nij,kj->kni", model.H, nu)  # (K, N, 2)
+    R1, R2 = _check_rotations(model.delta)
+    Z = (nu @ model.H.reshape(-1, 3).T).reshape(nu.shape[0], model.N, 2)  # z_n^k = H_n nu^k
     prev = np.concatenate([directions[None], Z[:-1]])  # heading / velocity before each step
     # (R_i a)' b >= 0 for i = 1, 2 (eq. 12), all wheels and steps at once
-    if np.any(np.einsum("ixy,kny,knx->ikn", Rs, prev, Z) < 0.0):
-        return False
+    for R in (R1, R2):
+        if ((prev @ R.T) * Z).sum(axis=-1).min() < 0.0:
+            return False
     if not model.constraints:
         return True
     if x is None:
@@ -148,10 +151,11 @@ def is_feasible(
     K = model.K
     traj = Trajectory(
         nu=nu,
-        u=np.diff(np.vstack([step.horizon.nu0, nu]), axis=0),
+        u=nu - np.concatenate([step.horizon.nu0[None], nu[:-1]]),
         poses=x[3 * K :].reshape(K, 3) + step.horizon.reference[1:],
         positions=model.positions,
         tau=model.tau,
+        z=Z,
     )
     for term in model.constraints:
         for ev in term.evaluate(traj):

@@ -35,6 +35,7 @@ class Trajectory:
         poses: World poses at the same samples, shape (T, 3) [m, m, rad].
         positions: Wheel positions, shape (N, 2) [m].
         tau: Step [s].
+        z: Wheel velocities if already computed (see :meth:`wheels`).
     """
 
     nu: Array
@@ -42,6 +43,17 @@ class Trajectory:
     poses: Array
     positions: Array
     tau: float
+    z: Array | None = None
+
+    def wheels(self) -> Array:
+        """Wheel velocities z_n = H_n nu at every row, shape (T, N, 2) [m/s]."""
+        if self.z is not None:
+            return self.z
+        d = self.positions
+        nu = self.nu
+        return np.stack(
+            [nu[:, 0:1] - nu[:, 2:3] * d[:, 1], nu[:, 1:2] + nu[:, 2:3] * d[:, 0]], axis=-1
+        )
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,6 @@ import numpy as np
 from pydantic import PositiveFloat
 
 from ..expressions import Affine, Cone, Horizon, soc, soc_batch
-from ..kinematics import wheel_velocities
 from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory
 
 
@@ -35,8 +34,8 @@ class WheelSpeed(ConstraintTerm):
         ]
 
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
-        z = wheel_velocities(traj.nu, self.positions)
-        speed = np.hypot(z[..., 0], z[..., 1])
+        z = traj.wheels()
+        speed = np.sqrt(z[..., 0] ** 2 + z[..., 1] ** 2)
         return [
             Evaluation(f"wheel_speed[{name}]", speed[:, n], self.options.max, "m/s")
             for n, name in enumerate(self.wheel_names)
