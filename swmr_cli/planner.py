@@ -64,6 +64,7 @@ class Planner:
         speeds = signed_speeds(z0, self.angles)
         self.signs = np.where(speeds < 0, -1.0, 1.0)
         self.previous: Array | None = None  # last plan nu^1..nu^K
+        self._set_motion()
         self._structure: Structure | None = None
         self._solver: ConicSolver | None = None
         self.trace: list[object] | None = None
@@ -74,11 +75,19 @@ class Planner:
 
     def _directions(self, z1: Array) -> Array:
         """Step-1 headings: held angle, signed by roll direction (chosen by z1 when stopped)."""
-        e = np.stack([np.cos(self.angles), np.sin(self.angles)], axis=1)
-        moving = np.hypot(*self._wheels(self.nu0).T) > STOP_SPEED
-        along = np.sum(e * z1, axis=1)
-        signs = np.where(moving, self.signs, np.where(along < 0, -1.0, 1.0))
+        e = np.empty((self.model.N, 2))
+        np.cos(self.angles, out=e[:, 0])
+        np.sin(self.angles, out=e[:, 1])
+        if self._all_moving:
+            return np.asarray(self.signs[:, None] * e)
+        along = (e * z1).sum(axis=1)
+        signs = np.where(self._moving, self.signs, np.where(along < 0, -1.0, 1.0))
         return np.asarray(signs[:, None] * e)
+
+    def _set_motion(self) -> None:
+        z0 = self._wheels(self.nu0)
+        self._moving = np.hypot(z0[:, 0], z0[:, 1]) > STOP_SPEED
+        self._all_moving = bool(self._moving.all())
 
     def desired_velocity(self, pose: Array, reference: Array) -> Array:
         """Mean chassis velocity that reaches the horizon's last reference pose."""
@@ -179,6 +188,7 @@ class Planner:
         self.angles = new_angles
         self.nu0 = plan[0].copy()
         self.previous = plan.copy()
+        self._set_motion()
         return StepResult(
             nu=nu,
             angles=new_angles.copy(),
