@@ -28,6 +28,19 @@ from .kinematics import steer_rotations
 from .model import Model
 from .terms import Array
 
+#: Matrices with at most this many entries are kept dense: for the small blocks of a typical
+#: horizon a dense numpy product is several times faster than a scipy sparse one.
+DENSE_LIMIT = 20_000
+
+Matrix = Array | sp.csr_array
+
+
+def _fast(M: sp.sparray | sp.spmatrix) -> Matrix:
+    """The same matrix as dense when small, CSR otherwise."""
+    rows, cols = M.shape
+    return M.toarray() if rows * cols <= DENSE_LIMIT else sp.csr_array(M)
+
+
 #: Relative tightening of the core's steering limit inside the solver, so that an interior-point
 #: solution sitting on its boundary still lies strictly inside the true limit.
 SOLVER_TIGHTEN = 1e-6
@@ -61,11 +74,14 @@ class Structure:
         b_const: Constant part of b.
         rot_idx: Positions in ``coo_vals`` of the rotation entries of the dynamics, (K-1, 4).
         step1_idx: Positions in ``coo_vals`` of the step-1 half-plane rows, (2N, 3).
+        rot_pos, step1_pos: The same entries as positions in ``A.data`` (CSC order).
+        varying_pos: Positions in ``A.data`` written by time-varying plugin terms.
         step1_row0: First row of the step-1 block.
         ball_row0: First row of the ball block.
         Mu: Increments u = Mu x + cu (with cu from nu^0), over the whole x.
         MuT2: 2 * rho * Mu', for the proximal part of q.
-        cost_rows: Per cost square (its M, 2 M' diag(w)), so q is one product per step.
+        cost_rows: Per cost square (its M, M for fast products, 2 M' diag(w)), so q is one
+            product per step.
         ball_map: Maps nu_hat^1..nu_hat^K to every ball's (w, R' w), stacked.
         ball_lin: Rows of b that receive -(w, R' w).
         ball_norm: Rows of b that receive ||w||.
@@ -85,12 +101,15 @@ class Structure:
     b_const: Array
     rot_idx: np.ndarray
     step1_idx: np.ndarray
+    rot_pos: np.ndarray
+    step1_pos: np.ndarray
+    varying_pos: np.ndarray
     step1_row0: int
     ball_row0: int
     Mu: sp.csr_array
-    MuT2: sp.csr_array
-    cost_rows: tuple[tuple[sp.csr_array, sp.csr_array], ...]
-    ball_map: sp.csr_array
+    MuT2: Matrix
+    cost_rows: tuple[tuple[sp.csr_array, Matrix, Matrix], ...]
+    ball_map: Matrix
     ball_lin: np.ndarray
     ball_norm: np.ndarray
     varying: tuple[tuple[int, tuple[tuple[int, int, int, int], ...]], ...]
@@ -105,7 +124,7 @@ class StepData:
         A_data: Values of A in CSC order.
         b: b with everything but the contracted balls filled.
         q: Linear cost without the proximal term.
-        squares: The cost term's squares (for evaluating g).
+        squares: The cost term's squares as (M, c, w) (for evaluating g).
         cu: Constant of the increments u = Mu x + cu.
         horizon: The handles this step was built on.
     """
@@ -113,7 +132,7 @@ class StepData:
     A_data: Array
     b: Array
     q: Array
-    squares: tuple[Square, ...]
+    squares: tuple[tuple[Matrix, Array, Array], ...]
     cu: Array
     horizon: Horizon
 
@@ -283,16 +302,24 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     P = sp.triu(sp.csc_matrix(P), format="csc")
     P.sort_indices()
     cost_rows = tuple(
-        (sq.expr.M, sp.csr_array(2.0 * (sq.expr.M.T @ sp.diags_array(sq.weights))))
+        (sq.expr.M, _fast(sq.expr.M), _fast(2.0 * (sq.expr.M.T @ sp.diags_array(sq.weights))))
         for sq in squares
     )
     R_pair = steer_rotations(model.delta * (1.0 - SOLVER_TIGHTEN))
     ball_map, ball_lin, ball_norm = _ball_map(model, R_pair, ball_row0)
+    csc_pos = np.empty_like(perm)
+    csc_pos[perm] = np.arange(perm.size)  # assembly position -> CSC position
 
     varying = tuple(
         (t, tuple(varying_offsets.get(t, ())))
         for t, term in enumerate(model.constraints)
         if term.time_varying
+    )
+    varying_coo = [
+        np.arange(coo0, coo0 + ncoo) for _, offs in varying for _, _, coo0, ncoo in offs
+    ]
+    varying_pos = (
+        csc_pos[np.concatenate(varying_coo)] if varying_coo else np.zeros(0, dtype=np.int64)
     )
     return Structure(
         K=K,
@@ -306,10 +333,13 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         b_const=np.concatenate(b_parts) if b_parts else np.zeros(0),
         rot_idx=rot_idx,
         step1_idx=step1_idx,
+        rot_pos=csc_pos[rot_idx],
+        step1_pos=csc_pos[step1_idx],
+        varying_pos=varying_pos,
         step1_row0=step1_row0,
         ball_row0=ball_row0,
         Mu=sp.csr_array(Mu),
-        MuT2=sp.csr_array(2.0 * model.rho * Mu.T),
+        MuT2=_fast(2.0 * model.rho * Mu.T),
         cost_rows=cost_rows,
         ball_map=ball_map,
         ball_lin=ball_lin,
@@ -321,14 +351,14 @@ def build_structure(model: Model, h: Horizon) -> Structure:
 
 def _ball_map(
     model: Model, rotations: tuple[Array, Array], row0: int
-) -> tuple[sp.csr_array, np.ndarray, np.ndarray]:
+) -> tuple[Matrix, np.ndarray, np.ndarray]:
     """Linear map nu_hat -> (w, R' w) of every ball, with the b rows they fill.
 
     For ball (j, k, n): w = H_n nu_hat^(k-1) + R_j H_n nu_hat^k (eq. 15 expanded).
     """
     K, N = model.K, model.N
     if K < 2:
-        return sp.csr_array((0, 3 * K)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return np.zeros((0, 3 * K)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     blocks = []
     for R in rotations:
         for k in range(2, K + 1):
@@ -338,7 +368,7 @@ def _ball_map(
                 W[:, 3 * (k - 2) : 3 * (k - 1)] = Hn
                 W[:, 3 * (k - 1) : 3 * k] = R @ Hn
                 blocks.append(np.vstack([W, R.T @ W]))
-    ball_map = sp.csr_array(np.vstack(blocks))
+    ball_map = _fast(sp.csr_array(np.vstack(blocks)))
     count = len(blocks)
     base = row0 + 5 * np.arange(count)
     lin = (base[:, None] + np.arange(1, 5)[None, :]).ravel()
@@ -364,11 +394,13 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
             signed by its roll direction), shape (N, 2).
     """
     K, tau = model.K, model.tau
-    vals = s.coo_vals.copy()
     c, si = np.cos(h.pose0[2]), np.sin(h.pose0[2])
+    if s.varying:
+        vals = s.coo_vals.copy()
+    A_data = s.A.data.copy()
     if K > 1:
-        vals[s.rot_idx] = np.array([-tau * c, tau * si, -tau * si, -tau * c])
-    vals[s.step1_idx] = -step_directions_rows(model, s, directions)
+        A_data[s.rot_pos] = np.array([-tau * c, tau * si, -tau * si, -tau * c])
+    A_data[s.step1_pos] = -step_directions_rows(model, s, directions)
     b = s.b_const.copy()
     rot = np.array([[c, -si, 0.0], [si, c, 0.0], [0.0, 0.0, 1.0]])
     dref = np.diff(h.reference, axis=0)  # (K, 3)
@@ -384,18 +416,23 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
                     raise PluginError(f"constraint {name} changed its sparsity between steps")
                 vals[coo0 : coo0 + ncoo] = blk.vals
                 b[row0 : row0 + blk.b.size] = blk.b
+        fresh = vals[s.perm]
+        A_data[s.varying_pos] = fresh[s.varying_pos]
     squares = tuple(model.cost.squares(h))
     if len(squares) != len(s.cost_rows):
         raise PluginError(f"cost {type(model.cost).__name__} changed its terms between steps")
     q = np.zeros(s.n)
-    for sq, (M, MtW2) in zip(squares, s.cost_rows, strict=True):
+    fast: list[tuple[Matrix, Array, Array]] = []
+    for sq, (M, M_fast, MtW2) in zip(squares, s.cost_rows, strict=True):
         if sq.expr.M is M:
             q += MtW2 @ sq.expr.c
+            fast.append((M_fast, sq.expr.c, sq.weights))
         else:  # a cost term that builds new matrices every step: correct, only slower
             q += 2.0 * (sq.expr.M.T @ (sq.weights * sq.expr.c))
+            fast.append((sp.csr_array(sq.expr.M), sq.expr.c, sq.weights))
     cu = h.increments().c
     q += s.MuT2 @ cu
-    return StepData(vals[s.perm], b, q, squares, cu, h)
+    return StepData(A_data, b, q, tuple(fast), cu, h)
 
 
 def _term_blocks_one(model: Model, t: int, h: Horizon) -> list[Block]:
@@ -442,7 +479,7 @@ def complete(model: Model, step: StepData, nu: Array) -> Array:
 def cost_value(step: StepData, x: Array) -> float:
     """g at a decision vector: sum of the cost term's weighted squares."""
     total = 0.0
-    for sq in step.squares:
-        r = sq.expr.M @ x + sq.expr.c
-        total += float(sq.weights @ (r * r))
+    for M, c, w in step.squares:
+        r = M @ x + c
+        total += float(w @ (r * r))
     return total

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import lru_cache
 from typing import Annotated
 
 import numpy as np
@@ -33,6 +34,11 @@ class Tracking(CostTerm):
     options: TrackingOptions
 
     def squares(self, h: Horizon) -> Sequence[Square]:
-        q = np.tile(np.asarray(self.options.q, float), h.K)
-        r = np.tile(np.asarray(self.options.r, float), h.K)
+        q, r = self._weights(h.K)
         return [Square(h.errors(), q), Square(h.increments(), r)]
+
+    @lru_cache(maxsize=8)  # noqa: B019 - a term lives as long as its model
+    def _weights(self, K: int) -> tuple[np.ndarray, np.ndarray]:
+        q = np.tile(np.asarray(self.options.q, float), K)
+        r = np.tile(np.asarray(self.options.r, float), K)
+        return q, r
