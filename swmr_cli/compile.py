@@ -17,13 +17,14 @@ The ball of eq. (15) for a' R b >= 0 (a = H_n nu^(k-1), b = H_n nu^k) around (a_
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, TypeAlias
 
 import clarabel
 import numpy as np
 import scipy.sparse as sp
 
 from .errors import PluginError
-from .expressions import Cone, Horizon, Square
+from .expressions import Cone, Horizon
 from .kinematics import steer_rotations
 from .model import Model
 from .terms import Array
@@ -32,7 +33,8 @@ from .terms import Array
 #: horizon a dense numpy product is several times faster than a scipy sparse one.
 DENSE_LIMIT = 20_000
 
-Matrix = Array | sp.csr_array
+#: A dense ndarray or a scipy CSR array (scipy ships no type information, hence Any).
+Matrix: TypeAlias = Any
 
 
 def _fast(M: sp.sparray | sp.spmatrix) -> Matrix:
