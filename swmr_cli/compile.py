@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import PluginError
-from .expressions import Cone, Horizon
+from .expressions import Cone, Horizon, Square
 from .kinematics import steer_rotations
 from .model import Model
 from .terms import Array
@@ -170,6 +170,36 @@ def _term_blocks(model: Model, h: Horizon) -> list[list[Block]]:
     return out
 
 
+def _check_invariance(model: Model, h: Horizon, blocks: list[list[Block]]) -> None:
+    """Fail loudly when a term claims ``time_varying = False`` but its cones move with the state."""
+    rng = np.random.default_rng(0)
+    other = Horizon(
+        h.K,
+        h.tau,
+        h.positions,
+        h.nu0 + rng.normal(size=3),
+        h.pose0 + rng.normal(size=3),
+        h.reference + rng.normal(size=h.reference.shape),
+    )
+    for term, mine in zip(model.constraints, blocks, strict=True):
+        if term.time_varying:
+            continue
+        theirs = _blocks(list(term.cones(other)), type(term).__name__)
+        same = len(mine) == len(theirs) and all(
+            a.kind == b.kind
+            and np.array_equal(a.rows, b.rows)
+            and np.array_equal(a.cols, b.cols)
+            and np.array_equal(a.vals, b.vals)
+            and np.array_equal(a.b, b.b)
+            for a, b in zip(mine, theirs, strict=False)
+        )
+        if not same:
+            raise PluginError(
+                f"constraint {type(term).__name__} declares time_varying = False but its cones "
+                "depend on the state; set time_varying = True"
+            )
+
+
 def build_structure(model: Model, h: Horizon) -> Structure:
     """Compile the pattern and constant data for one horizon length (done once per K).
 
@@ -182,6 +212,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     n = 6 * K
     H = model.H
     term_blocks = _term_blocks(model, h)
+    _check_invariance(model, h, term_blocks)
 
     rows: list[np.ndarray] = []
     cols: list[np.ndarray] = []
@@ -295,7 +326,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     A.data = coo_vals[perm]
 
     # -- constant quadratic: cost squares + proximal term ---------------------------------
-    squares = tuple(model.cost.squares(h))
+    squares = cost_squares(model, h)
     P = sp.csc_matrix((n, n))
     for sq in squares:
         P = P + 2.0 * (sq.expr.M.T @ sp.diags_array(sq.weights) @ sq.expr.M)
@@ -420,9 +451,9 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
                 b[row0 : row0 + blk.b.size] = blk.b
         fresh = vals[s.perm]
         A_data[s.varying_pos] = fresh[s.varying_pos]
-    squares = tuple(model.cost.squares(h))
+    squares = cost_squares(model, h)
     if len(squares) != len(s.cost_rows):
-        raise PluginError(f"cost {type(model.cost).__name__} changed its terms between steps")
+        raise PluginError("a cost term changed its number of squares between steps")
     q = np.zeros(s.n)
     fast: list[tuple[Matrix, Array, Array]] = []
     for sq, (M, M_fast, MtW2) in zip(squares, s.cost_rows, strict=True):
@@ -435,6 +466,22 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
     cu = h.increments().c
     q += s.MuT2 @ cu
     return StepData(A_data, b, q, tuple(fast), cu, h)
+
+
+def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
+    """Squares of every cost term (g is their sum), checked against the contract."""
+    out: list[Square] = []
+    for term in model.costs:
+        name = type(term).__name__
+        try:
+            squares = list(term.squares(h))
+        except Exception as err:  # a plugin may fail in any way; name it
+            raise PluginError(f"cost {name} failed to build its squares: {err}") from None
+        for sq in squares:
+            if not isinstance(sq, Square) or sq.expr.M.shape[1] != h.n:
+                raise PluginError(f"cost {name} returned something that is not a Square of h")
+        out.extend(squares)
+    return tuple(out)
 
 
 def _term_blocks_one(model: Model, t: int, h: Horizon) -> list[Block]:

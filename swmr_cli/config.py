@@ -32,21 +32,50 @@ class Wheel(Strict):
     position: tuple[Finite, Finite]
 
 
+class TermSpec(BaseModel):
+    """A cost or constraint table: ``type`` names the entry point, the rest are its options."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    type: str
+
+    @property
+    def options(self) -> dict[str, Any]:
+        """The table without ``type``."""
+        return dict(self.model_extra or {})
+
+
+def wheel_problem(wheels: list[Wheel]) -> str | None:
+    """Why a wheel list cannot be a chassis, or None."""
+    if len(wheels) < 2:
+        return "a chassis needs at least 2 wheels; add [[robot.wheels]] tables"
+    names = [w.name for w in wheels]
+    if len(set(names)) != len(names):
+        return f"wheel names must be unique, got {names}"
+    if len({w.position for w in wheels}) < 2:
+        return "wheels must not all share one position"
+    return None
+
+
 class Robot(Strict):
-    """The robot: a name and its wheels, in plan column order."""
+    """The robot: a name and its wheels, in plan column order.
+
+    Give either ``[[robot.wheels]]`` tables or a ``[robot.layout]`` table whose ``type`` names a
+    ``swmr.layouts`` plugin (e.g. ``rectangle``, ``regular_polygon``).
+    """
 
     name: str = "robot"
-    wheels: list[Wheel]
+    wheels: list[Wheel] | None = None
+    layout: TermSpec | None = None
 
     @model_validator(mode="after")
     def _wheels(self) -> Robot:
-        if len(self.wheels) < 2:
-            raise ValueError("a chassis needs at least 2 wheels; add [[robot.wheels]] tables")
-        names = [w.name for w in self.wheels]
-        if len(set(names)) != len(names):
-            raise ValueError(f"wheel names must be unique, got {names}")
-        if len({w.position for w in self.wheels}) < 2:
-            raise ValueError("wheels must not all share one position")
+        if (self.wheels is None) == (self.layout is None):
+            raise ValueError("give either [[robot.wheels]] tables or a [robot.layout] table")
+        if self.wheels is not None:
+            problem = wheel_problem(self.wheels)
+            if problem:
+                raise ValueError(problem)
         return self
 
 
@@ -81,19 +110,6 @@ class PlannerSettings(Strict):
     time_budget_ms: PositiveFloat | None = None
 
 
-class TermSpec(BaseModel):
-    """A cost or constraint table: ``type`` names the entry point, the rest are its options."""
-
-    model_config = ConfigDict(extra="allow", frozen=True)
-
-    type: str
-
-    @property
-    def options(self) -> dict[str, Any]:
-        """The table without ``type``."""
-        return dict(self.model_extra or {})
-
-
 class Initial(Strict):
     """Initial state; the default is rest with every wheel at angle 0.
 
@@ -113,7 +129,7 @@ class Config(Strict):
     robot: Robot
     limits: Limits
     planner: PlannerSettings = PlannerSettings()
-    cost: TermSpec = TermSpec(type="tracking")
+    cost: TermSpec | list[TermSpec] = TermSpec(type="tracking")
     constraints: list[TermSpec] = []
     initial: Initial = Initial()
 
@@ -124,11 +140,6 @@ class Config(Strict):
             return "limits.steer_rate", (
                 f"steer_rate * planner.tau = {delta:.4g} rad must be below pi/2 (eq. 11); "
                 "lower planner.tau or limits.steer_rate"
-            )
-        if self.initial.angles is not None and len(self.initial.angles) != len(self.robot.wheels):
-            return "initial.angles", (
-                f"{len(self.initial.angles)} entries for {len(self.robot.wheels)} wheels; "
-                "give one angle per wheel, in wheel order"
             )
         return None
 

@@ -44,6 +44,12 @@ class Affine:
     def __sub__(self, other: Affine | Array | float) -> Affine:
         return self + (-1.0) * other if isinstance(other, Affine) else self + (-np.asarray(other))
 
+    def __radd__(self, other: Array | float) -> Affine:
+        return self + other
+
+    def __rsub__(self, other: Array | float) -> Affine:
+        return (-1.0) * self + other
+
     def __rmul__(self, scale: float) -> Affine:
         return Affine(sp.csr_array(self.M * float(scale)), self.c * float(scale))
 

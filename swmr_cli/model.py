@@ -8,11 +8,11 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from .config import Config, TermSpec, format_validation_error
+from .config import Config, TermSpec, Wheel, format_validation_error, wheel_problem
 from .errors import ConfigError, PluginError
 from .kinematics import characteristic_matrices
 from .registry import resolve
-from .terms import Array, ConstraintTerm, CostTerm
+from .terms import Array, ConstraintTerm, CostTerm, LayoutTerm
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,7 @@ class Model:
         max_iterations: Iteration cap of Algorithm 1.
         tolerance: Step-size stopping threshold of Algorithm 1.
         time_budget_ms: Wall-clock budget per step [ms], or None.
-        cost: The cost term g.
+        costs: The cost terms; g is their sum.
         constraints: Convex constraint terms U_j.
         initial_velocity: nu^0 of the default start [m/s, m/s, rad/s].
         initial_angles: Steering angles of the default start [rad], or None (aligned).
@@ -48,7 +48,7 @@ class Model:
     max_iterations: int
     tolerance: float
     time_budget_ms: float | None
-    cost: CostTerm
+    costs: tuple[CostTerm, ...]
     constraints: tuple[ConstraintTerm, ...]
     initial_velocity: Array
     initial_angles: Array | None
@@ -57,6 +57,11 @@ class Model:
     def N(self) -> int:
         """Number of wheels."""
         return len(self.wheel_names)
+
+    @property
+    def cost(self) -> CostTerm:
+        """The first cost term (the only one in most layouts)."""
+        return self.costs[0]
 
     @property
     def delta(self) -> float:
@@ -93,7 +98,63 @@ def _term(
     except ValidationError as err:
         loc, msg = format_validation_error(err)
         raise ConfigError(msg, source=source, field=f"{field}.{loc}" if loc else field) from None
-    return cls(options, positions, names)
+    try:
+        return cls(options, positions, names)
+    except ValueError as err:  # the plugin's own word on options that do not fit this robot
+        raise ConfigError(str(err), source=source, field=field) from None
+    except Exception as err:  # a plugin may fail in any way; name it
+        raise PluginError(
+            f"plugin {spec.type!r} from {found.distribution} {found.version} failed to start: "
+            f"{type(err).__name__}: {err}; fix or reinstall that package",
+            source=source,
+            field=field,
+        ) from None
+
+
+def _layout_wheels(config: Config, source: str) -> list[Wheel]:
+    robot = config.robot
+    if robot.wheels is not None:
+        return list(robot.wheels)
+    assert robot.layout is not None
+    spec = robot.layout
+    try:
+        found, cls_obj = resolve("swmr.layouts", spec.type)
+    except PluginError as err:
+        raise PluginError(err.message, source=source, field="robot.layout.type") from None
+    if not (isinstance(cls_obj, type) and issubclass(cls_obj, LayoutTerm)):
+        raise PluginError(
+            f"plugin {spec.type!r} from {found.distribution} {found.version} is not a "
+            "LayoutTerm subclass; fix the entry point",
+            source=source,
+            field="robot.layout.type",
+        )
+    cls: Any = cls_obj
+    try:
+        options = cls.Options.model_validate(spec.options)
+    except ValidationError as err:
+        loc, msg = format_validation_error(err)
+        raise ConfigError(msg, source=source, field=f"robot.layout.{loc}") from None
+    try:
+        wheels = [Wheel(name=n, position=p) for n, p in cls(options).wheels()]
+    except ValidationError as err:
+        loc, msg = format_validation_error(err)
+        raise PluginError(
+            f"layout {spec.type!r} from {found.distribution} {found.version} returned a bad "
+            f"wheel ({loc}: {msg}); fix the plugin",
+            source=source,
+            field="robot.layout",
+        ) from None
+    except Exception as err:  # a plugin may fail in any way; name it
+        raise PluginError(
+            f"layout {spec.type!r} from {found.distribution} {found.version} failed: "
+            f"{type(err).__name__}: {err}",
+            source=source,
+            field="robot.layout",
+        ) from None
+    problem = wheel_problem(wheels)
+    if problem:
+        raise ConfigError(problem, source=source, field="robot.layout")
+    return wheels
 
 
 def build_model(config: Config, source: str = "<config>") -> Model:
@@ -103,8 +164,17 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         ConfigError: invalid plugin options (field path included).
         PluginError: unknown or broken plugin.
     """
-    names = tuple(w.name for w in config.robot.wheels)
-    positions = np.array([w.position for w in config.robot.wheels], dtype=float)
+    wheels = _layout_wheels(config, source)
+    names = tuple(w.name for w in wheels)
+    positions = np.array([w.position for w in wheels], dtype=float)
+    angles = config.initial.angles
+    if angles is not None and len(angles) != len(wheels):
+        raise ConfigError(
+            f"{len(angles)} entries for {len(wheels)} wheels; give one angle per wheel, "
+            "in wheel order",
+            source=source,
+            field="initial.angles",
+        )
 
     def term(spec: TermSpec, group: str, base: type, field: str) -> object:
         try:
@@ -112,13 +182,18 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         except PluginError as err:
             raise PluginError(err.message, source=source, field=f"{field}.type") from None
 
-    cost = term(config.cost, "swmr.costs", CostTerm, "cost")
+    cost_specs = config.cost if isinstance(config.cost, list) else [config.cost]
+    if not cost_specs:
+        raise ConfigError("no cost given; add a [cost] table", source=source, field="cost")
+    costs = tuple(
+        term(c, "swmr.costs", CostTerm, "cost" if len(cost_specs) == 1 else f"cost[{i}]")
+        for i, c in enumerate(cost_specs)
+    )
     constraints = tuple(
         term(c, "swmr.constraints", ConstraintTerm, f"constraints[{i}]")
         for i, c in enumerate(config.constraints)
     )
     p = config.planner
-    angles = config.initial.angles
     return Model(
         name=config.robot.name,
         wheel_names=names,
@@ -131,7 +206,7 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         max_iterations=p.max_iterations,
         tolerance=p.tolerance,
         time_budget_ms=p.time_budget_ms,
-        cost=cost,  # type: ignore[arg-type]
+        costs=costs,  # type: ignore[arg-type]
         constraints=constraints,  # type: ignore[arg-type]
         initial_velocity=np.array(config.initial.velocity, dtype=float),
         initial_angles=None if angles is None else np.array(angles, dtype=float),

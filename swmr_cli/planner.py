@@ -157,7 +157,9 @@ class Planner:
                 init = self._scaled_hold(self.nu0, step, directions)
                 kind = "brake"
                 if init is None:
-                    init = np.zeros((m.K, 3))
+                    # Nothing feasible (e.g. a keep-out the last prediction missed): command a
+                    # stop, as an emergency stop would, and flag the row; `status` says so.
+                    return self._finish(np.zeros((m.K, 3)), None, "infeasible", t0)
         assert step is not None and init is not None
         outcome = algorithm1(
             m,
@@ -237,10 +239,19 @@ class Planner:
         return np.asarray(sol.x)
 
     def _scaled_hold(self, nu: Array, step: object, directions: Array) -> Array | None:
-        """Hold ``nu`` over the horizon, scaled down until every limit holds strictly."""
+        """A first iterate along ``nu``: held, scaled down or ramped until every limit holds.
+
+        Every candidate is a positive multiple of ``nu`` at every step, so each wheel keeps its
+        direction and the steering cones between steps hold strictly. Ramps (from the current
+        velocity toward ``nu``) serve acceleration-like limits.
+        """
         m = self.model
-        for scale in (1.0, 0.9, 0.75, 0.5, 0.25, 0.1, 0.01):
-            cand = np.tile(scale * nu, (m.K, 1))
-            if is_feasible(m, step, directions, cand):  # type: ignore[arg-type]
-                return cand
+        k = np.arange(1, m.K + 1)[:, None] / m.K
+        current = self.nu0
+        for scale in (1.0, 0.9, 0.75, 0.5, 0.25, 0.1, 0.03, 0.01, 0.001):
+            target = scale * nu
+            for profile in (np.ones_like(k), k, k / m.K):
+                cand = current + profile * (target - current)
+                if is_feasible(m, step, directions, cand):  # type: ignore[arg-type]
+                    return np.asarray(cand)
         return None

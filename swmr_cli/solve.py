@@ -125,6 +125,22 @@ def _check_rotations(delta: float) -> tuple[Array, Array]:
     return steer_rotations(delta * (1.0 - CHECK_TIGHTEN))
 
 
+def _prediction(model: Model, step: StepData, nu: Array, Z: Array, x: Array | None) -> Trajectory:
+    """The predicted horizon as terms evaluate it (row k: nu^k, u^k, xi^k)."""
+    if x is None:
+        x = complete(model, step, nu)
+    K = model.K
+    return Trajectory(
+        nu=nu,
+        u=nu - np.concatenate([step.horizon.nu0[None], nu[:-1]]),
+        poses=x[3 * K :].reshape(K, 3) + step.horizon.reference[1:],
+        positions=model.positions,
+        tau=model.tau,
+        z=Z,
+        fixed_rows=1,
+    )
+
+
 def is_feasible(
     model: Model, step: StepData, directions: Array, nu: Array, x: Array | None = None
 ) -> bool:
@@ -146,17 +162,7 @@ def is_feasible(
             return False
     if not model.constraints:
         return True
-    if x is None:
-        x = complete(model, step, nu)
-    K = model.K
-    traj = Trajectory(
-        nu=nu,
-        u=nu - np.concatenate([step.horizon.nu0[None], nu[:-1]]),
-        poses=x[3 * K :].reshape(K, 3) + step.horizon.reference[1:],
-        positions=model.positions,
-        tau=model.tau,
-        z=Z,
-    )
+    traj = _prediction(model, step, nu, Z, x)
     for term in model.constraints:
         for ev in term.evaluate(traj):
             bound = ev.limit - CHECK_TIGHTEN * abs(ev.limit)

@@ -36,6 +36,9 @@ class Trajectory:
         positions: Wheel positions, shape (N, 2) [m].
         tau: Step [s].
         z: Wheel velocities if already computed (see :meth:`wheels`).
+        fixed_rows: Leading rows whose pose the current decision cannot change (1 in a
+            predicted horizon: xi^1 follows from nu^0, already commanded). A pose-only check
+            should not fail those rows in a prediction; an audit passes 0.
     """
 
     nu: Array
@@ -44,6 +47,7 @@ class Trajectory:
     positions: Array
     tau: float
     z: Array | None = None
+    fixed_rows: int = 0
 
     def wheels(self) -> Array:
         """Wheel velocities z_n = H_n nu at every row, shape (T, N, 2) [m/s]."""
@@ -82,8 +86,10 @@ class ConstraintTerm(ABC):
     """
 
     Options: ClassVar[type[TermOptions]] = TermOptions
-    #: False when :meth:`cones` depends only on the layout and options, so it is built once.
-    time_varying: ClassVar[bool] = False
+    #: True (the safe default): :meth:`cones` is called every control period. Set False when the
+    #: cones depend only on the layout and options (not on nu^0, u^1, poses or the reference),
+    #: so they are built once; the core verifies that claim when it compiles the horizon.
+    time_varying: ClassVar[bool] = True
 
     def __init__(self, options: TermOptions, positions: Array, wheel_names: Sequence[str]):
         self.options = options
@@ -112,3 +118,16 @@ class CostTerm(ABC):
     @abstractmethod
     def squares(self, h: Horizon) -> Sequence[Square]:
         """Weighted squares whose sum is the cost over steps 1..K."""
+
+
+class LayoutTerm(ABC):
+    """A wheel layout: turns its options into named wheel positions (chassis frame, m)."""
+
+    Options: ClassVar[type[TermOptions]] = TermOptions
+
+    def __init__(self, options: TermOptions):
+        self.options = options
+
+    @abstractmethod
+    def wheels(self) -> list[tuple[str, tuple[float, float]]]:
+        """(name, (x, y)) per wheel, in plan column order; x forward, y left [m]."""

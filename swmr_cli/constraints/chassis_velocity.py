@@ -34,6 +34,7 @@ class ChassisVelocityOptions(TermOptions):
 class ChassisVelocity(ConstraintTerm):
     """Bound the chassis velocity at every step of the horizon."""
 
+    time_varying = False
     Options = ChassisVelocityOptions
     options: ChassisVelocityOptions
 

@@ -24,6 +24,7 @@ class WheelSpeedOptions(TermOptions):
 class WheelSpeed(ConstraintTerm):
     """Bound every wheel's ground speed (a second-order cone per wheel and step)."""
 
+    time_varying = False
     Options = WheelSpeedOptions
     options: WheelSpeedOptions
 

@@ -1,0 +1,46 @@
+"""``acceleration``: ||u^k|| <= a_max * tau on every increment of the horizon."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from pydantic import PositiveFloat
+
+from ..expressions import Affine, Cone, Horizon, soc, soc_batch
+from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory
+
+
+class AccelerationOptions(TermOptions):
+    """Options of ``acceleration``.
+
+    Attributes:
+        max: Bound on ||(ax, ay, alpha)|| of the chassis (mixed units, as eq. 10b)
+            [m/s^2, rad/s^2].
+    """
+
+    max: PositiveFloat
+
+
+class Acceleration(ConstraintTerm):
+    """Bound the chassis acceleration: ||nu^k - nu^(k-1)|| <= max * tau."""
+
+    Options = AccelerationOptions
+    time_varying = True
+    options: AccelerationOptions
+
+    def cones(self, h: Horizon) -> Sequence[Cone]:
+        # u^1 carries -nu^0, so the block changes every period; its matrix does not: build it
+        # once per horizon and only refresh the constant.
+        cache: dict[int, Cone] = self.__dict__.setdefault("_cache", {})
+        if h.K not in cache:
+            t = Affine.constant(np.array([self.options.max * h.tau]), h.n)
+            cache[h.K] = soc_batch([soc(t, h.u(k)) for k in range(1, h.K + 1)])
+        block = cache[h.K]
+        c = block.expr.c.copy()
+        c[1:4] = -h.nu0  # rows t, u^1 of the first cone
+        return [Cone("soc", Affine(block.expr.M, c), block.dim)]
+
+    def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
+        acc = np.linalg.norm(traj.u, axis=1) / traj.tau
+        return [Evaluation("acceleration", acc, self.options.max, "1/s^2")]

@@ -1,0 +1,1 @@
+"""Built-in layouts, one file per entry point of the ``swmr.layouts`` group."""
