@@ -2,27 +2,40 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from . import __version__
-from .config import load_config
-from .errors import ConfigError, ReferenceFileError, SwmrError
+from .config import Config, load_config
+from .costs.tracking import Tracking
+from .errors import ConfigError, PlanError, ReferenceFileError, SwmrError
 from .model import Model, build_model
-from .planio import write_plan_csv
-from .reference import paper_bezier, read_reference, resample
+from .planio import (
+    atomic_write,
+    plan_json,
+    predictions_csv,
+    predictions_path,
+    write_plan_csv,
+)
+from .reference import read_reference, resample
 from .simulate import Simulation, simulate
 from .terms import Trajectory
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Feasible real-time motion planning for steerable-wheeled mobile robots.",
+)
 out = Console()
 err = Console(stderr=True)
 
@@ -34,23 +47,34 @@ class Start(StrEnum):
     reference = "reference"
 
 
+class Format(StrEnum):
+    """Plan file format."""
+
+    csv = "csv"
+    json = "json"
+
+
 def _fail(error: SwmrError) -> typer.Exit:
-    err.print(f"[bold red]error:[/] {error.one_line()}", highlight=False, soft_wrap=True)
+    err.print(f"[bold red]error:[/] {escape(error.one_line())}", highlight=False, soft_wrap=True)
     return typer.Exit(code=2)
+
+
+def _load(layout: Path) -> tuple[Config, Model]:
+    config = load_config(layout)
+    return config, build_model(config, str(layout))
 
 
 def summary(model: Model, sim: Simulation) -> list[tuple[str, str]]:
     """The figures of a finished plan, as (name, value) rows."""
     rows = [("steps", str(sim.t.size - 1))]
-    opts = model.cost.options
-    q, r = getattr(opts, "q", None), getattr(opts, "r", None)
-    if q is not None and r is not None:
-        rows.append(("metric (21)", f"{sim.metric(np.array(q), np.array(r)):.4f}"))
+    for cost in model.costs:
+        if isinstance(cost, Tracking):
+            q, r = np.array(cost.options.q), np.array(cost.options.r)
+            rows.append(("metric (21)", f"{sim.metric(q, r):.4f}"))
     rate = np.abs(sim.rates).max() / model.steer_rate
     rows.append(("worst steering rate", f"{100 * rate:.4f} % of limit"))
-    traj = Trajectory(
-        sim.nu[1:], np.diff(sim.nu, axis=0), sim.poses[1:], model.positions, model.tau
-    )
+    u = np.diff(sim.nu, axis=0, prepend=sim.nu[:1])
+    traj = Trajectory(sim.nu, u, sim.poses, model.positions, model.tau)
     worst: dict[str, float] = {}
     for term in model.constraints:
         for ev in term.evaluate(traj):
@@ -63,26 +87,75 @@ def summary(model: Model, sim: Simulation) -> list[tuple[str, str]]:
     if ms.size:
         rows.append(("solve ms median / p90", f"{np.median(ms):.3f} / {np.percentile(ms, 90):.3f}"))
         rows.append(("iterations mean", f"{sim.iterations[1:].mean():.2f}"))
+    flagged = sum(1 for s in sim.status if s == "infeasible")
+    if flagged:
+        rows.append(("steps with no feasible command (stopped)", str(flagged)))
     return rows
+
+
+def _header(config: Config, model: Model, sim: Simulation, start: str, ref: Path) -> dict[str, Any]:
+    return {
+        "version": __version__,
+        "robot": {
+            "name": model.name,
+            "wheels": [
+                {"name": n, "position": [float(v) for v in model.positions[i]]}
+                for i, n in enumerate(model.wheel_names)
+            ],
+        },
+        "limits": config.limits.model_dump(),
+        "planner": {
+            "tau": model.tau,
+            "horizon": model.K,
+            "max_iterations": model.max_iterations,
+            "rho": model.rho,
+            "tolerance": model.tolerance,
+            "time_budget_ms": model.time_budget_ms,
+        },
+        "cost": [
+            c.model_dump()
+            for c in (config.cost if isinstance(config.cost, list) else [config.cost])
+        ],
+        "constraints": [c.model_dump() for c in config.constraints],
+        "start": start,
+        "reference": str(ref),
+        "summary": dict(summary(model, sim)),
+    }
+
+
+def _simulate(
+    model: Model, samples: np.ndarray, start: str, source: str, progress: Any = None
+) -> Simulation:
+    try:
+        return simulate(model, samples, start, progress)
+    except ConfigError as e:  # a start-state problem: the layout's, or the reference's
+        e.source = e.source or source
+        raise
 
 
 @app.command()
 def plan(
     layout: Annotated[Path, typer.Argument(help="Robot layout TOML file.")],
     ref: Annotated[Path, typer.Option("--ref", help="Reference CSV with t,x,y,psi.")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Plan file to write.")] = Path(
-        "plan.csv"
-    ),
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Plan file to write (.csv or .json).")
+    ] = Path("plan.csv"),
+    fmt: Annotated[
+        Format | None, typer.Option("--format", help="Plan format; default from the extension.")
+    ] = None,
     start: Annotated[Start, typer.Option(help="Start at rest or on the reference.")] = Start.rest,
     iterations: Annotated[
         int | None, typer.Option(min=1, help="Override planner.max_iterations.")
     ] = None,
-    horizon: Annotated[int | None, typer.Option(min=1, help="Override planner.horizon.")] = None,
+    horizon: Annotated[int | None, typer.Option(min=2, help="Override planner.horizon.")] = None,
+    predictions: Annotated[
+        bool, typer.Option("--predictions", help="Also write every step's planned horizon.")
+    ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or table.")] = False,
 ) -> None:
-    """Plan a closed-loop run of LAYOUT along a reference and write the plan CSV."""
+    """Plan a closed-loop run of LAYOUT along a reference and write the plan."""
     try:
-        model = build_model(load_config(layout), str(layout))
+        config, model = _load(layout)
         if iterations is not None:
             model = model.with_settings(max_iterations=iterations)
         if horizon is not None:
@@ -92,9 +165,10 @@ def plan(
             raise ReferenceFileError(
                 "shorter than one planner.tau; give a longer reference", source=str(ref)
             )
-        if output.suffix.lower() not in (".csv", ""):
+        kind = fmt or (Format.json if output.suffix.lower() == ".json" else Format.csv)
+        if output.suffix.lower() not in (".csv", ".json", ""):
             raise ConfigError(
-                "only .csv plans are written by this version; use -o NAME.csv",
+                "unknown plan extension; use .csv or .json (or --format)",
                 source=str(output),
                 field="--output",
             )
@@ -105,7 +179,9 @@ def plan(
                 field="--output",
             )
         if quiet:
-            sim = simulate(model, samples, start.value)
+            sim = _simulate(
+                model, samples, start.value, str(ref if start == "reference" else layout)
+            )
         else:
             with Progress(
                 TextColumn("planning"),
@@ -116,13 +192,20 @@ def plan(
                 transient=True,
             ) as bar:
                 task = bar.add_task("plan", total=samples.shape[0] - 1)
-                sim = simulate(
+                sim = _simulate(
                     model,
                     samples,
                     start.value,
+                    str(ref if start == "reference" else layout),
                     progress=lambda done, _t: bar.update(task, completed=done),
                 )
-        write_plan_csv(output, sim, model.wheel_names)
+        if kind is Format.json:
+            header = _header(config, model, sim, start.value, ref)
+            atomic_write(output, plan_json(sim, model.wheel_names, header, predictions))
+        else:
+            write_plan_csv(output, sim, model.wheel_names)
+            if predictions:
+                atomic_write(predictions_path(output), predictions_csv(sim))
     except SwmrError as e:
         raise _fail(e) from None
     if not quiet:
@@ -134,19 +217,164 @@ def plan(
         out.print(table)
 
 
+@app.command()
+def check(
+    layout: Annotated[Path, typer.Argument(help="Robot layout TOML file.")],
+    plan_file: Annotated[Path, typer.Argument(metavar="PLAN", help="Plan CSV or JSON.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print a machine-readable report.")] = (
+        False
+    ),
+    tolerance: Annotated[
+        float, typer.Option(min=0.0, help="Relative slack on every limit (0 = exact).")
+    ] = 0.0,
+) -> None:
+    """Audit a plan against LAYOUT's limits, independently of the solver.
+
+    Exit code 0 when every check holds, 1 when something is violated, 2 for unusable input.
+    """
+    from .audit import TABLE_COLUMNS, audit, load_plan
+
+    try:
+        _, model = _load(layout)
+        report = audit(model, load_plan(plan_file), tolerance)
+    except SwmrError as e:
+        raise _fail(e) from None
+    if as_json:
+        out.print_json(json.dumps(report.to_dict()))
+    else:
+        table = Table(title=f"{plan_file} against {layout}")
+        for col in TABLE_COLUMNS:
+            table.add_column(col)
+        for row, res in zip(report.rows(), report.checks, strict=True):
+            style = None if res.ok else "bold red"
+            table.add_row(*(escape(c) for c in row), style=style)
+        out.print(table)
+        for note in report.notes:
+            out.print(f"note: {escape(note)}", highlight=False)
+        verdict = "[green]all checks hold[/]" if report.ok else "[bold red]violations found[/]"
+        out.print(verdict)
+    if not report.ok:
+        raise typer.Exit(code=1)
+
+
+@app.command()
+def plugins() -> None:
+    """List every discovered plugin: group, name, distribution, version, doc, options."""
+    from .registry import describe_all
+
+    table = Table(title="swmr plugins", show_lines=True)
+    for col in ("group", "name", "from", "description", "options"):
+        table.add_column(col, overflow="fold")
+    for info in describe_all():
+        f = info.found
+        source = f"{f.distribution} {f.version}"
+        group = f.group.removeprefix("swmr.")
+        if info.error:
+            table.add_row(group, f.name, source, f"[red]broken: {escape(info.error)}[/]", "")
+            continue
+        opts = "\n".join(f"{o.name}: {o.type} = {o.default}" for o in info.options)
+        table.add_row(group, f.name, source, escape(info.doc), escape(opts))
+    out.print(table)
+
+
 @app.command("ref")
 def ref_cmd(
-    name: Annotated[str, typer.Argument(help="Generator: paper-bezier.")],
+    name: Annotated[
+        str, typer.Argument(help="Generator: paper-bezier, line, circle, lemniscate, polyline.")
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="CSV file to write.")],
+    duration: Annotated[float | None, typer.Option(help="Duration [s].")] = None,
+    dt: Annotated[float | None, typer.Option(help="Sample spacing [s].")] = None,
+    length: Annotated[float | None, typer.Option(help="line: length [m].")] = None,
+    heading_angle: Annotated[
+        float | None, typer.Option(help="line: direction of travel [rad].")
+    ] = None,
+    radius: Annotated[float | None, typer.Option(help="circle: radius [m].")] = None,
+    turns: Annotated[float | None, typer.Option(help="circle / paper-bezier: turns.")] = None,
+    size: Annotated[float | None, typer.Option(help="lemniscate: half-width [m].")] = None,
+    waypoints: Annotated[str | None, typer.Option(help='polyline: "x0,y0;x1,y1;..." [m].')] = None,
+    speed: Annotated[float | None, typer.Option(help="polyline: speed [m/s].")] = None,
+    heading: Annotated[
+        str | None, typer.Option(help="Heading profile: fixed, tangent, spinning (paper).")
+    ] = None,
+    heading_value: Annotated[
+        float | None, typer.Option(help="fixed: heading; spinning: start heading [rad].")
+    ] = None,
+    spin_rate: Annotated[float | None, typer.Option(help="spinning: rate [rad/s].")] = None,
 ) -> None:
-    """Write a reference trajectory CSV (t,x,y,psi)."""
-    from .planio import atomic_write
+    """Write a reference trajectory CSV (t,x,y,psi) that ``swmr plan --ref`` reads."""
+    from .generators import generate, to_csv_text
 
-    if name != "paper-bezier":
-        raise _fail(SwmrError(f"unknown generator {name!r}; use paper-bezier", field="NAME"))
-    data = paper_bezier()
-    lines = ["t,x,y,psi"] + [",".join(f"{v:.9f}" for v in row) for row in data]
-    atomic_write(output, "\n".join(lines) + "\n")
+    given = {
+        "duration": duration,
+        "dt": dt,
+        "length": length,
+        "heading_angle": heading_angle,
+        "radius": radius,
+        "turns": turns,
+        "size": size,
+        "waypoints": waypoints,
+        "speed": speed,
+        "heading": heading,
+        "heading_value": heading_value,
+        "spin_rate": spin_rate,
+    }
+    options = {k: v for k, v in given.items() if v is not None}
+    try:
+        data = generate(name, **options)
+        if not output.parent.exists():
+            raise ConfigError(
+                "folder does not exist; create it or choose another -o",
+                source=str(output.parent),
+                field="--output",
+            )
+        atomic_write(output, to_csv_text(data))
+    except SwmrError as e:
+        if e.field and e.field not in ("NAME", "--output") and not e.field.startswith("--"):
+            e.field = "--" + e.field.replace("_", "-")
+        raise _fail(e) from None
+
+
+class LayoutKind(StrEnum):
+    """Starter layouts of ``swmr init``."""
+
+    explicit = "explicit"
+    rectangle = "rectangle"
+    regular_polygon = "regular_polygon"
+
+
+@app.command()
+def init(
+    path: Annotated[Path, typer.Argument(help="Layout TOML file to create.")],
+    layout: Annotated[LayoutKind, typer.Option(help="Wheel layout.")] = LayoutKind.rectangle,
+    length: Annotated[float, typer.Option(min=0.0, help="rectangle: wheelbase [m].")] = 0.6,
+    width: Annotated[float, typer.Option(min=0.0, help="rectangle: track [m].")] = 0.4,
+    count: Annotated[int, typer.Option(min=2, help="regular_polygon: wheels.")] = 3,
+    radius: Annotated[float, typer.Option(min=0.0, help="regular_polygon: radius [m].")] = 0.3,
+    phase: Annotated[float, typer.Option(help="regular_polygon: first wheel [rad].")] = 0.0,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
+) -> None:
+    """Write a commented starter layout TOML."""
+    from .starter import starter_layout
+
+    try:
+        if path.exists() and not force:
+            raise ConfigError("exists; choose another name or pass --force", source=str(path))
+        if not path.parent.exists():
+            raise ConfigError("folder does not exist; create it first", source=str(path.parent))
+        text = starter_layout(
+            path.stem,
+            layout.value,
+            length=length,
+            width=width,
+            count=count,
+            radius=radius,
+            phase=phase,
+        )
+        atomic_write(path, text)
+    except SwmrError as e:
+        raise _fail(e) from None
+    out.print(f"wrote {path}; try: swmr plan {path} --ref REF.csv", highlight=False)
 
 
 @app.command()
@@ -158,3 +386,6 @@ def version() -> None:
 def main() -> None:
     """Console-script entry point."""
     sys.exit(app())
+
+
+__all__ = ["PlanError", "app", "main"]

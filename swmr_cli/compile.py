@@ -348,9 +348,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         for t, term in enumerate(model.constraints)
         if term.time_varying
     )
-    varying_coo = [
-        np.arange(coo0, coo0 + ncoo) for _, offs in varying for _, _, coo0, ncoo in offs
-    ]
+    varying_coo = [np.arange(coo0, coo0 + ncoo) for _, offs in varying for _, _, coo0, ncoo in offs]
     varying_pos = (
         csc_pos[np.concatenate(varying_coo)] if varying_coo else np.zeros(0, dtype=np.int64)
     )

@@ -103,7 +103,8 @@ class PlannerSettings(Strict):
     """
 
     tau: PositiveFloat = 0.01
-    horizon: Annotated[int, Field(ge=1, le=500)] = 6
+    # K = 1 cannot steer: with eq. (19) nu^1 first moves the pose at step 2
+    horizon: Annotated[int, Field(ge=2, le=500)] = 6
     max_iterations: Annotated[int, Field(ge=1, le=10_000)] = 3
     rho: PositiveFloat = 0.01
     tolerance: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] = 1e-6

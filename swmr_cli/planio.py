@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import os
 import tempfile
 from collections.abc import Sequence
@@ -55,3 +56,54 @@ def write_plan_csv(path: str | Path, sim: Simulation, wheel_names: Sequence[str]
     w.writerow(plan_columns(wheel_names))
     w.writerows(plan_rows(sim))
     atomic_write(path, buf.getvalue())
+
+
+def plan_json(
+    sim: Simulation,
+    wheel_names: Sequence[str],
+    header: dict[str, object],
+    predictions: bool = False,
+) -> str:
+    """The plan as JSON: the CSV contract's columns and rows, with a header object.
+
+    Format: ``{"swmr_plan": 1, "header": {...}, "columns": [...], "rows": [[...], ...]}`` and,
+    with ``predictions``, ``"predictions"``: per step the planned nu^1..nu^K, shape (T, K, 3).
+    """
+    cols = plan_columns(wheel_names)
+    wheels = np.stack([sim.angles, sim.speeds, sim.rates], axis=2).reshape(sim.t.size, -1)
+    numbers = np.column_stack([sim.t, sim.poses, sim.nu, wheels, sim.reference])
+    rows = [
+        [
+            k,
+            *numbers[k].tolist(),
+            int(sim.iterations[k]),
+            float(sim.solve_ms[k]),
+            float(sim.cost[k]),
+            sim.status[k],
+        ]
+        for k in range(sim.t.size)
+    ]
+    doc: dict[str, object] = {"swmr_plan": 1, "header": header, "columns": cols, "rows": rows}
+    if predictions:
+        doc["predictions"] = sim.predictions.tolist()
+    return json.dumps(doc, indent=1, allow_nan=False) + "\n"
+
+
+def predictions_csv(sim: Simulation) -> str:
+    """Every step's predicted horizon: ``k,j,t,vx,vy,omega`` (planned at t_k for t_k + j*tau)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["k", "j", "t", "vx", "vy", "omega"])
+    T, K, _ = sim.predictions.shape
+    tau = float(sim.t[1] - sim.t[0]) if sim.t.size > 1 else 0.0
+    for k in range(T):
+        for j in range(K):
+            t = sim.t[k] + (j + 1) * tau
+            w.writerow([k, j + 1, repr(float(t)), *(repr(float(v)) for v in sim.predictions[k, j])])
+    return buf.getvalue()
+
+
+def predictions_path(plan_path: str | Path) -> Path:
+    """Where ``--predictions`` writes next to a CSV plan: ``NAME.predictions.csv``."""
+    p = Path(plan_path)
+    return p.with_name(p.stem + ".predictions.csv")

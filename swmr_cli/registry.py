@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
-from typing import Any
+from types import UnionType
+from typing import Annotated, Any, Union, get_args, get_origin
 
 from .errors import PluginError
 
@@ -79,3 +80,76 @@ def resolve(group: str, name: str) -> tuple[Found, Any]:
             "fix the type or pip install the plugin"
         )
     return found[0], load(found[0])
+
+
+@dataclass(frozen=True)
+class OptionInfo:
+    """One option of a plugin's options model."""
+
+    name: str
+    type: str
+    default: str
+
+
+@dataclass(frozen=True)
+class PluginInfo:
+    """What ``swmr plugins`` shows of one entry point.
+
+    Attributes:
+        found: The metadata entry.
+        doc: First line of the plugin class's docstring.
+        options: Its options (empty when it failed to load).
+        error: Why it cannot be used, or None.
+    """
+
+    found: Found
+    doc: str
+    options: tuple[OptionInfo, ...]
+    error: str | None
+
+
+def _type_name(annotation: object) -> str:
+    """A short human name for a type annotation (``float | None``, ``tuple[float, ...]``)."""
+    origin, args = get_origin(annotation), get_args(annotation)
+    if origin is Annotated:
+        return _type_name(args[0])
+    if origin in (Union, UnionType):
+        return " | ".join(_type_name(a) for a in args)
+    if origin is not None:
+        base = getattr(origin, "__name__", str(origin))
+        return f"{base}[{', '.join(_type_name(a) for a in args)}]"
+    if annotation is type(None):
+        return "None"
+    return getattr(annotation, "__name__", str(annotation))
+
+
+def describe(found: Found, base: type | None = None) -> PluginInfo:
+    """Import one entry point and describe it; failures become ``error``, never exceptions."""
+    try:
+        obj = load(found)
+    except PluginError as err:
+        return PluginInfo(found, "", (), err.message)
+    if base is not None and not (isinstance(obj, type) and issubclass(obj, base)):
+        return PluginInfo(
+            found, "", (), f"{found.value} is not a {base.__name__} subclass (plugin contract)"
+        )
+    doc = (getattr(obj, "__doc__", None) or "").strip().splitlines()
+    options_model = getattr(obj, "Options", None)
+    opts: list[OptionInfo] = []
+    fields = getattr(options_model, "model_fields", {})
+    for name, info in fields.items():
+        default = "required" if info.is_required() else repr(info.default)
+        opts.append(OptionInfo(name, _type_name(info.annotation), default))
+    return PluginInfo(found, doc[0] if doc else "", tuple(opts), None)
+
+
+def describe_all() -> list[PluginInfo]:
+    """Every plugin of every group, sorted; broken ones carry their error."""
+    from .terms import ConstraintTerm, CostTerm, LayoutTerm
+
+    bases: dict[str, type] = {
+        "swmr.constraints": ConstraintTerm,
+        "swmr.costs": CostTerm,
+        "swmr.layouts": LayoutTerm,
+    }
+    return [describe(f, bases[g]) for g in GROUPS for f in find(g)]

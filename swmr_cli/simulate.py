@@ -7,11 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import ConfigError
 from .kinematics import signed_speeds, wheel_velocities
 from .model import Model
 from .planner import Planner, StepResult
 from .reference import window
-from .terms import Array
+from .terms import Array, Trajectory
 
 
 @dataclass(frozen=True)
@@ -68,8 +69,54 @@ def start_state(model: Model, samples: Array, start: str) -> tuple[Array, Array,
         d = (samples[1, 1:4] - samples[0, 1:4]) / model.tau
         c, s = np.cos(pose[2]), np.sin(pose[2])
         nu0 = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+        _check_start(
+            model,
+            pose,
+            nu0,
+            None,
+            "the reference's first velocity",
+            "slow the reference's start or use --start rest",
+            "--start",
+        )
         return pose, nu0, None
-    return pose, model.initial_velocity.copy(), model.initial_angles
+    nu0 = model.initial_velocity.copy()
+    _check_start(
+        model,
+        pose,
+        nu0,
+        model.initial_angles,
+        "initial.velocity",
+        "lower [initial] velocity",
+        "initial.velocity",
+    )
+    return pose, nu0, model.initial_angles
+
+
+def _check_start(
+    model: Model, pose: Array, nu0: Array, angles: Array | None, what: str, fix: str, field: str
+) -> None:
+    """A start state must itself be feasible: within every limit, wheels aligned."""
+    z = wheel_velocities(nu0, model.positions)
+    if angles is not None:
+        speed = np.hypot(z[:, 0], z[:, 1])
+        across = np.abs(-np.sin(angles) * z[:, 0] + np.cos(angles) * z[:, 1])
+        bad = np.flatnonzero(across > 1e-9 + 1e-9 * speed)
+        if bad.size:
+            name = model.wheel_names[int(bad[0])]
+            raise ConfigError(
+                f"wheel {name!r} does not point along its velocity at the start; give angles "
+                "aligned with initial.velocity, or omit initial.angles",
+                field="initial.angles",
+            )
+    traj = Trajectory(nu0[None], np.zeros((1, 3)), pose[None], model.positions, model.tau)
+    for term in model.constraints:
+        for ev in term.evaluate(traj):
+            if np.any(ev.used > ev.limit):
+                raise ConfigError(
+                    f"{what} breaks {ev.name} ({float(np.max(ev.used)):.6g} > {ev.limit:.6g} "
+                    f"{ev.unit}); {fix}",
+                    field=field,
+                )
 
 
 def simulate(

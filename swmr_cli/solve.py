@@ -116,7 +116,11 @@ class ConicSolver:
         sol = self._solver.solve()
         elapsed = time.perf_counter() - started
         status = str(sol.status)
-        x = np.asarray(sol.x) if status in ("Solved", "AlmostSolved") else None
+        # Any finite answer is worth trying (e.g. one cut short by the time limit): it is
+        # checked exactly and for descent before it is used.
+        x = np.asarray(sol.x, dtype=float)
+        if "Infeasible" in status or x.shape != (s.n,) or not np.all(np.isfinite(x)):
+            return None, status, elapsed
         return x, status, elapsed
 
 
@@ -221,17 +225,21 @@ def algorithm1(
         nu_new = x[: 3 * K].reshape(K, 3)
         g_new = float("nan")
         accepted = None
+        descent_seen = False
         for t_len in BACKOFF:
             cand = nu_new if t_len == 1.0 else nu_hat + t_len * (nu_new - nu_hat)
             x_c = complete(model, step, cand)
             g_c = cost_value(step, x_c)
             if t_len == 1.0:
                 g_new = g_c
-            if g_c <= g_hat and is_feasible(model, step, directions, cand, x_c):
-                accepted = (cand, g_c, t_len)
-                break
+            if g_c <= g_hat:
+                descent_seen = True
+                if is_feasible(model, step, directions, cand, x_c):
+                    accepted = (cand, g_c, t_len)
+                    break
         if accepted is None:
-            status = "kept:infeasible"
+            # no-descent: every step length raised g (the answer is at solver noise)
+            status = "kept:infeasible" if descent_seen else "kept:no-descent"
             if trace is not None:
                 trace.append(IterationRecord(nu_hat, nu_new, nu_hat, g_hat, g_new, g_hat, 0.0))
             break
