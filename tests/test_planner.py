@@ -93,11 +93,22 @@ def test_initial_velocity_over_limit_brakes_feasibly() -> None:
 
 
 def test_time_budget_is_anytime(imoro: Model) -> None:
-    tight = imoro.with_settings(max_iterations=50, tolerance=0.0, time_budget_ms=0.5)
+    # a budget of a few subproblems: the step stops early yet returns a tracking plan
+    tight = imoro.with_settings(max_iterations=50, tolerance=0.0, time_budget_ms=4.0)
     sim = simulate(tight, resample(paper_bezier(), tight.tau), "reference")
     _no_violation(sim, tight)
-    assert sim.iterations[1:].max() < 50
+    used = sim.iterations[1:]
+    assert used.max() < 50 and np.median(used) >= 2
     assert any("time_budget" in s for s in sim.status)
+    err = np.hypot(*(sim.poses[:, :2] - sim.reference[:, :2]).T)
+    assert np.mean(err) < 0.05
+
+
+def test_budget_below_one_solve_holds_feasibly(imoro: Model) -> None:
+    # far too small for one subproblem: the warm start (feasible) is what comes back
+    tiny = imoro.with_settings(max_iterations=5, time_budget_ms=0.001)
+    sim = simulate(tiny, resample(paper_bezier(), tiny.tau), "reference")
+    _no_violation(sim, tiny)
 
 
 def test_more_iterations_never_cost_more_within_a_step(imoro: Model) -> None:

@@ -1,0 +1,555 @@
+"""Properties of Algorithm 1 (paper Sections II-III, Prop. 1-2, Theorems 1-2) on random layouts.
+
+Everything the assertions compare against is computed here with plain numpy from the paper's
+formulas (eq. 3-4, 12-14, 18-19): the characteristic matrices, the bilinear steering values, the
+wheel speeds and the tracking cost g. The library's own numbers (``is_feasible``, ``cost_value``,
+the trace's costs) are only cross-checked against those.
+
+Random cases: N = 3..8 wheels at 0.2..0.8 m from the centre, a moving start nu0 with every wheel
+rolling (aligned wheels), and a reference window obtained by integrating a perturbed chassis
+velocity (linear velocity turned by 0.3..1.2 rad and sped up, yaw rate changed), so the steering
+limit delta = steer_rate * tau = 0.157 rad binds. "tight" cases set the wheel speed limit to 1.05
+times the fastest starting wheel, so that the speed cones bind too.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+
+from swmr_cli.compile import build_step, build_structure, complete, cost_value, horizon_for
+from swmr_cli.config import parse_config
+from swmr_cli.model import build_model
+from swmr_cli.planner import Planner
+from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.simulate import simulate
+from swmr_cli.solve import is_feasible
+
+STEER_RATE = 15.7  # rad/s
+TAU = 0.01  # s
+DELTA = STEER_RATE * TAU  # eq. (11), computed here, not taken from the model
+K = 6
+Q_W = np.array([30.0, 30.0, 1.0])
+R_W = np.array([0.3, 0.3, 0.3])
+
+
+# --------------------------------------------------------------------------------------------
+# Independent numpy implementation of the paper's quantities
+# --------------------------------------------------------------------------------------------
+
+
+def rot2(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def own_H(positions: np.ndarray) -> np.ndarray:
+    """H_n = [[1, 0, -d_y], [0, 1, d_x]] (eq. 3)."""
+    return np.array([[[1.0, 0.0, -dy], [0.0, 1.0, dx]] for dx, dy in positions])
+
+
+def own_wheels(nus: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """z_n^k = H_n nu^k for nus of shape (T, 3): returns (T, N, 2)."""
+    H = own_H(positions)
+    return np.einsum("nij,kj->kni", H, nus)
+
+
+def bilinear_values(nus: np.ndarray, positions: np.ndarray, delta: float = DELTA) -> np.ndarray:
+    """(R_i z_n^(k-1))' z_n^k for k = 1..T-1, i = 1, 2 (eq. 12); nus includes nu^0.
+
+    Returns shape (2, T-1, N).
+    """
+    R1 = rot2(math.pi / 2 - delta)
+    R2 = R1.T
+    Z = own_wheels(nus, positions)
+    a, b = Z[:-1], Z[1:]
+    return np.stack([np.sum((a @ R.T) * b, axis=-1) for R in (R1, R2)])
+
+
+def check_pk(nu0: np.ndarray, nu: np.ndarray, positions: np.ndarray, vmax: float) -> list[str]:
+    """Exact float64 check of P^K at nu^1..nu^K (true delta, no margin); list of violations."""
+    nus = np.vstack([nu0, nu])
+    bad = []
+    if not np.all(np.isfinite(nu)):
+        return ["non-finite"]
+    v = bilinear_values(nus, positions)
+    if np.any(v < 0.0):
+        i, k, n = np.unravel_index(int(np.argmin(v)), v.shape)
+        bad.append(f"steering R{i + 1} wheel {n} step {k + 1}: {v[i, k, n]:.3e}")
+    speed = np.linalg.norm(own_wheels(nu, positions), axis=-1)
+    if np.any(speed > vmax):
+        bad.append(f"wheel speed {speed.max():.12g} > {vmax}")
+    return bad
+
+
+def increments(nu0: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """u^k = nu^k - nu^(k-1), k = 1..K, flattened (eq. 9)."""
+    return np.diff(np.vstack([nu0, nu]), axis=0).ravel()
+
+
+def pose_rotation(psi: float) -> np.ndarray:
+    Rt = np.eye(3)
+    Rt[:2, :2] = rot2(psi)
+    return Rt
+
+
+def own_cost(nu0, nu, pose0, ref) -> float:
+    """g of eq. (18) with the prediction of eq. (19):
+    e^k = pose0 + Rot(psi0) * tau * sum_{l<k} nu^l - ref^k."""
+    nus = np.vstack([nu0, nu])
+    Rt = pose_rotation(pose0[2])
+    u = np.diff(nus, axis=0)
+    total = 0.0
+    for k in range(1, nus.shape[0]):
+        e = pose0 + TAU * Rt @ nus[:k].sum(axis=0) - ref[k]
+        total += float(e @ (Q_W * e) + u[k - 1] @ (R_W * u[k - 1]))
+    return total
+
+
+def cost_jacobians(nu0, pose0, ref):
+    """g(u) = (E0 + G u)' Q (E0 + G u) + u' R u as explicit matrices.
+
+    d e^k / d u^j = tau * Rot(psi0) * (k - j) for j < k (u^j enters nu^j..nu^(k-1)).
+    """
+    Rt = pose_rotation(pose0[2])
+    G = np.zeros((3 * K, 3 * K))
+    for k in range(1, K + 1):
+        for j in range(1, k):
+            G[3 * (k - 1) : 3 * k, 3 * (j - 1) : 3 * j] = TAU * (k - j) * Rt
+    E0 = np.concatenate([pose0 + TAU * k * Rt @ nu0 - ref[k] for k in range(1, K + 1)])
+    return E0, G
+
+
+def grad_cost(nu0, nu, pose0, ref) -> np.ndarray:
+    E0, G = cost_jacobians(nu0, pose0, ref)
+    u = increments(nu0, nu)
+    e = E0 + G @ u
+    return 2.0 * G.T @ (np.tile(Q_W, K) * e) + 2.0 * np.tile(R_W, K) * u
+
+
+def unconstrained_minimiser(nu0, pose0, ref) -> np.ndarray:
+    """nu^1..nu^K minimising g without any constraint."""
+    E0, G = cost_jacobians(nu0, pose0, ref)
+    Qd, Rd = np.diag(np.tile(Q_W, K)), np.diag(np.tile(R_W, K))
+    u = np.linalg.solve(G.T @ Qd @ G + Rd, -G.T @ Qd @ E0)
+    return nu0 + np.cumsum(u.reshape(K, 3), axis=0)
+
+
+# --------------------------------------------------------------------------------------------
+# Random cases
+# --------------------------------------------------------------------------------------------
+
+
+def make_model(positions, vmax, **planner):
+    settings = {"tau": TAU, "horizon": K, "max_iterations": 3, "rho": 0.01, "tolerance": 1e-6}
+    settings.update(planner)
+    data = {
+        "robot": {
+            "name": "r",
+            "wheels": [
+                {"name": f"w{i}", "position": [float(x), float(y)]}
+                for i, (x, y) in enumerate(positions)
+            ],
+        },
+        "limits": {"steer_rate": STEER_RATE},
+        "planner": settings,
+        "cost": {"type": "tracking", "q": Q_W.tolist(), "r": R_W.tolist()},
+        "constraints": [{"type": "wheel_speed", "max": float(vmax)}],
+    }
+    return build_model(parse_config(data, "test"))
+
+
+def random_layout(rng, N=None):
+    N = int(rng.integers(3, 9)) if N is None else N
+    ang = rng.uniform(0.0, 2 * np.pi, N)
+    r = rng.uniform(0.2, 0.8, N)
+    return np.column_stack([r * np.cos(ang), r * np.sin(ang)])
+
+
+@functools.cache
+def make_case(seed: int, tight: bool):
+    """(positions, nu0, pose0, reference window (K+1, 3), wheel speed limit)."""
+    rng = np.random.default_rng(seed)
+    pos = random_layout(rng)
+    while True:  # every wheel moving, clearly below the limit
+        nu0 = np.r_[rng.uniform(-2, 2, 2), rng.uniform(-3, 3)]
+        speed = np.linalg.norm(own_wheels(nu0[None], pos)[0], axis=-1)
+        if speed.min() > 0.3 and speed.max() < 4.0:
+            break
+    vmax = 1.05 * speed.max() if tight else 5.0
+    pose0 = np.r_[rng.uniform(-1, 1, 2), rng.uniform(-np.pi, np.pi)]
+    turn = rng.uniform(0.3, 1.2) * rng.choice([-1.0, 1.0])
+    nu_ref = np.r_[rot2(turn) @ nu0[:2] * rng.uniform(1.0, 1.6), nu0[2] + rng.uniform(-3, 3)]
+    ref = [pose0.copy()]
+    p = pose0.copy()
+    for _ in range(K):
+        p = p + TAU * np.r_[rot2(p[2]) @ nu_ref[:2], nu_ref[2]]
+        ref.append(p)
+    return pos, nu0, pose0, np.array(ref), vmax
+
+
+@functools.cache
+def planner_run(seed: int, tight: bool, max_iterations: int, rho: float, tolerance: float):
+    pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+    m = make_model(pos, vmax, max_iterations=max_iterations, rho=rho, tolerance=tolerance)
+    trace: list = []
+    res = Planner(m, nu0).step(pose0, ref, trace)
+    return m, res, trace
+
+
+# (seed, tight, rho): 3..8 wheels, both speed-limit regimes, three proximal weights.
+CASES = [
+    (0, False, 0.01),
+    (1, True, 0.01),
+    (2, False, 0.1),  # a wheel is driven to (almost) zero speed here: degenerate but valid
+    (3, True, 0.01),
+    (4, False, 1.0),
+    (5, True, 0.1),
+    (6, True, 0.01),
+    (9, False, 0.01),
+    (11, True, 1.0),
+    (14, False, 0.1),
+]
+CASE_IDS = [f"seed{s}-{'tight' if t else 'loose'}-rho{r}" for s, t, r in CASES]
+
+
+def many_iterations(seed, tight, rho):
+    return planner_run(seed, tight, 30, rho, 1e-9)
+
+
+# --------------------------------------------------------------------------------------------
+# Sanity of the independent implementation and of the cases
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("seed", "tight", "rho"), CASES, ids=CASE_IDS)
+def test_cases_are_constrained_and_own_cost_matches_library(seed, tight, rho):
+    """The steering limit matters in every case (the unconstrained optimum violates P^K), the
+    start is feasible, and g computed here equals the library's cost_value."""
+    pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+    m = make_model(pos, vmax, rho=rho)
+    np.testing.assert_array_equal(m.H, own_H(pos))
+    assert m.delta == pytest.approx(DELTA, rel=1e-15)
+
+    hold = np.tile(nu0, (K, 1))
+    assert check_pk(nu0, hold, pos, vmax) == []
+    free = unconstrained_minimiser(nu0, pose0, ref)
+    assert check_pk(nu0, free, pos, vmax) != [], "case does not exercise the steering limit"
+    # The gradient formula used by the KKT test is the gradient of own_cost.
+    g_free = grad_cost(nu0, free, pose0, ref)
+    assert np.linalg.norm(g_free) < 1e-9 * np.linalg.norm(grad_cost(nu0, hold, pose0, ref))
+
+    h = horizon_for(m, nu0, pose0, ref)
+    s = build_structure(m, h)
+    z0 = own_wheels(nu0[None], pos)[0]
+    step = build_step(m, s, h, z0 / np.linalg.norm(z0, axis=1)[:, None])
+    rng = np.random.default_rng(seed + 100)
+    for nu in (hold, free, hold + 0.3 * rng.normal(size=hold.shape)):
+        mine = own_cost(nu0, nu, pose0, ref)
+        assert cost_value(step, complete(m, step, nu)) == pytest.approx(mine, rel=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# 1. Every iterate satisfies P^K (Prop. 2.1 / Theorem 1.3 sustainability)
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("seed", "tight", "rho"), CASES, ids=CASE_IDS)
+def test_every_iterate_is_feasible_for_pk(seed, tight, rho):
+    pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+    m, res, trace = many_iterations(seed, tight, rho)
+    assert len(trace) >= 2, res.status
+    z0 = own_wheels(nu0[None], pos)[0]
+    directions = z0 / np.linalg.norm(z0, axis=1)[:, None]
+    step = build_step(
+        m,
+        build_structure(m, horizon_for(m, nu0, pose0, ref)),
+        horizon_for(m, nu0, pose0, ref),
+        directions,
+    )
+    for i, rec in enumerate(trace):
+        for name, nu in (("nu_hat", rec.nu_hat), ("nu_next", rec.nu_next)):
+            assert nu.shape == (K, 3)
+            assert check_pk(nu0, nu, pos, vmax) == [], f"iteration {i} {name}"
+            assert is_feasible(m, step, directions, nu), f"iteration {i} {name}"
+        if i:  # the trace is a chain: each iteration starts where the previous one ended
+            np.testing.assert_array_equal(rec.nu_hat, trace[i - 1].nu_next)
+    np.testing.assert_array_equal(res.nu[0], nu0)
+    np.testing.assert_array_equal(res.nu[1:], trace[-1].nu_next)
+    assert check_pk(nu0, res.nu[1:], pos, vmax) == []
+    # The iteration really moved to the steering boundary (the check is not vacuous): some
+    # bilinear value of the plan is tiny relative to |a||b| (the solver's margin is ~1.6e-7).
+    Z = own_wheels(res.nu, pos)
+    norms = np.linalg.norm(Z, axis=-1)
+    rel = bilinear_values(res.nu, pos) / (norms[:-1] * norms[1:])[None]
+    assert rel.min() < 1e-4
+
+
+@pytest.mark.parametrize(("seed", "tight"), [(0, False), (3, True), (6, True), (9, False)])
+def test_backward_rolling_start_gives_same_feasible_plans(seed, tight):
+    """Wheels given the opposite angle (rolling backward) keep the same velocity cone: every
+    iterate still satisfies P^K about z_n^0, and the first command turns no wheel by more than
+    delta from its given angle (eq. 11)."""
+    pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+    m = make_model(pos, vmax, max_iterations=10)
+    z0 = own_wheels(nu0[None], pos)[0]
+    aligned = np.arctan2(z0[:, 1], z0[:, 0])
+    flip = np.arange(len(pos)) % 2 == 0
+    angles0 = aligned + np.where(flip, np.pi, 0.0)
+    planner = Planner(m, nu0, angles0)
+    trace: list = []
+    res = planner.step(pose0, ref, trace)
+    assert trace, res.status
+    for i, rec in enumerate(trace):
+        assert check_pk(nu0, rec.nu_next, pos, vmax) == [], f"iteration {i}"
+    turned = res.angles - angles0
+    assert np.all(np.abs(turned) <= DELTA), turned
+    # The flipped wheels still roll backward, the others forward.
+    z1 = own_wheels(res.nu[1][None], pos)[0]
+    e = np.stack([np.cos(res.angles), np.sin(res.angles)], axis=1)
+    along = np.sum(e * z1, axis=1)
+    assert np.all(along[flip] < 0) and np.all(along[~flip] > 0)
+    # Same problem, same answer as with the aligned angles (the cone depends on z_n^0 only).
+    _, res_aligned, _ = planner_run(seed, tight, 10, 0.01, 1e-6)
+    np.testing.assert_allclose(res.nu, res_aligned.nu, atol=1e-5)
+
+
+# --------------------------------------------------------------------------------------------
+# 2. Theorem 1.2: descent inequality for the raw solver answer S(u_hat)
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("seed", "tight", "rho"), CASES, ids=CASE_IDS)
+def test_descent_inequality_of_solver_answer(seed, tight, rho):
+    _pos, nu0, pose0, ref, _vmax = make_case(seed, tight)
+    m, _res, trace = many_iterations(seed, tight, rho)
+    assert m.rho == rho
+    checked = 0
+    for i, rec in enumerate(trace):
+        g_hat = own_cost(nu0, rec.nu_hat, pose0, ref)
+        assert rec.cost_hat == pytest.approx(g_hat, rel=1e-11, abs=1e-14)
+        if rec.nu_solver is None:
+            continue
+        g_s = own_cost(nu0, rec.nu_solver, pose0, ref)
+        assert rec.cost_solver == pytest.approx(g_s, rel=1e-11, abs=1e-14)
+        du = increments(nu0, rec.nu_hat) - increments(nu0, rec.nu_solver)
+        lhs = rho * float(du @ du)
+        # Solver accuracy allows a tiny slack only. (With the library's Clarabel gap tolerance
+        # of 1e-6, answers near the fixed point were seen to raise g by up to ~3e-7 g.)
+        slack = 1e-6 * g_hat + 1e-12
+        assert lhs <= g_hat - g_s + slack, (
+            f"iteration {i}: rho|u_hat-S|^2 = {lhs:.6e} > g(u_hat)-g(S) = {g_hat - g_s:.6e}"
+        )
+        # Stronger form implied by the same argument: f = g + rho|u - u_hat|^2 is 2*rho-strongly
+        # convex and u_hat lies in the contracted (convex) set, so f(u_hat) >= f(S) + rho|..|^2,
+        # i.e. g(u_hat) - g(S) >= 2 rho |u_hat - S|^2. Catches a proximal weight below rho.
+        assert 2.0 * lhs <= g_hat - g_s + slack, f"iteration {i}: strong-convexity bound"
+        checked += 1
+    assert checked >= 2
+    # The first subproblem moves a lot, so the inequality is tested where the slack is
+    # negligible (lhs is ~600..15000 times the slack in these cases).
+    first = trace[0]
+    du = increments(nu0, first.nu_hat) - increments(nu0, first.nu_solver)
+    assert rho * float(du @ du) > 100.0 * (1e-6 * first.cost_hat + 1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# 3. Theorem 2.2: monotone improvement (exact, the planner promises it)
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("seed", "tight", "rho"), CASES, ids=CASE_IDS)
+def test_history_is_non_increasing(seed, tight, rho):
+    _pos, nu0, pose0, ref, _vmax = make_case(seed, tight)
+    _m, res, trace = many_iterations(seed, tight, rho)
+    h = np.asarray(res.history)
+    assert h.size >= 3
+    assert np.all(np.diff(h) <= 0.0), np.diff(h)
+    assert h[-1] < h[0]  # it does improve on the hold start
+    # history[0] is g of the hold start; history[-1] is g of the returned plan.
+    assert h[0] == pytest.approx(own_cost(nu0, np.tile(nu0, (K, 1)), pose0, ref), rel=1e-12)
+    assert h[-1] == pytest.approx(own_cost(nu0, res.nu[1:], pose0, ref), rel=1e-12)
+    assert res.cost == h[-1]
+    # Every iteration (accepted or kept) is non-increasing in the trace as well.
+    for rec in trace:
+        assert rec.cost_next <= rec.cost_hat
+    accepted = [rec.cost_next for rec in trace if rec.step > 0.0]
+    np.testing.assert_array_equal(h[1 : 1 + len(accepted)], accepted)
+    assert len(trace) <= 30
+
+
+# --------------------------------------------------------------------------------------------
+# 4. Theorem 1.1 / 2.1: the limit of the iteration is a KKT point of P^K
+# --------------------------------------------------------------------------------------------
+
+
+def kkt_residual(nu0, nu, pos, vmax, pose0, ref, active_rel=1e-3):
+    """Relative stationarity residual of P^K at nu^1..nu^K.
+
+    P^K in the increments u: min g(u) s.t. c_j(u) = (R_i a)' b >= 0 (a = z_n^(k-1), b = z_n^k,
+    a = z_n^0 fixed for k = 1) and s_j(u) = |z_n^k|^2 <= vmax^2. KKT: grad g = sum lam_j grad c_j
+    - sum mu_j grad s_j with lam, mu >= 0 on the active constraints; NNLS gives the best
+    multipliers and the residual. Returns (residual / |grad g|, #active steering, #active speed,
+    complementarity sum(lam_j * |slack_j|) / g).
+    """
+    nus = np.vstack([nu0, nu])
+    H = own_H(pos)
+    T = np.kron(np.tril(np.ones((K, K))), np.eye(3))  # d nu^(1..K) / d u, so grad_u = T' grad_nu
+    R1 = rot2(math.pi / 2 - DELTA)
+    cols, slacks = [], []
+    n_steer = n_speed = 0
+    for k in range(1, K + 1):
+        for n in range(len(pos)):
+            a, b = H[n] @ nus[k - 1], H[n] @ nus[k]
+            for R in (R1, R1.T):
+                value = (R @ a) @ b
+                if value <= active_rel * np.linalg.norm(a) * np.linalg.norm(b):
+                    g_nu = np.zeros(3 * K)
+                    g_nu[3 * (k - 1) : 3 * k] = H[n].T @ (R @ a)  # d/d nu^k
+                    if k >= 2:
+                        g_nu[3 * (k - 2) : 3 * (k - 1)] = H[n].T @ (R.T @ b)  # d/d nu^(k-1)
+                    cols.append(T.T @ g_nu)
+                    slacks.append(abs(value))
+                    n_steer += 1
+            if np.linalg.norm(b) >= vmax * (1 - active_rel):
+                g_nu = np.zeros(3 * K)
+                g_nu[3 * (k - 1) : 3 * k] = 2.0 * H[n].T @ b
+                cols.append(-(T.T @ g_nu))
+                slacks.append(abs(vmax**2 - b @ b))
+                n_speed += 1
+    grad = grad_cost(nu0, nu, pose0, ref)
+    if not cols:
+        return 1.0, 0, 0, 0.0
+    lam, res = nnls(np.array(cols).T, grad)
+    comp = float(lam @ np.array(slacks)) / own_cost(nu0, nu, pose0, ref)
+    return res / np.linalg.norm(grad), n_steer, n_speed, comp
+
+
+# Non-degenerate cases (no wheel passes through ~zero speed, see the report) with steering and,
+# for the tight ones, wheel-speed constraints active at the limit.
+KKT_CASES = [
+    (0, False),
+    (3, False),
+    (4, False),
+    (5, True),
+    (7, True),
+    (13, True),
+    (16, True),
+    (17, False),
+]
+
+
+@pytest.mark.parametrize(
+    ("seed", "tight"), KKT_CASES, ids=[f"seed{s}-{'tight' if t else 'loose'}" for s, t in KKT_CASES]
+)
+def test_limit_is_kkt_point_of_pk(seed, tight):
+    pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+    # Run to the fixed point: many iterations, a tolerance far below the solver's accuracy.
+    _m, res, trace = planner_run(seed, tight, 300, 0.01, 1e-10)
+    nu = res.nu[1:]
+    assert check_pk(nu0, nu, pos, vmax) == []
+    # The fixed point is reached: either the step fell below the tolerance, or the last solver
+    # answer was rejected because it no longer decreased g (solver noise near the fixed point).
+    # Both must come after steps that shrank by orders of magnitude, not after a solver failure.
+    last = trace[-1]
+    assert res.status.endswith("converged") or last.nu_solver is not None, res.status
+    accepted = [r.step for r in trace if r.step > 0.0]
+    assert len(accepted) >= 2
+    assert accepted[-1] < 1e-3 and accepted[-1] < 1e-2 * accepted[0], accepted
+    # Non-degeneracy precondition of the KKT test (constraint qualification): no wheel stops.
+    speeds = np.linalg.norm(own_wheels(res.nu, pos), axis=-1)
+    assert speeds.min() > 0.05
+
+    resid, n_steer, n_speed, comp = kkt_residual(nu0, nu, pos, vmax, pose0, ref)
+    # Active constraints: bilinear value or speed slack within 1e-3 of |a||b| (resp. vmax).
+    # Why 1e-3 and not ~1e-8: Algorithm 1 stops when the solver's answers (accurate only to its
+    # gap/feasibility tolerances) no longer decrease g, i.e. at steps of ~1e-4..1e-8 while the
+    # sequence still converges linearly; the remaining distance to the exact fixed point leaves
+    # some constraints that are active in the limit at a relative slack up to ~1e-4. Measured
+    # residuals are 1e-6..1e-4; the bound 1e-3 relative to |grad g| (O(0.1..1) here) is still
+    # >100x below the residual after the first iteration (checked below, 0.25..0.7), so a
+    # non-stationary limit would be caught.
+    assert n_steer >= 1
+    if tight:  # these tight cases were chosen so that wheel speed cones bind at the limit
+        assert n_speed >= 1
+    assert resid < 1e-3, (resid, n_steer, n_speed)
+    assert comp < 1e-3
+    # Discrimination: after the first iteration the point is clearly not stationary.
+    early = trace[0].nu_next
+    assert kkt_residual(nu0, early, pos, vmax, pose0, ref)[0] > 10 * max(resid, 1e-4)
+
+
+# --------------------------------------------------------------------------------------------
+# 5. Closed loop from rest on random layouts
+# --------------------------------------------------------------------------------------------
+
+
+def straight_reference(direction: float, speed: float, duration: float, yaw_rate: float):
+    t = np.linspace(0.0, duration, 11)
+    return np.column_stack(
+        [t, speed * t * math.cos(direction), speed * t * math.sin(direction), yaw_rate * t]
+    )
+
+
+REST_CASES = [
+    (21, "line", 5.0),
+    (22, "line", 0.6),  # the wheel speed limit binds
+    (23, "bezier", 5.0),
+    (24, "line", 5.0),
+]
+
+
+@pytest.mark.parametrize(
+    ("seed", "kind", "vmax"), REST_CASES, ids=[f"seed{s}-{k}-v{v}" for s, k, v in REST_CASES]
+)
+def test_start_from_rest_moves_within_limits(seed, kind, vmax):
+    rng = np.random.default_rng(seed)
+    pos = random_layout(rng)
+    m = make_model(pos, vmax, max_iterations=3)
+    if kind == "bezier":
+        samples = resample(paper_bezier(), TAU)
+    else:
+        samples = resample(
+            straight_reference(
+                rng.uniform(0.6, 2.5), rng.uniform(0.4, 0.8), 0.8, rng.uniform(-0.5, 0.5)
+            ),
+            TAU,
+        )
+    sim = simulate(m, samples, start="rest")
+    T = samples.shape[0] - 1
+    assert sim.poses.shape == (T + 1, 3)
+    np.testing.assert_array_equal(sim.nu[0], 0.0)
+
+    # No executed command breaks the steering rate or the speed limit.
+    assert np.all(np.abs(sim.rates) <= STEER_RATE), np.abs(sim.rates).max()
+    own_rates = np.diff(sim.angles, axis=0) / TAU
+    assert np.all(np.abs(own_rates) <= STEER_RATE)
+    # Not vacuous: the wheels have to turn by more than 0.3 rad from 0, which the planner does at
+    # (almost) the full rate.
+    assert np.abs(sim.rates).max() > 0.9 * STEER_RATE
+    Z = own_wheels(sim.nu, pos)
+    speed = np.linalg.norm(Z, axis=-1)
+    assert np.all(speed <= vmax)
+    assert np.all(np.abs(sim.speeds) <= vmax)
+    # Successive executed wheel velocities satisfy eq. (12) with the true delta (a stopped
+    # wheel gives 0, which is allowed).
+    assert np.all(bilinear_values(sim.nu, pos) >= 0.0)
+    # The reported angles are the wheels' real headings: moving wheels are aligned with z.
+    e = np.stack([np.cos(sim.angles), np.sin(sim.angles)], axis=-1)
+    cross = e[..., 0] * Z[..., 1] - e[..., 1] * Z[..., 0]
+    assert np.all(np.abs(cross) <= 1e-9 * np.maximum(speed, 1e-12))
+    np.testing.assert_allclose(np.abs(sim.speeds), speed, rtol=1e-9, atol=1e-12)
+
+    # The robot moves and makes progress toward the reference's end.
+    goal = samples[-1, 1:3]
+    start_dist = np.linalg.norm(goal - sim.poses[0, :2])
+    final_dist = np.linalg.norm(goal - sim.poses[-1, :2])
+    assert speed.max() > 0.1
+    assert final_dist < 0.5 * start_dist, (start_dist, final_dist)
+    # ...and follows it: the tracking error is small compared with the path length.
+    err = np.linalg.norm(sim.poses[:, :2] - sim.reference[:, :2], axis=1)
+    assert err[-1] < 0.25 * start_dist
