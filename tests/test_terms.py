@@ -1,0 +1,102 @@
+"""Built-in constraint and cost terms change plans the way their equations say."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from swmr_cli.config import parse_config
+from swmr_cli.kinematics import wheel_velocities
+from swmr_cli.model import Model, build_model
+from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.simulate import Simulation, simulate
+
+WHEELS = [
+    {"name": "fl", "position": [0.3275, 0.1675]},
+    {"name": "rl", "position": [-0.3275, 0.1675]},
+    {"name": "fr", "position": [0.3275, -0.1675]},
+    {"name": "rr", "position": [-0.3275, -0.1675]},
+]
+
+
+def model(constraints: list[dict[str, Any]], cost: Any = None) -> Model:
+    doc: dict[str, Any] = {
+        "robot": {"wheels": WHEELS},
+        "limits": {"steer_rate": 5 * np.pi},
+        "constraints": [{"type": "wheel_speed", "max": 5.0}, *constraints],
+    }
+    if cost is not None:
+        doc["cost"] = cost
+    return build_model(parse_config(doc, "test"))
+
+
+def run(m: Model, start: str = "rest") -> Simulation:
+    return simulate(m, resample(paper_bezier(), m.tau), start)
+
+
+def steering_ok(sim: Simulation, m: Model) -> bool:
+    return bool(np.max(np.abs(sim.rates)) <= m.steer_rate)
+
+
+@pytest.fixture(scope="module")
+def free() -> Simulation:
+    return run(model([]))
+
+
+def test_chassis_linear_and_angular(free: Simulation) -> None:
+    assert np.max(np.hypot(free.nu[:, 0], free.nu[:, 1])) > 1.5  # the limit will bind
+    m = model([{"type": "chassis_velocity", "linear": 1.5, "angular": 3.0}])
+    sim = run(m)
+    assert np.max(np.hypot(sim.nu[:, 0], sim.nu[:, 1])) <= 1.5
+    assert np.max(np.abs(sim.nu[:, 2])) <= 3.0
+    assert steering_ok(sim, m)
+
+
+def test_chassis_norm(free: Simulation) -> None:
+    m = model([{"type": "chassis_velocity", "max": 2.0}])
+    sim = run(m)
+    assert np.max(np.linalg.norm(sim.nu, axis=1)) <= 2.0
+
+
+def test_acceleration(free: Simulation) -> None:
+    acc_free = np.linalg.norm(np.diff(free.nu, axis=0), axis=1) / 0.01
+    assert acc_free.max() > 30.0
+    m = model([{"type": "acceleration", "max": 30.0}])
+    sim = run(m)
+    acc = np.linalg.norm(np.diff(sim.nu, axis=0), axis=1) / 0.01
+    assert acc.max() <= 30.0
+    assert steering_ok(sim, m)
+    assert np.linalg.norm(sim.poses[-1, :2] - sim.poses[0, :2]) > 0.5  # and it still drives
+
+
+def test_velocity_direction(free: Simulation) -> None:
+    m = model([{"type": "velocity_direction", "wheel": "rl", "beta": [1.0, 0.0]}])
+    z_free = wheel_velocities(free.nu, m.positions)[:, 1]
+    assert np.min(z_free @ np.array([1.0, 0.0])) < -1.0  # unconstrained, rl rolls back
+    sim = run(m)
+    z = wheel_velocities(sim.nu, m.positions)[:, 1]
+    assert np.min(z @ np.array([1.0, 0.0])) >= 0.0
+
+
+def test_velocity_direction_unknown_wheel() -> None:
+    with pytest.raises(Exception, match="not in the layout") as info:
+        model([{"type": "velocity_direction", "wheel": "zz", "beta": [1.0, 0.0]}])
+    assert getattr(info.value, "field", "") == "constraints[1]"
+
+
+def test_speed_regulation_reaches_the_target_velocity() -> None:
+    m = model([], {"type": "speed_regulation", "velocity": [1.0, 0.5, 0.5]})
+    sim = run(m)
+    assert np.allclose(sim.nu[-1], [1.0, 0.5, 0.5], atol=1e-2)
+    assert steering_ok(sim, m)
+
+
+def test_effort_lowers_wheel_speeds(free: Simulation) -> None:
+    costs = [{"type": "tracking"}, {"type": "effort", "wheel": 0.5}]
+    m = model([], costs)
+    sim = run(m)
+    speeds = np.abs(sim.speeds).mean()
+    assert speeds < np.abs(free.speeds).mean()
+    assert steering_ok(sim, m)
