@@ -129,6 +129,8 @@ class StepData:
         squares: The cost term's squares as (M, c, w) (for evaluating g).
         cu: Constant of the increments u = Mu x + cu.
         horizon: The handles this step was built on.
+        move: tau * Rot(psi_0)' so that a row velocity times it is a pose step (eq. 19).
+        e_offset: xi(t_0) - xi_r^k for k = 1..K, shape (K, 3).
     """
 
     A_data: Array
@@ -137,6 +139,8 @@ class StepData:
     squares: tuple[tuple[Matrix, Array, Array], ...]
     cu: Array
     horizon: Horizon
+    move: Array
+    e_offset: Array
 
 
 def horizon_for(model: Model, nu0: Array, pose0: Array, reference: Array) -> Horizon:
@@ -463,7 +467,7 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
             fast.append((sp.csr_array(sq.expr.M), sq.expr.c, sq.weights))
     cu = h.increments().c
     q += s.MuT2 @ cu
-    return StepData(A_data, b, q, tuple(fast), cu, h)
+    return StepData(A_data, b, q, tuple(fast), cu, h, tau * rot.T, h.pose0 - h.reference[1:])
 
 
 def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
@@ -513,13 +517,8 @@ def iteration_data(
 
 def complete(model: Model, step: StepData, nu: Array) -> Array:
     """The full decision vector for velocities nu^1..nu^K with exact errors of eq. (19)."""
-    h = step.horizon
-    c, si = np.cos(h.pose0[2]), np.sin(h.pose0[2])
-    rot = np.array([[c, -si, 0.0], [si, c, 0.0], [0.0, 0.0, 1.0]])
-    nus = np.vstack([h.nu0, nu[:-1]])  # nu^0..nu^(K-1)
-    moves = model.tau * nus @ rot.T  # (K, 3)
-    poses = h.pose0 + np.cumsum(moves, axis=0)
-    e = poses - h.reference[1:]
+    nus = np.concatenate([step.horizon.nu0[None], nu[:-1]])  # nu^0..nu^(K-1)
+    e = step.e_offset + np.cumsum(nus @ step.move, axis=0)
     return np.concatenate([nu.ravel(), e.ravel()])
 
 

@@ -9,7 +9,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from .compile import Structure, build_step, build_structure, horizon_for
+from .compile import StepData, Structure, build_step, build_structure, horizon_for
 from .kinematics import STOP_SPEED, next_angles, signed_speeds, steer_rotations, wrap_half_pi
 from .model import Model
 from .solve import CHECK_TIGHTEN, ConicSolver, Outcome, algorithm1, is_feasible
@@ -119,8 +119,7 @@ class Planner:
             self._solver = ConicSolver(self._structure)
         assert self._solver is not None
 
-        z0 = self._wheels(self.nu0)
-        at_rest = bool(np.all(np.hypot(z0[:, 0], z0[:, 1]) <= STOP_SPEED))
+        at_rest = not self._moving.any()
         kind = "warm"
         init: Array | None = None
         directions = np.zeros((m.N, 2))
@@ -145,14 +144,18 @@ class Planner:
             if self.previous is not None:
                 candidates.append(("warm", np.vstack([self.previous[1:], self.previous[-1:]])))
             candidates.append(("hold", np.tile(self.nu0, (m.K, 1))))
+            built: tuple[Array, StepData] | None = None
             for name, cand in candidates:
-                dirs = self._directions(self._wheels(cand[0]))
-                st = build_step(m, self._structure, h, dirs)
+                # headings depend on the candidate only through stopped wheels
+                if built is None or not self._all_moving:
+                    dirs = self._directions(self._wheels(cand[0]))
+                    built = (dirs, build_step(m, self._structure, h, dirs))
+                dirs, st = built
                 if is_feasible(m, st, dirs, cand):
                     kind, init, directions, step = name, cand, dirs, st
                     break
             if init is None:  # nu0 itself breaks a limit: brake along it (keeps every heading)
-                directions = self._directions(z0)
+                directions = self._directions(self._wheels(self.nu0))
                 step = build_step(m, self._structure, h, directions)
                 init = self._scaled_hold(self.nu0, step, directions)
                 kind = "brake"

@@ -125,8 +125,10 @@ class ConicSolver:
 
 
 @lru_cache(maxsize=32)
-def _check_rotations(delta: float) -> tuple[Array, Array]:
-    return steer_rotations(delta * (1.0 - CHECK_TIGHTEN))
+def _check_rotations_stacked(delta: float) -> Array:
+    """[R_1' R_2'] of eq. (12) with the check's margin, so that ``a @ RR`` is (R_1 a, R_2 a)."""
+    R1, R2 = steer_rotations(delta * (1.0 - CHECK_TIGHTEN))
+    return np.hstack([R1.T, R2.T])
 
 
 def _prediction(model: Model, step: StepData, nu: Array, Z: Array, x: Array | None) -> Trajectory:
@@ -155,22 +157,21 @@ def is_feasible(
         nu: Velocities, shape (K, 3).
         x: ``complete(model, step, nu)`` if already computed.
     """
-    if not np.all(np.isfinite(nu)):
+    if not np.isfinite(nu.sum()):  # NaN or inf anywhere makes the sum non-finite
         return False
-    R1, R2 = _check_rotations(model.delta)
+    RR = _check_rotations_stacked(model.delta)
     Z = (nu @ model.H.reshape(-1, 3).T).reshape(nu.shape[0], model.N, 2)  # z_n^k = H_n nu^k
     prev = np.concatenate([directions[None], Z[:-1]])  # heading / velocity before each step
     # (R_i a)' b >= 0 for i = 1, 2 (eq. 12), all wheels and steps at once
-    for R in (R1, R2):
-        if ((prev @ R.T) * Z).sum(axis=-1).min() < 0.0:
-            return False
+    Ra = prev @ RR  # (K, N, 4): R_1 a, R_2 a
+    if (Ra * np.concatenate([Z, Z], axis=-1)).reshape(-1, 2, 2).sum(axis=-1).min() < 0.0:
+        return False
     if not model.constraints:
         return True
     traj = _prediction(model, step, nu, Z, x)
     for term in model.constraints:
         for ev in term.evaluate(traj):
-            bound = ev.limit - CHECK_TIGHTEN * abs(ev.limit)
-            if np.any(ev.used > bound):
+            if np.max(ev.used) > ev.limit - CHECK_TIGHTEN * abs(ev.limit):
                 return False
     return True
 

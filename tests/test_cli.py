@@ -53,6 +53,7 @@ def test_plan_writes_contract(tmp_path: Path, start: str) -> None:
     cols = read_plan(out)
     assert cols["k"].tolist() == list(range(101))
     assert audit_plan(cols, POS, NAMES, 5 * np.pi, 5.0, 0.01) == []
+    assert runner.invoke(app, ["check", str(LAYOUT), str(out)]).exit_code == 0
     assert cols["x"][-1] == pytest.approx(1.0, abs=0.05)
 
 
@@ -66,6 +67,7 @@ def test_overrides(tmp_path: Path) -> None:
     assert set(cols["iterations"][1:]) <= {1.0, 2.0}
     assert cols["iterations"][1:].max() == 2
     assert audit_plan(cols, POS, NAMES, 5 * np.pi, 5.0, 0.01) == []
+    assert runner.invoke(app, ["check", str(LAYOUT), str(out)]).exit_code == 0
 
 
 def _bad_layout(tmp_path: Path, text: str) -> Path:
