@@ -124,12 +124,13 @@ def _header(config: Config, model: Model, sim: Simulation, start: str, ref: Path
 
 
 def _simulate(
-    model: Model, samples: np.ndarray, start: str, source: str, progress: Any = None
+    model: Model, samples: np.ndarray, start: str, sources: tuple[str, str], progress: Any = None
 ) -> Simulation:
+    """simulate(), naming the file an error is about: (layout, reference)."""
     try:
         return simulate(model, samples, start, progress)
-    except ConfigError as e:  # a start-state problem: the layout's, or the reference's
-        e.source = e.source or source
+    except SwmrError as e:
+        e.source = e.source or (sources[1] if e.field == "--start" else sources[0])
         raise
 
 
@@ -179,9 +180,7 @@ def plan(
                 field="--output",
             )
         if quiet:
-            sim = _simulate(
-                model, samples, start.value, str(ref if start == "reference" else layout)
-            )
+            sim = _simulate(model, samples, start.value, (str(layout), str(ref)))
         else:
             with Progress(
                 TextColumn("planning"),
@@ -196,7 +195,7 @@ def plan(
                     model,
                     samples,
                     start.value,
-                    str(ref if start == "reference" else layout),
+                    (str(layout), str(ref)),
                     progress=lambda done, _t: bar.update(task, completed=done),
                 )
         if kind is Format.json:

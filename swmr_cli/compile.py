@@ -148,30 +148,28 @@ def horizon_for(model: Model, nu0: Array, pose0: Array, reference: Array) -> Hor
     return Horizon(model.K, model.tau, model.positions, nu0, pose0, reference)
 
 
+def blame(model: Model, kind: str, index: int, problem: str) -> PluginError:
+    """A plugin-contract error naming the term's table and plugin (see ``Model.*_refs``)."""
+    refs = model.constraint_refs if kind == "constraint" else model.cost_refs
+    terms: tuple[object, ...] = model.constraints if kind == "constraint" else model.costs
+    field, origin = (
+        refs[index] if index < len(refs) else (f"{kind}[{index}]", type(terms[index]).__name__)
+    )
+    return PluginError(f"{origin} {problem}; fix or update that plugin", field=field)
+
+
 def _blocks(cones: list[Cone] | tuple[Cone, ...], term: str) -> list[Block]:
     out = []
     for cone in cones:
         if not isinstance(cone, Cone):
-            raise PluginError(f"constraint {term!r} returned {type(cone).__name__}, not a Cone")
+            raise PluginError(f"returned {type(cone).__name__} from cones(), not a Cone")
         coo = sp.coo_array(cone.expr.M)
         out.append(Block(cone.kind, cone.dim, coo.row, coo.col, -coo.data, cone.expr.c.copy()))
     return out
 
 
 def _term_blocks(model: Model, h: Horizon) -> list[list[Block]]:
-    out = []
-    for term in model.constraints:
-        name = type(term).__name__
-        try:
-            cones = list(term.cones(h))
-        except Exception as err:  # a plugin may fail in any way; name it
-            raise PluginError(f"constraint {name} failed to build its cones: {err}") from None
-        blocks = _blocks(cones, name)
-        for b in blocks:
-            if b.cols.size and b.cols.max() >= h.n:
-                raise PluginError(f"constraint {name} wrote outside the decision vector")
-        out.append(blocks)
-    return out
+    return [_term_blocks_one(model, t, h) for t in range(len(model.constraints))]
 
 
 def _check_invariance(model: Model, h: Horizon, blocks: list[list[Block]]) -> None:
@@ -185,10 +183,10 @@ def _check_invariance(model: Model, h: Horizon, blocks: list[list[Block]]) -> No
         h.pose0 + rng.normal(size=3),
         h.reference + rng.normal(size=h.reference.shape),
     )
-    for term, mine in zip(model.constraints, blocks, strict=True):
+    for t, (term, mine) in enumerate(zip(model.constraints, blocks, strict=True)):
         if term.time_varying:
             continue
-        theirs = _blocks(list(term.cones(other)), type(term).__name__)
+        theirs = _term_blocks_one(model, t, other)
         same = len(mine) == len(theirs) and all(
             a.kind == b.kind
             and np.array_equal(a.rows, b.rows)
@@ -198,9 +196,12 @@ def _check_invariance(model: Model, h: Horizon, blocks: list[list[Block]]) -> No
             for a, b in zip(mine, theirs, strict=False)
         )
         if not same:
-            raise PluginError(
-                f"constraint {type(term).__name__} declares time_varying = False but its cones "
-                "depend on the state; set time_varying = True"
+            raise blame(
+                model,
+                "constraint",
+                t,
+                "declares time_varying = False but its cones depend on the state "
+                "(set time_varying = True)",
             )
 
 
@@ -447,8 +448,7 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
             for j, row0, coo0, ncoo in offsets:
                 blk = blocks[j]
                 if blk.vals.size != ncoo:
-                    name = type(model.constraints[t]).__name__
-                    raise PluginError(f"constraint {name} changed its sparsity between steps")
+                    raise blame(model, "constraint", t, "changed its sparsity between steps")
                 vals[coo0 : coo0 + ncoo] = blk.vals
                 b[row0 : row0 + blk.b.size] = blk.b
         fresh = vals[s.perm]
@@ -473,22 +473,32 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
 def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
     """Squares of every cost term (g is their sum), checked against the contract."""
     out: list[Square] = []
-    for term in model.costs:
-        name = type(term).__name__
+    for i, term in enumerate(model.costs):
         try:
             squares = list(term.squares(h))
         except Exception as err:  # a plugin may fail in any way; name it
-            raise PluginError(f"cost {name} failed to build its squares: {err}") from None
+            problem = f"failed in squares(): {type(err).__name__}: {err}"
+            raise blame(model, "cost", i, problem) from None
         for sq in squares:
             if not isinstance(sq, Square) or sq.expr.M.shape[1] != h.n:
-                raise PluginError(f"cost {name} returned something that is not a Square of h")
+                raise blame(model, "cost", i, "returned something that is not a Square of h")
         out.extend(squares)
     return tuple(out)
 
 
 def _term_blocks_one(model: Model, t: int, h: Horizon) -> list[Block]:
     term = model.constraints[t]
-    return _blocks(list(term.cones(h)), type(term).__name__)
+    try:
+        blocks = _blocks(list(term.cones(h)), type(term).__name__)
+    except PluginError as err:
+        raise blame(model, "constraint", t, err.message) from None
+    except Exception as err:  # a plugin may fail in any way; name it
+        problem = f"failed in cones(): {type(err).__name__}: {err}"
+        raise blame(model, "constraint", t, problem) from None
+    for b in blocks:
+        if b.cols.size and b.cols.max() >= h.n:
+            raise blame(model, "constraint", t, "wrote outside the decision vector")
+    return blocks
 
 
 def iteration_data(

@@ -11,7 +11,7 @@ from pydantic import ValidationError
 from .config import Config, TermSpec, Wheel, format_validation_error, wheel_problem
 from .errors import ConfigError, PluginError
 from .kinematics import characteristic_matrices
-from .registry import resolve
+from .registry import find, resolve
 from .terms import Array, ConstraintTerm, CostTerm, LayoutTerm
 
 
@@ -35,6 +35,9 @@ class Model:
         constraints: Convex constraint terms U_j.
         initial_velocity: nu^0 of the default start [m/s, m/s, rad/s].
         initial_angles: Steering angles of the default start [rad], or None (aligned).
+        constraint_refs: Per constraint term, (field in the file, "plugin 'x' from dist v"),
+            so errors found later while compiling still name their origin.
+        cost_refs: The same for the cost terms.
     """
 
     name: str
@@ -52,6 +55,8 @@ class Model:
     constraints: tuple[ConstraintTerm, ...]
     initial_velocity: Array
     initial_angles: Array | None
+    constraint_refs: tuple[tuple[str, str], ...] = ()
+    cost_refs: tuple[tuple[str, str], ...] = ()
 
     @property
     def N(self) -> int:
@@ -176,6 +181,10 @@ def build_model(config: Config, source: str = "<config>") -> Model:
             field="initial.angles",
         )
 
+    def origin(spec: TermSpec, group: str) -> str:
+        found = [f for f in find(group) if f.name == spec.type]
+        return f"plugin {spec.type!r} from {found[0].distribution} {found[0].version}"
+
     def term(spec: TermSpec, group: str, base: type, field: str) -> object:
         try:
             return _term(spec, group, base, field, source, positions, names)
@@ -185,13 +194,20 @@ def build_model(config: Config, source: str = "<config>") -> Model:
     cost_specs = config.cost if isinstance(config.cost, list) else [config.cost]
     if not cost_specs:
         raise ConfigError("no cost given; add a [cost] table", source=source, field="cost")
+    cost_fields = ["cost" if len(cost_specs) == 1 else f"cost[{i}]" for i in range(len(cost_specs))]
     costs = tuple(
-        term(c, "swmr.costs", CostTerm, "cost" if len(cost_specs) == 1 else f"cost[{i}]")
-        for i, c in enumerate(cost_specs)
+        term(c, "swmr.costs", CostTerm, f) for c, f in zip(cost_specs, cost_fields, strict=True)
     )
     constraints = tuple(
         term(c, "swmr.constraints", ConstraintTerm, f"constraints[{i}]")
         for i, c in enumerate(config.constraints)
+    )
+    constraint_refs = tuple(
+        (f"constraints[{i}]", origin(c, "swmr.constraints"))
+        for i, c in enumerate(config.constraints)
+    )
+    cost_refs = tuple(
+        (f, origin(c, "swmr.costs")) for c, f in zip(cost_specs, cost_fields, strict=True)
     )
     p = config.planner
     return Model(
@@ -210,4 +226,6 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         constraints=constraints,  # type: ignore[arg-type]
         initial_velocity=np.array(config.initial.velocity, dtype=float),
         initial_angles=None if angles is None else np.array(angles, dtype=float),
+        constraint_refs=constraint_refs,
+        cost_refs=cost_refs,
     )

@@ -79,6 +79,12 @@ def resolve(group: str, name: str) -> tuple[Found, Any]:
             f"no {group} plugin named {name!r} is installed (known: {known}); "
             "fix the type or pip install the plugin"
         )
+    dists = sorted({f.distribution for f in found})
+    if len(dists) > 1:
+        raise PluginError(
+            f"{group} plugin {name!r} is provided by {' and '.join(dists)}; uninstall all but "
+            "one of them (which one to use is not a guess swmr makes)"
+        )
     return found[0], load(found[0])
 
 
