@@ -77,6 +77,7 @@ class Structure:
         rot_idx: Positions in ``coo_vals`` of the rotation entries of the dynamics, (K-1, 4).
         step1_idx: Positions in ``coo_vals`` of the step-1 half-plane rows, (2N, 3).
         rot_pos, step1_pos: The same entries as positions in ``A.data`` (CSC order).
+        step1_maps: R_j' H_n for j = 1, 2 and every wheel, shape (2N, 2, 3).
         varying_pos: Positions in ``A.data`` written by time-varying plugin terms.
         step1_row0: First row of the step-1 block.
         ball_row0: First row of the ball block.
@@ -105,6 +106,7 @@ class Structure:
     step1_idx: np.ndarray
     rot_pos: np.ndarray
     step1_pos: np.ndarray
+    step1_maps: Array
     varying_pos: np.ndarray
     step1_row0: int
     ball_row0: int
@@ -371,6 +373,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         step1_idx=step1_idx,
         rot_pos=csc_pos[rot_idx],
         step1_pos=csc_pos[step1_idx],
+        step1_maps=np.concatenate([R_pair[0].T @ model.H, R_pair[1].T @ model.H]),
         varying_pos=varying_pos,
         step1_row0=step1_row0,
         ball_row0=ball_row0,
@@ -413,10 +416,9 @@ def _ball_map(
 
 def step_directions_rows(model: Model, s: Structure, directions: Array) -> Array:
     """Coefficients of the step-1 half-planes (R_j d_n)' H_n nu^1 >= 0, shape (2N, 3)."""
-    R1, R2 = s.rotations
-    g = np.concatenate([directions @ R1.T, directions @ R2.T])  # (2N, 2): R_j d_n
-    Hs = np.concatenate([model.H, model.H])  # (2N, 2, 3)
-    return np.asarray(np.einsum("ri,rij->rj", g, Hs))
+    # (R_j d)' H = d' (R_j' H): one batched product with the precomputed R_j' H_n
+    d = np.concatenate([directions, directions])[:, None, :]  # (2N, 1, 2)
+    return np.asarray((d @ s.step1_maps)[:, 0, :])
 
 
 def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> StepData:

@@ -84,8 +84,8 @@ class Planner:
         signs = np.where(self._moving, self.signs, np.where(along < 0, -1.0, 1.0))
         return np.asarray(signs[:, None] * e)
 
-    def _set_motion(self) -> None:
-        z0 = self._wheels(self.nu0)
+    def _set_motion(self, z0: Array | None = None) -> None:
+        z0 = self._wheels(self.nu0) if z0 is None else z0
         self._moving = np.hypot(z0[:, 0], z0[:, 1]) > STOP_SPEED
         self._all_moving = bool(self._moving.all())
 
@@ -193,7 +193,7 @@ class Planner:
         self.angles = new_angles
         self.nu0 = plan[0].copy()
         self.previous = plan.copy()
-        self._set_motion()
+        self._set_motion(z1)
         return StepResult(
             nu=nu,
             angles=new_angles.copy(),

@@ -245,8 +245,9 @@ def algorithm1(
                 trace.append(IterationRecord(nu_hat, nu_new, nu_hat, g_hat, g_new, g_hat, 0.0))
             break
         cand, g_c, t_len = accepted
-        du = np.diff(np.vstack([np.zeros(3), cand - nu_hat]), axis=0)
-        size = float(np.linalg.norm(du))
+        d = cand - nu_hat
+        d[1:] -= (cand - nu_hat)[:-1]  # u-space step: u^k = nu^k - nu^(k-1), nu^0 fixed
+        size = float(np.sqrt(np.einsum("ij,ij->", d, d)))
         if trace is not None:
             trace.append(IterationRecord(nu_hat, nu_new, cand, g_hat, g_new, g_c, size))
         nu_hat, g_hat = cand, g_c
