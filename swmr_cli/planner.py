@@ -9,7 +9,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from .compile import StepData, Structure, build_step, build_structure, horizon_for
+from .compile import StepData, Structure, build_step, build_structure, complete, horizon_for
 from .kinematics import STOP_SPEED, next_angles, signed_speeds, steer_rotations, wrap_half_pi
 from .model import Model
 from .solve import CHECK_TIGHTEN, ConicSolver, Outcome, algorithm1, is_feasible
@@ -124,6 +124,7 @@ class Planner:
         init: Array | None = None
         directions = np.zeros((m.N, 2))
         step = None
+        x_init: Array | None = None
         if at_rest:
             desired = self.desired_velocity(pose, reference)
             if np.linalg.norm(desired) <= 1e-9:
@@ -151,8 +152,9 @@ class Planner:
                     dirs = self._directions(self._wheels(cand[0]))
                     built = (dirs, build_step(m, self._structure, h, dirs))
                 dirs, st = built
-                if is_feasible(m, st, dirs, cand):
-                    kind, init, directions, step = name, cand, dirs, st
+                x_cand = complete(m, st, cand)
+                if is_feasible(m, st, dirs, cand, x_cand):
+                    kind, init, directions, step, x_init = name, cand, dirs, st, x_cand
                     break
             if init is None:  # nu0 itself breaks a limit: brake along it (keeps every heading)
                 directions = self._directions(self._wheels(self.nu0))
@@ -173,6 +175,7 @@ class Planner:
             directions,
             deadline,
             trace,  # type: ignore[arg-type]
+            x_init,
         )
         return self._finish(outcome.nu, outcome, f"{kind}:{outcome.status}", t0)
 

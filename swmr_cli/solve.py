@@ -185,6 +185,7 @@ def algorithm1(
     directions: Array,
     deadline: float | None = None,
     trace: list[IterationRecord] | None = None,
+    x_init: Array | None = None,
 ) -> Outcome:
     """Iterate u_(m+1) = S(u_(m)) from a strictly feasible ``nu_init`` (Algorithm 1).
 
@@ -197,10 +198,11 @@ def algorithm1(
         directions: Step-1 wheel headings, shape (N, 2).
         deadline: ``time.perf_counter()`` value after which no new iteration starts.
         trace: If given, one :class:`IterationRecord` is appended per iteration.
+        x_init: ``complete(model, step, nu_init)`` if the caller has it already.
     """
     K = model.K
     nu_hat = np.array(nu_init, dtype=float)
-    g_hat = cost_value(step, complete(model, step, nu_hat))
+    g_hat = cost_value(step, complete(model, step, nu_hat) if x_init is None else x_init)
     history = [g_hat]
     status = "max_iterations"
     solver_s = 0.0
