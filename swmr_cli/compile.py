@@ -61,6 +61,25 @@ class Block:
 
 
 @dataclass(frozen=True)
+class VaryingBlock:
+    """Where a time-varying term's block lives, to refresh it every period.
+
+    Attributes:
+        index: Block index in the term's ``cones()`` list.
+        row0: First constraint row.
+        b_size: Rows of the block.
+        keys: Sorted ``row * n + col`` of its compiled pattern.
+        positions: Matching positions in ``A.data``.
+    """
+
+    index: int
+    row0: int
+    b_size: int
+    keys: np.ndarray
+    positions: np.ndarray
+
+
+@dataclass(frozen=True)
 class Structure:
     """What is fixed for a model and horizon: sparsity pattern, cones, P.
 
@@ -78,7 +97,6 @@ class Structure:
         step1_idx: Positions in ``coo_vals`` of the step-1 half-plane rows, (2N, 3).
         rot_pos, step1_pos: The same entries as positions in ``A.data`` (CSC order).
         step1_maps: R_j' H_n for j = 1, 2 and every wheel, shape (2N, 2, 3).
-        varying_pos: Positions in ``A.data`` written by time-varying plugin terms.
         step1_row0: First row of the step-1 block.
         ball_row0: First row of the ball block.
         Mu: Increments u = Mu x + cu (with cu from nu^0), over the whole x.
@@ -88,8 +106,7 @@ class Structure:
         ball_map: Maps nu_hat^1..nu_hat^K to every ball's (w, R' w), stacked.
         ball_lin: Rows of b that receive -(w, R' w).
         ball_norm: Rows of b that receive ||w||.
-        varying: For each time-varying constraint term: its index and, per block,
-            (block index, first row, first COO entry, COO entries).
+        varying: For each time-varying constraint term: its index and its blocks' layouts.
         rotations: R_1, R_2 of eq. (12) with the solver's tightened delta.
     """
 
@@ -107,7 +124,6 @@ class Structure:
     rot_pos: np.ndarray
     step1_pos: np.ndarray
     step1_maps: Array
-    varying_pos: np.ndarray
     step1_row0: int
     ball_row0: int
     Mu: sp.csr_array
@@ -116,7 +132,7 @@ class Structure:
     ball_map: Matrix
     ball_lin: np.ndarray
     ball_norm: np.ndarray
-    varying: tuple[tuple[int, tuple[tuple[int, int, int, int], ...]], ...]
+    varying: tuple[tuple[int, tuple[VaryingBlock, ...]], ...]
     rotations: tuple[Array, Array]
 
 
@@ -133,6 +149,7 @@ class StepData:
         horizon: The handles this step was built on.
         move: tau * Rot(psi_0)' so that a row velocity times it is a pose step (eq. 19).
         e_offset: xi(t_0) - xi_r^k for k = 1..K, shape (K, 3).
+        pose_steps: ``h.pose_steps()``, for evaluating the pose handles of constraint terms.
     """
 
     A_data: Array
@@ -143,11 +160,14 @@ class StepData:
     horizon: Horizon
     move: Array
     e_offset: Array
+    pose_steps: Array
 
 
-def horizon_for(model: Model, nu0: Array, pose0: Array, reference: Array) -> Horizon:
+def horizon_for(
+    model: Model, nu0: Array, pose0: Array, reference: Array, headings: Array | None = None
+) -> Horizon:
     """Handles of one horizon (reference has K+1 rows: xi_r at t_0..t_K)."""
-    return Horizon(model.K, model.tau, model.positions, nu0, pose0, reference)
+    return Horizon(model.K, model.tau, model.positions, nu0, pose0, reference, headings)
 
 
 def blame(model: Model, kind: str, index: int, problem: str) -> PluginError:
@@ -174,17 +194,44 @@ def _term_blocks(model: Model, h: Horizon) -> list[list[Block]]:
     return [_term_blocks_one(model, t, h) for t in range(len(model.constraints))]
 
 
-def _check_invariance(model: Model, h: Horizon, blocks: list[list[Block]]) -> None:
-    """Fail loudly when a term claims ``time_varying = False`` but its cones move with the state."""
+def _perturbed(h: Horizon) -> Horizon:
+    """The same horizon at another, generic state (no entry that is 0 by coincidence)."""
     rng = np.random.default_rng(0)
-    other = Horizon(
+    return Horizon(
         h.K,
         h.tau,
         h.positions,
         h.nu0 + rng.normal(size=3),
         h.pose0 + rng.normal(size=3),
         h.reference + rng.normal(size=h.reference.shape),
+        None if h.headings is None else h.headings + rng.normal(size=h.headings.shape),
     )
+
+
+def _union(mine: Block, theirs: Block) -> Block:
+    """``mine`` with the sparsity pattern grown to include ``theirs`` (new entries are 0).
+
+    A time-varying term's entries may be exactly 0 at one state (scipy then drops them) and not
+    at another; compiling the union keeps the pattern fixed for Clarabel's ``update``.
+    """
+    width = int(max(mine.cols.max(initial=0), theirs.cols.max(initial=0))) + 1
+    key_m = mine.rows * width + mine.cols
+    key_t = theirs.rows * width + theirs.cols
+    extra = np.setdiff1d(key_t, key_m)
+    if not extra.size:
+        return mine
+    return Block(
+        mine.kind,
+        mine.dim,
+        np.concatenate([mine.rows, extra // width]),
+        np.concatenate([mine.cols, extra % width]),
+        np.concatenate([mine.vals, np.zeros(extra.size)]),
+        mine.b,
+    )
+
+
+def _check_invariance(model: Model, other: Horizon, blocks: list[list[Block]]) -> None:
+    """Fail loudly when a term claims ``time_varying = False`` but its cones move with the state."""
     for t, (term, mine) in enumerate(zip(model.constraints, blocks, strict=True)):
         if term.time_varying:
             continue
@@ -219,7 +266,14 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     n = 6 * K
     H = model.H
     term_blocks = _term_blocks(model, h)
-    _check_invariance(model, h, term_blocks)
+    other = _perturbed(h)
+    _check_invariance(model, other, term_blocks)
+    for t, term in enumerate(model.constraints):
+        if term.time_varying:
+            theirs = _term_blocks_one(model, t, other)
+            if [b.kind for b in theirs] != [b.kind for b in term_blocks[t]]:
+                raise blame(model, "constraint", t, "changes its cone blocks with the state")
+            term_blocks[t] = [_union(a, b) for a, b in zip(term_blocks[t], theirs, strict=True)]
 
     rows: list[np.ndarray] = []
     cols: list[np.ndarray] = []
@@ -237,7 +291,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
 
     b_parts: list[Array] = []
     row = 0
-    varying_offsets: dict[int, list[tuple[int, int, int, int]]] = {}
+    varying_offsets: dict[int, list[tuple[int, int, int, int, int, Block]]] = {}
 
     # -- zero block: dynamics (3K rows) -------------------------------------------------
     k = np.arange(K)
@@ -270,7 +324,9 @@ def build_structure(model: Model, h: Horizon) -> Structure:
                 size = blk.b.size
                 start = cursor
                 add(row + blk.rows, blk.cols, blk.vals)
-                varying_offsets.setdefault(t, []).append((j, row, start, blk.vals.size))
+                varying_offsets.setdefault(t, []).append(
+                    (j, row, start, blk.vals.size, blk.b.size, blk)
+                )
                 b_parts.append(blk.b)
                 row += size
                 count += size
@@ -312,7 +368,9 @@ def build_structure(model: Model, h: Horizon) -> Structure:
                 continue
             start = cursor
             add(row + blk.rows, blk.cols, blk.vals)
-            varying_offsets.setdefault(t, []).append((j, row, start, blk.vals.size))
+            varying_offsets.setdefault(t, []).append(
+                (j, row, start, blk.vals.size, blk.b.size, blk)
+            )
             b_parts.append(blk.b)
             cones.extend(clarabel.SecondOrderConeT(blk.dim) for _ in range(blk.b.size // blk.dim))
             row += blk.b.size
@@ -350,15 +408,18 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     csc_pos = np.empty_like(perm)
     csc_pos[perm] = np.arange(perm.size)  # assembly position -> CSC position
 
-    varying = tuple(
-        (t, tuple(varying_offsets.get(t, ())))
-        for t, term in enumerate(model.constraints)
-        if term.time_varying
-    )
-    varying_coo = [np.arange(coo0, coo0 + ncoo) for _, offs in varying for _, _, coo0, ncoo in offs]
-    varying_pos = (
-        csc_pos[np.concatenate(varying_coo)] if varying_coo else np.zeros(0, dtype=np.int64)
-    )
+    varying_list = []
+    for t, term in enumerate(model.constraints):
+        if not term.time_varying:
+            continue
+        metas = []
+        for j, row0, coo0, ncoo, bsize, blk in varying_offsets.get(t, ()):
+            keys = (row0 + blk.rows) * n + blk.cols
+            order = np.argsort(keys)
+            pos = csc_pos[np.arange(coo0, coo0 + ncoo)]
+            metas.append(VaryingBlock(j, row0, bsize, keys[order], pos[order]))
+        varying_list.append((t, tuple(metas)))
+    varying = tuple(varying_list)
     return Structure(
         K=K,
         n=n,
@@ -374,7 +435,6 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         rot_pos=csc_pos[rot_idx],
         step1_pos=csc_pos[step1_idx],
         step1_maps=np.concatenate([R_pair[0].T @ model.H, R_pair[1].T @ model.H]),
-        varying_pos=varying_pos,
         step1_row0=step1_row0,
         ball_row0=ball_row0,
         Mu=sp.csr_array(Mu),
@@ -433,8 +493,6 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
     """
     K, tau = model.K, model.tau
     c, si = np.cos(h.pose0[2]), np.sin(h.pose0[2])
-    if s.varying:
-        vals = s.coo_vals.copy()
     A_data = s.A.data.copy()
     if K > 1:
         A_data[s.rot_pos] = np.array([-tau * c, tau * si, -tau * si, -tau * c])
@@ -444,17 +502,19 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
     dref = np.diff(h.reference, axis=0)  # (K, 3)
     b[: 3 * K] = -dref.ravel()
     b[:3] = h.pose0 + tau * rot @ h.nu0 - h.reference[1]
-    if s.varying:
-        for t, offsets in s.varying:
-            blocks = _term_blocks_one(model, t, h)
-            for j, row0, coo0, ncoo in offsets:
-                blk = blocks[j]
-                if blk.vals.size != ncoo:
-                    raise blame(model, "constraint", t, "changed its sparsity between steps")
-                vals[coo0 : coo0 + ncoo] = blk.vals
-                b[row0 : row0 + blk.b.size] = blk.b
-        fresh = vals[s.perm]
-        A_data[s.varying_pos] = fresh[s.varying_pos]
+    for t, metas in s.varying:
+        blocks = _term_blocks_one(model, t, h)
+        if len(blocks) != len(metas):
+            raise blame(model, "constraint", t, "changed its number of cone blocks")
+        for meta in metas:
+            blk = blocks[meta.index]
+            new = (meta.row0 + blk.rows) * s.n + blk.cols
+            at = np.minimum(np.searchsorted(meta.keys, new), meta.keys.size - 1)
+            if blk.b.size != meta.b_size or np.any(meta.keys[at] != new):
+                raise blame(model, "constraint", t, "changed its sparsity between steps")
+            A_data[meta.positions] = 0.0  # entries this state leaves out are zeros
+            A_data[meta.positions[at]] = blk.vals
+            b[meta.row0 : meta.row0 + meta.b_size] = blk.b
     squares = cost_squares(model, h)
     if len(squares) != len(s.cost_rows):
         raise PluginError("a cost term changed its number of squares between steps")
@@ -469,7 +529,9 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
             fast.append((sp.csr_array(sq.expr.M), sq.expr.c, sq.weights))
     cu = h.increments().c
     q += s.MuT2 @ cu
-    return StepData(A_data, b, q, tuple(fast), cu, h, tau * rot.T, h.pose0 - h.reference[1:])
+    return StepData(
+        A_data, b, q, tuple(fast), cu, h, tau * rot.T, h.pose0 - h.reference[1:], h.pose_steps()
+    )
 
 
 def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
@@ -532,6 +594,13 @@ def complete(model: Model, step: StepData, nu: Array) -> Array:
     nus = np.concatenate([step.horizon.nu0[None], nu[:-1]])  # nu^0..nu^(K-1)
     e = step.e_offset + np.cumsum(nus @ step.move, axis=0)
     return np.concatenate([nu.ravel(), e.ravel()])
+
+
+def predicted_poses(step: StepData, nu: Array) -> Array:
+    """xi^1..xi^K for velocities nu^1..nu^K, as the pose handles give them, shape (K, 3)."""
+    nus = np.concatenate([step.horizon.nu0[None], nu[:-1]])
+    moves = np.einsum("lij,lj->li", step.pose_steps, nus)
+    return np.asarray(step.horizon.pose0 + np.cumsum(moves, axis=0))
 
 
 def cost_value(step: StepData, x: Array) -> float:

@@ -167,6 +167,8 @@ class Horizon:
         nu0: Current chassis velocity nu^0, shape (3,) [m/s, m/s, rad/s].
         pose0: Current pose xi(t_0) in the world frame, shape (3,) [m, m, rad].
         reference: Reference poses xi_r^0..xi_r^K, shape (K+1, 3) [m, m, rad].
+        headings: Heading psi-hat^l at which nu^l moves the robot, l = 0..K-1, for the pose
+            handles (see :meth:`poses`); None holds psi_0 throughout, as eq. (19) does.
     """
 
     K: int
@@ -175,6 +177,7 @@ class Horizon:
     nu0: Array
     pose0: Array
     reference: Array
+    headings: Array | None = None
 
     @property
     def n(self) -> int:
@@ -204,8 +207,35 @@ class Horizon:
         return Affine(_selector(self.K, 3 * self.K, 3 * self.K), np.zeros(3 * self.K))
 
     def poses(self) -> Affine:
-        """Predicted poses xi^1..xi^K stacked (eq. 19), shape (3K,)."""
-        return Affine(_selector(self.K, 3 * self.K, 3 * self.K), self.reference[1:].ravel())
+        """Predicted world poses xi^1..xi^K stacked, shape (3K,) [m, m, rad].
+
+        xi^k = xi_0 + tau * sum_{l<k} Rot(psi-hat^l) nu^l, with the headings of ``headings``
+        (the planner schedules them from its current plan: exact for k <= 2, since nu^0 and
+        omega^0 are known, and first-order beyond). With ``headings`` None this is eq. (19).
+        The tracking cost keeps eq. (19) through :meth:`errors`.
+        """
+        cached: Affine | None = self.__dict__.get("_poses")
+        if cached is None:
+            cached = self._build_poses()
+            self.__dict__["_poses"] = cached
+        return cached
+
+    def pose_steps(self) -> Array:
+        """tau * Rot(psi-hat^l) for l = 0..K-1, shape (K, 3, 3) (see :meth:`poses`)."""
+        psi = np.full(self.K, self.pose0[2]) if self.headings is None else self.headings
+        c, s = np.cos(psi), np.sin(psi)
+        R = np.zeros((self.K, 3, 3))
+        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
+        return self.tau * R
+
+    def _build_poses(self) -> Affine:
+        K = self.K
+        steps = self.pose_steps()
+        M = np.zeros((3 * K, self.n))
+        for j in range(1, K):  # nu^j moves every pose after step j
+            M[3 * j :, 3 * (j - 1) : 3 * j] = np.tile(steps[j], (K - j, 1))
+        c = np.tile(self.pose0 + steps[0] @ self.nu0, K)
+        return Affine(sp.csr_array(M), c)
 
     def nu(self, k: int) -> Affine:
         """Chassis velocity nu^k, k = 0..K (nu^0 is a constant) [m/s, m/s, rad/s]."""
@@ -225,11 +255,11 @@ class Horizon:
         return Affine(self._select(3 * self.K + 3 * (k - 1)), np.zeros(3))
 
     def pose(self, k: int) -> Affine:
-        """Predicted world pose xi^k (first-order SO(2) prediction of eq. 19), k = 0..K."""
+        """Predicted world pose xi^k, k = 0..K (see :meth:`poses`) [m, m, rad]."""
         self._check(k, 0)
         if k == 0:
             return Affine.constant(self.pose0, self.n)
-        return self.error(k) + np.asarray(self.reference[k], dtype=float)
+        return self.poses()[slice(3 * (k - 1), 3 * k)]
 
     def wheel(self, n: int, k: int) -> Affine:
         """Wheel velocity z_n^k = H_n nu^k in the chassis frame [m/s]."""

@@ -89,6 +89,15 @@ class Planner:
         self._moving = np.hypot(z0[:, 0], z0[:, 1]) > STOP_SPEED
         self._all_moving = bool(self._moving.all())
 
+    def _headings(self, psi0: float) -> Array:
+        """Headings psi-hat^0..psi-hat^(K-1) for the pose handles: exact for the first two
+        periods (omega^0 is known), then from the previous plan's angular velocities."""
+        m = self.model
+        omegas = np.full(m.K, self.nu0[2])
+        if self.previous is not None:
+            omegas[1:] = self.previous[1:, 2]  # the shifted plan: nu-hat^k = previous^(k+1)
+        return np.asarray(psi0 + m.tau * np.concatenate([[0.0], np.cumsum(omegas[:-1])]))
+
     def desired_velocity(self, pose: Array, reference: Array) -> Array:
         """Mean chassis velocity that reaches the horizon's last reference pose."""
         span = self.model.K * self.model.tau
@@ -113,7 +122,7 @@ class Planner:
         deadline = None if m.time_budget_ms is None else t0 + 1e-3 * m.time_budget_ms
         pose = np.asarray(pose, dtype=float)
         reference = np.asarray(reference, dtype=float)
-        h = horizon_for(m, self.nu0, pose, reference)
+        h = horizon_for(m, self.nu0, pose, reference, self._headings(pose[2]))
         if self._structure is None:
             self._structure = build_structure(m, h)
             self._solver = ConicSolver(self._structure)
@@ -153,7 +162,7 @@ class Planner:
                     built = (dirs, build_step(m, self._structure, h, dirs))
                 dirs, st = built
                 x_cand = complete(m, st, cand)
-                if is_feasible(m, st, dirs, cand, x_cand):
+                if is_feasible(m, st, dirs, cand):
                     kind, init, directions, step, x_init = name, cand, dirs, st, x_cand
                     break
             if init is None:  # nu0 itself breaks a limit: brake along it (keeps every heading)

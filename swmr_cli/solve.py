@@ -10,7 +10,7 @@ from typing import Any
 import clarabel
 import numpy as np
 
-from .compile import StepData, Structure, complete, cost_value, iteration_data
+from .compile import StepData, Structure, complete, cost_value, iteration_data, predicted_poses
 from .kinematics import steer_rotations
 from .model import Model
 from .terms import Array, Trajectory
@@ -131,15 +131,12 @@ def _check_rotations_stacked(delta: float) -> Array:
     return np.hstack([R1.T, R2.T])
 
 
-def _prediction(model: Model, step: StepData, nu: Array, Z: Array, x: Array | None) -> Trajectory:
+def _prediction(model: Model, step: StepData, nu: Array, Z: Array) -> Trajectory:
     """The predicted horizon as terms evaluate it (row k: nu^k, u^k, xi^k)."""
-    if x is None:
-        x = complete(model, step, nu)
-    K = model.K
     return Trajectory(
         nu=nu,
         u=nu - np.concatenate([step.horizon.nu0[None], nu[:-1]]),
-        poses=x[3 * K :].reshape(K, 3) + step.horizon.reference[1:],
+        poses=predicted_poses(step, nu),
         positions=model.positions,
         tau=model.tau,
         z=Z,
@@ -147,15 +144,12 @@ def _prediction(model: Model, step: StepData, nu: Array, Z: Array, x: Array | No
     )
 
 
-def is_feasible(
-    model: Model, step: StepData, directions: Array, nu: Array, x: Array | None = None
-) -> bool:
+def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> bool:
     """Exact float64 check of P^K (eq. 14) at velocities nu^1..nu^K, with a tiny margin.
 
     Args:
         directions: Step-1 headings of the wheels (unit), shape (N, 2).
         nu: Velocities, shape (K, 3).
-        x: ``complete(model, step, nu)`` if already computed.
     """
     if not np.isfinite(nu.sum()):  # NaN or inf anywhere makes the sum non-finite
         return False
@@ -168,7 +162,7 @@ def is_feasible(
         return False
     if not model.constraints:
         return True
-    traj = _prediction(model, step, nu, Z, x)
+    traj = _prediction(model, step, nu, Z)
     for term in model.constraints:
         for ev in term.evaluate(traj):
             if np.max(ev.used) > ev.limit - CHECK_TIGHTEN * abs(ev.limit):
@@ -237,7 +231,7 @@ def algorithm1(
                 g_new = g_c
             if g_c <= g_hat:
                 descent_seen = True
-                if is_feasible(model, step, directions, cand, x_c):
+                if is_feasible(model, step, directions, cand):
                     accepted = (cand, g_c, t_len)
                     break
         if accepted is None:
