@@ -588,8 +588,7 @@ def test_keepout_plans_and_is_audited(keepout: None, tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     cols = read_plan(out)
     assert cols["ref_y"].max() > KEEPOUT_Y + 0.05  # the reference crosses the line
-    # Observed: max y = 0.1499999862, i.e. on the line and never over it, despite the
-    # first-order (heading frozen at psi_0) prediction; no extra slack is needed.
+    # on the line, never over it
     assert cols["y"].max() <= KEEPOUT_Y
     assert cols["y"].max() > KEEPOUT_Y - 1e-3  # the constraint is active
 
@@ -612,19 +611,24 @@ def test_keepout_plans_and_is_audited(keepout: None, tmp_path: Path) -> None:
     assert failed == ["keepout[0]"]
 
 
-def test_keepout_tight_line_overshoot_bounded(keepout: None, tmp_path: Path) -> None:
-    """A tighter line (y <= 0.1) while spinning: the plan may cross by the prediction error only.
+@pytest.mark.parametrize("c", [0.1, 0.05])
+def test_keepout_tight_line_holds_on_the_executed_path(
+    keepout: None, tmp_path: Path, c: float
+) -> None:
+    """A tighter line while spinning: the executed path must still pass ``swmr check``.
 
-    The horizon predicts poses with the heading frozen at psi_0 (eq. 19), the executed poses
-    turn with omega, so a pose the last plan predicted on the line can land slightly over it.
-    Observed: max y = 0.100399 (0.4 mm over, 11 rows), ``swmr check`` flags those rows.
+    With the heading frozen at psi_0 for every predicted pose (eq. 19) the executed path,
+    which turns with omega, crossed y <= 0.1 by 0.4 mm in 11 rows; the pose handles now turn
+    with the known omega^0 for the next period, so the next executed pose is predicted exactly.
     """
-    c = 0.1
     path = _layout(
         tmp_path, f'[[constraints]]\ntype = "keepout"\nhalf_planes = [[0.0, 1.0, {c}]]\n'
     )
     out = tmp_path / "plan.csv"
     res = runner.invoke(app, ["plan", str(path), "--ref", str(REF), "-o", str(out), "-q"])
     assert res.exit_code == 0, res.output
-    y = read_plan(out)["y"]
-    assert c - 1e-3 < y.max() <= c + 1e-3
+    cols = read_plan(out)
+    assert c - 1e-3 < cols["y"].max() <= c
+    assert "infeasible" not in set(cols["status"])
+    res = runner.invoke(app, ["check", str(path), str(out)], env=WIDE)
+    assert res.exit_code == 0, res.output
