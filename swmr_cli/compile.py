@@ -103,6 +103,7 @@ class Structure:
         MuT2: 2 * rho * Mu', for the proximal part of q.
         cost_rows: Per cost square (its M, M for fast products, 2 M' diag(w)), so q is one
             product per step.
+        cost_weights: Per cost square its weights, which must stay fixed (P is compiled once).
         ball_map: Maps nu_hat^1..nu_hat^K to every ball's (w, R' w), stacked.
         ball_lin: Rows of b that receive -(w, R' w).
         ball_norm: Rows of b that receive ||w||.
@@ -129,6 +130,7 @@ class Structure:
     Mu: sp.csr_array
     MuT2: Matrix
     cost_rows: tuple[tuple[sp.csr_array, Matrix, Matrix], ...]
+    cost_weights: tuple[Array, ...]
     ball_map: Matrix
     ball_lin: np.ndarray
     ball_norm: np.ndarray
@@ -440,6 +442,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         Mu=sp.csr_array(Mu),
         MuT2=_fast(2.0 * model.rho * Mu.T),
         cost_rows=cost_rows,
+        cost_weights=tuple(sq.weights for sq in squares),
         ball_map=ball_map,
         ball_lin=ball_lin,
         ball_norm=ball_norm,
@@ -520,7 +523,12 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
         raise PluginError("a cost term changed its number of squares between steps")
     q = np.zeros(s.n)
     fast: list[tuple[Matrix, Array, Array]] = []
-    for sq, (M, M_fast, MtW2) in zip(squares, s.cost_rows, strict=True):
+    for sq, (M, M_fast, MtW2), W in zip(squares, s.cost_rows, s.cost_weights, strict=True):
+        if sq.weights is not W and not np.array_equal(sq.weights, W):
+            raise PluginError(
+                "a cost term changed its weights between steps (P is compiled once per horizon); "
+                "keep the weights fixed and move what changes into the constant"
+            )
         if sq.expr.M is M:
             q += MtW2 @ sq.expr.c
             fast.append((M_fast, sq.expr.c, sq.weights))

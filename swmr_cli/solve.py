@@ -136,7 +136,7 @@ def _prediction(model: Model, step: StepData, nu: Array, Z: Array) -> Trajectory
     return Trajectory(
         nu=nu,
         u=nu - np.concatenate([step.horizon.nu0[None], nu[:-1]]),
-        poses=predicted_poses(step, nu),
+        poses=lambda: predicted_poses(step, nu),
         positions=model.positions,
         tau=model.tau,
         z=Z,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -22,9 +22,8 @@ class TermOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
-@dataclass(frozen=True)
 class Trajectory:
-    """A velocity sequence with its poses, as terms evaluate it.
+    """A velocity sequence with its poses, as terms evaluate it (read-only by convention).
 
     Used both on a predicted horizon (by the planner's feasibility check) and on a finished plan
     (by ``swmr check``).
@@ -32,7 +31,8 @@ class Trajectory:
     Attributes:
         nu: Chassis velocities, shape (T, 3) [m/s, m/s, rad/s].
         u: Increments nu^k - nu^(k-1), shape (T, 3).
-        poses: World poses at the same samples, shape (T, 3) [m, m, rad].
+        poses: World poses at the same samples, shape (T, 3) [m, m, rad]; may be given as a
+            function, computed on first use (most terms never look at poses).
         positions: Wheel positions, shape (N, 2) [m].
         tau: Step [s].
         z: Wheel velocities if already computed (see :meth:`wheels`).
@@ -41,13 +41,30 @@ class Trajectory:
             should not fail those rows in a prediction; an audit passes 0.
     """
 
-    nu: Array
-    u: Array
-    poses: Array
-    positions: Array
-    tau: float
-    z: Array | None = None
-    fixed_rows: int = 0
+    def __init__(
+        self,
+        nu: Array,
+        u: Array,
+        poses: Array | Callable[[], Array],
+        positions: Array,
+        tau: float,
+        z: Array | None = None,
+        fixed_rows: int = 0,
+    ):
+        self.nu = nu
+        self.u = u
+        self._poses = poses
+        self.positions = positions
+        self.tau = tau
+        self.z = z
+        self.fixed_rows = fixed_rows
+
+    @property
+    def poses(self) -> Array:
+        """World poses, shape (T, 3) [m, m, rad]."""
+        if callable(self._poses):
+            self._poses = np.asarray(self._poses(), dtype=float)
+        return self._poses
 
     def wheels(self) -> Array:
         """Wheel velocities z_n = H_n nu at every row, shape (T, N, 2) [m/s]."""
