@@ -69,6 +69,7 @@ def main() -> None:
     print(f"# {platform.processor() or platform.machine()}, python {platform.python_version()}")
 
     one = base.with_settings(max_iterations=1)
+    measure(one, samples, 2)  # warm-up: caches, CPU clock, lazy imports
     step, clar, outside = measure(one, samples, args.repeats)
     print(
         f"paper scenario, 1 iteration, {args.repeats} x 99 steps: median step {step:.3f} ms, "
@@ -100,11 +101,14 @@ def main() -> None:
             f"step/K ratio vs K=6: {(s / K) / (ref6 / 6):.2f}"
         )
     print("\ngrowth in N (K = 6, 1 iteration, wheels on a 0.37 m circle)")
-    ref4 = None
+    per_wheel = {}
     for N in (3, 4, 6, 8):
         s, c, _ = measure(polygon_model(one, N), samples, max(1, args.repeats // 2))
-        ref4 = ref4 if ref4 is not None or N != 4 else s
-        print(f"  N = {N}: step {s:7.3f} ms  Clarabel {c:7.3f} ms")
+        per_wheel[N] = s / N
+        print(
+            f"  N = {N}: step {s:7.3f} ms  Clarabel {c:7.3f} ms  "
+            f"step/N ratio vs N=3: {per_wheel[N] / per_wheel[3]:.2f}"
+        )
 
 
 if __name__ == "__main__":
