@@ -57,6 +57,7 @@ class Planner:
 
     def __init__(self, model: Model, nu0: Array | None = None, angles: Array | None = None):
         self.model = model
+        self._H_rows = model.H.reshape(-1, 3)  # all H_n stacked, (2N, 3)
         self.nu0 = np.zeros(3) if nu0 is None else np.asarray(nu0, dtype=float).copy()
         z0 = np.einsum("nij,j->ni", model.H, self.nu0)
         start = np.zeros(model.N) if angles is None else np.asarray(angles, dtype=float).copy()
@@ -71,7 +72,9 @@ class Planner:
 
     # -- helpers --------------------------------------------------------------------------
     def _wheels(self, nu: Array) -> Array:
-        return np.asarray(np.einsum("nij,...j->...ni", self.model.H, nu))
+        """z_n = H_n nu for one velocity (3,) or a sequence (..., 3), shape (..., N, 2)."""
+        z = np.asarray(nu) @ self._H_rows.T
+        return np.asarray(z.reshape(*z.shape[:-1], self.model.N, 2))
 
     def _directions(self, z1: Array) -> Array:
         """Step-1 headings: held angle, signed by roll direction (chosen by z1 when stopped)."""
@@ -196,7 +199,7 @@ class Planner:
         t0: float,
         angles: Array | None = None,
     ) -> StepResult:
-        nu = np.vstack([self.nu0, plan])
+        nu = np.concatenate([self.nu0[None], plan])
         z1 = self._wheels(plan[0])
         new_angles = next_angles(self.angles, z1) if angles is None else angles
         speeds = signed_speeds(z1, new_angles)
