@@ -196,6 +196,8 @@ def _read_json(
     except json.JSONDecodeError as err:
         line = f"line {err.lineno}"
         raise PlanError(f"malformed JSON: {err.msg}", source=src, field=line) from None
+    except (RecursionError, ValueError) as err:  # absurd nesting, 5000-digit integers, ...
+        raise PlanError(f"unusable JSON: {err}", source=src) from None
     if not isinstance(doc, dict):
         raise PlanError("the top level must be an object with swmr_plan, columns, rows", source=src)
     version = doc.get("swmr_plan")
@@ -580,6 +582,11 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
     k = cols["k"]
     t = cols["t"]
     dt = np.diff(t)
+    # A plan on the layout's grid with large absolute times (e.g. epoch seconds) differs from
+    # tau only by the rounding of its t column: use tau, not the rounding noise.
+    grid = 8 * np.finfo(float).eps * float(np.max(np.abs(t), initial=0.0)) + 1e-12
+    if dt.size and np.all(np.abs(dt - model.tau) <= grid):
+        dt = np.full(dt.size, float(model.tau))
     vx, vy, om = cols["vx"], cols["vy"], cols["omega"]
     nu = np.column_stack([vx, vy, om])
     d = np.asarray(model.positions, dtype=float)
@@ -627,7 +634,8 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
                 "steering_rate",
                 name,
                 k[1:],
-                np.abs(rate),
+                # a 2*pi wrap of an angle column (another tool's convention) is no steering
+                np.abs(wrap(np.diff(angle), 2 * math.pi)) / dt,
                 limit_rate,
                 limit_rate * (1.0 + tolerance),
                 "rad/s",

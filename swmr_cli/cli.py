@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from enum import StrEnum
 from pathlib import Path
@@ -18,14 +19,15 @@ from rich.table import Table
 from . import __version__
 from .config import Config, load_config
 from .costs.tracking import Tracking
-from .errors import ConfigError, PlanError, ReferenceFileError, SwmrError
+from .errors import ConfigError, ReferenceFileError, SwmrError
 from .model import Model, build_model
 from .planio import (
     atomic_write,
+    atomic_write_all,
+    plan_csv,
     plan_json,
     predictions_csv,
     predictions_path,
-    write_plan_csv,
 )
 from .reference import read_reference, resample
 from .simulate import Simulation, simulate
@@ -64,6 +66,11 @@ def _load(layout: Path) -> tuple[Config, Model]:
     return config, build_model(config, str(layout))
 
 
+def _percent(fraction: float) -> str:
+    """A use of a limit in %, rounded down (99.99999 % never shows as 100.0000 %)."""
+    return f"{math.floor(100 * fraction * 1e4) / 1e4:.4f} %"
+
+
 def summary(model: Model, sim: Simulation) -> list[tuple[str, str]]:
     """The figures of a finished plan, as (name, value) rows."""
     rows = [("steps", str(sim.t.size - 1))]
@@ -72,7 +79,7 @@ def summary(model: Model, sim: Simulation) -> list[tuple[str, str]]:
             q, r = np.array(cost.options.q), np.array(cost.options.r)
             rows.append(("metric (21)", f"{sim.metric(q, r):.4f}"))
     rate = np.abs(sim.rates).max() / model.steer_rate
-    rows.append(("worst steering rate", f"{100 * rate:.4f} % of limit"))
+    rows.append(("worst steering rate", f"{_percent(rate)} of limit"))
     u = np.diff(sim.nu, axis=0, prepend=sim.nu[:1])
     traj = Trajectory(sim.nu, u, sim.poses, model.positions, model.tau)
     worst: dict[str, float] = {}
@@ -82,7 +89,7 @@ def summary(model: Model, sim: Simulation) -> list[tuple[str, str]]:
             use = float(np.max(ev.used)) / ev.limit if ev.limit else float(np.max(ev.used))
             worst[key] = max(worst.get(key, -np.inf), use)
     for key, use in worst.items():
-        rows.append((f"worst {key}", f"{100 * use:.4f} % of limit"))
+        rows.append((f"worst {key}", f"{_percent(use)} of limit"))
     ms = sim.solve_ms[1:]
     if ms.size:
         rows.append(("solve ms median / p90", f"{np.median(ms):.3f} / {np.percentile(ms, 90):.3f}"))
@@ -148,7 +155,9 @@ def plan(
     iterations: Annotated[
         int | None, typer.Option(min=1, help="Override planner.max_iterations.")
     ] = None,
-    horizon: Annotated[int | None, typer.Option(min=2, help="Override planner.horizon.")] = None,
+    horizon: Annotated[
+        int | None, typer.Option(min=2, max=500, help="Override planner.horizon.")
+    ] = None,
     predictions: Annotated[
         bool, typer.Option("--predictions", help="Also write every step's planned horizon.")
     ] = False,
@@ -161,12 +170,22 @@ def plan(
             model = model.with_settings(max_iterations=iterations)
         if horizon is not None:
             model = model.with_settings(K=horizon)
-        samples = resample(read_reference(ref), model.tau)
+        try:
+            samples = resample(read_reference(ref), model.tau)
+        except ReferenceFileError as e:
+            e.source = e.source or str(ref)
+            raise
         if samples.shape[0] < 2:
             raise ReferenceFileError(
                 "shorter than one planner.tau; give a longer reference", source=str(ref)
             )
         kind = fmt or (Format.json if output.suffix.lower() == ".json" else Format.csv)
+        if output.suffix.lower() in (".csv", ".json") and output.suffix.lower()[1:] != kind:
+            raise ConfigError(
+                f"--format {kind.value} disagrees with the extension; use -o NAME.{kind.value}",
+                source=str(output),
+                field="--format",
+            )
         if output.suffix.lower() not in (".csv", ".json", ""):
             raise ConfigError(
                 "unknown plan extension; use .csv or .json (or --format)",
@@ -202,11 +221,13 @@ def plan(
             header = _header(config, model, sim, start.value, ref)
             atomic_write(output, plan_json(sim, model.wheel_names, header, predictions))
         else:
-            write_plan_csv(output, sim, model.wheel_names)
+            files = [(output, plan_csv(sim, model.wheel_names))]
             if predictions:
-                atomic_write(predictions_path(output), predictions_csv(sim))
+                files.append((predictions_path(output), predictions_csv(sim)))
+            atomic_write_all(files)
     except SwmrError as e:
         raise _fail(e) from None
+    stopped = [k for k, s in enumerate(sim.status) if s == "infeasible"]
     if not quiet:
         table = Table(title=f"{model.name}: {output}")
         table.add_column("figure")
@@ -214,6 +235,15 @@ def plan(
         for name, value in summary(model, sim):
             table.add_row(name, value)
         out.print(table)
+    if stopped:
+        err.print(
+            f"[bold red]warning:[/] {len(stopped)} step(s) had no feasible command (first: "
+            f"k = {stopped[0]}); the planner commanded a stop there and the plan breaks a "
+            f"limit: run swmr check {escape(str(layout))} {escape(str(output))}",
+            highlight=False,
+            soft_wrap=True,
+        )
+        raise typer.Exit(code=1)
 
 
 @app.command()
@@ -224,7 +254,7 @@ def check(
         False
     ),
     tolerance: Annotated[
-        float, typer.Option(min=0.0, help="Relative slack on every limit (0 = exact).")
+        float, typer.Option(min=0.0, max=1.0, help="Relative slack on every limit (0 = exact).")
     ] = 0.0,
 ) -> None:
     """Audit a plan against LAYOUT's limits, independently of the solver.
@@ -357,19 +387,26 @@ def init(
     from .starter import starter_layout
 
     try:
+        if path.is_dir():
+            raise ConfigError("is a folder; give a file name", source=str(path))
         if path.exists() and not force:
             raise ConfigError("exists; choose another name or pass --force", source=str(path))
         if not path.parent.exists():
             raise ConfigError("folder does not exist; create it first", source=str(path.parent))
-        text = starter_layout(
-            path.stem,
-            layout.value,
-            length=length,
-            width=width,
-            count=count,
-            radius=radius,
-            phase=phase,
-        )
+        try:
+            text = starter_layout(
+                path.stem,
+                layout.value,
+                length=length,
+                width=width,
+                count=count,
+                radius=radius,
+                phase=phase,
+            )
+        except SwmrError as e:  # an option the layout refuses: name the option
+            leaf = (e.field or "").rsplit(".", 1)[-1]
+            e.source, e.field = None, f"--{leaf}" if leaf else None
+            raise
         atomic_write(path, text)
     except SwmrError as e:
         raise _fail(e) from None
@@ -387,4 +424,4 @@ def main() -> None:
     sys.exit(app())
 
 
-__all__ = ["PlanError", "app", "main"]
+__all__ = ["app", "main"]

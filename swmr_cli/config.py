@@ -12,6 +12,8 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationErro
 from .errors import ConfigError
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+#: A physical magnitude of a robot: finite and far from overflow in squares and products.
+Physical = Annotated[float, Field(allow_inf_nan=False, ge=-1e6, le=1e6)]
 
 
 class Strict(BaseModel):
@@ -29,7 +31,7 @@ class Wheel(Strict):
     """
 
     name: Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
-    position: tuple[Finite, Finite]
+    position: tuple[Physical, Physical]
 
 
 class TermSpec(BaseModel):
@@ -120,7 +122,7 @@ class Initial(Strict):
             velocity (0 at rest).
     """
 
-    velocity: tuple[Finite, Finite, Finite] = (0.0, 0.0, 0.0)
+    velocity: tuple[Physical, Physical, Physical] = (0.0, 0.0, 0.0)
     angles: list[Finite] | None = None
 
 

@@ -38,5 +38,5 @@ class PlanError(SwmrError):
     """A plan file handed to ``swmr check`` is unusable."""
 
 
-class SolverError(SwmrError):
-    """The conic solver failed in a way the planner could not recover from."""
+class OutputError(SwmrError):
+    """An output file cannot be written where it was asked for."""

@@ -210,8 +210,9 @@ class Horizon:
         """Predicted world poses xi^1..xi^K stacked, shape (3K,) [m, m, rad].
 
         xi^k = xi_0 + tau * sum_{l<k} Rot(psi-hat^l) nu^l, with the headings of ``headings``
-        (the planner schedules them from its current plan: exact for k <= 2, since nu^0 and
-        omega^0 are known, and first-order beyond). With ``headings`` None this is eq. (19).
+        (the planner schedules them from its current plan; for k <= 2 this is exactly the
+        forward-Euler motion the simulation uses, since nu^0 and omega^0 are known). With
+        ``headings`` None this is eq. (19).
         The tracking cost keeps eq. (19) through :meth:`errors`.
         """
         cached: Affine | None = self.__dict__.get("_poses")

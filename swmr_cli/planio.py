@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import OutputError
 from .simulate import Simulation
 
 
@@ -38,24 +39,54 @@ def plan_rows(sim: Simulation) -> list[list[object]]:
 
 def atomic_write(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` so that readers see the old file or the whole new one."""
-    p = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
+    atomic_write_all([(Path(path), text)])
+
+
+def atomic_write_all(files: Sequence[tuple[Path, str]]) -> None:
+    """Write several files all-or-nothing: every temporary file first, then the renames.
+
+    Raises:
+        OutputError: naming the path that cannot be written; no target is touched then.
+    """
+    umask = os.umask(0)
+    os.umask(umask)
+    temps: list[tuple[str, Path]] = []
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        for path, text in files:
+            if path.is_dir():
+                raise OutputError("is a folder; give a file name", source=str(path))
+            try:
+                fd, tmp = tempfile.mkstemp(
+                    prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or "."
+                )
+            except OSError as err:
+                raise OutputError(f"cannot write there: {err.strerror}", source=str(path)) from None
+            temps.append((tmp, path))
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a plan is an ordinary file
+            with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+                fh.write(text)
+        for tmp, path in temps:
+            try:
+                os.replace(tmp, path)
+            except OSError as err:
+                raise OutputError(f"cannot write: {err.strerror}", source=str(path)) from None
+    finally:
+        for tmp, _ in temps:
+            Path(tmp).unlink(missing_ok=True)
 
 
-def write_plan_csv(path: str | Path, sim: Simulation, wheel_names: Sequence[str]) -> None:
-    """Write a simulation as a plan CSV (the contract of ``swmr plan``)."""
+def plan_csv(sim: Simulation, wheel_names: Sequence[str]) -> str:
+    """A simulation as plan CSV text (the contract of ``swmr plan``)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(plan_columns(wheel_names))
     w.writerows(plan_rows(sim))
-    atomic_write(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def write_plan_csv(path: str | Path, sim: Simulation, wheel_names: Sequence[str]) -> None:
+    """Write a simulation as a plan CSV, atomically."""
+    atomic_write(path, plan_csv(sim, wheel_names))
 
 
 def plan_json(

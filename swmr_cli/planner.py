@@ -264,12 +264,16 @@ class Planner:
         velocity toward ``nu``) serve acceleration-like limits.
         """
         m = self.model
-        k = np.arange(1, m.K + 1)[:, None] / m.K
+        k = np.arange(1, m.K + 1)[:, None].astype(float)
         current = self.nu0
-        for scale in (1.0, 0.9, 0.75, 0.5, 0.25, 0.1, 0.03, 0.01, 0.001):
+        scales: tuple[float, ...] = (1.0, 0.9, 0.75, 0.5, 0.25, 0.1, 0.03, 0.01, 0.001)
+        if np.any(current != 0.0):
+            scales += (0.0,)  # brake to a stop (a gradual one, with the slower ramps)
+        for scale in scales:
             target = scale * nu
-            for profile in (np.ones_like(k), k, k / m.K):
-                cand = current + profile * (target - current)
+            # from a jump to the target, to ramps covering 1/200 of the way per period
+            for slope in (1.0, 0.5, 0.25, 0.1, 0.05, 0.02, 0.01, 0.005):
+                cand = current + np.minimum(1.0, slope * k) * (target - current)
                 if is_feasible(m, step, directions, cand):  # type: ignore[arg-type]
                     return np.asarray(cand)
         return None

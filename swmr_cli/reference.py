@@ -12,6 +12,8 @@ from .errors import ReferenceFileError
 from .terms import Array
 
 COLUMNS = ("t", "x", "y", "psi")
+#: Longest closed loop one run plans (about 2.8 h at tau = 0.01 s).
+MAX_STEPS = 1_000_000
 
 
 def read_reference(path: str | Path) -> Array:
@@ -26,7 +28,7 @@ def read_reference(path: str | Path) -> Array:
     p = Path(path)
     src = str(p)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")  # a spreadsheet's byte-order mark is fine
     except FileNotFoundError:
         raise ReferenceFileError("file not found; check the path", source=src) from None
     except (OSError, UnicodeDecodeError) as err:
@@ -36,6 +38,13 @@ def read_reference(path: str | Path) -> Array:
     if not rows:
         raise ReferenceFileError("empty file; write a t,x,y,psi header and rows", source=src)
     header = [c.strip() for c in rows[0]]
+    twice = sorted({c for c in header if header.count(c) > 1 and c in COLUMNS})
+    if twice:
+        raise ReferenceFileError(
+            f"column(s) {', '.join(twice)} appear twice; keep one of each",
+            source=src,
+            field="header",
+        )
     missing = [c for c in COLUMNS if c not in header]
     if missing:
         raise ReferenceFileError(
@@ -80,9 +89,19 @@ def resample(data: Array, tau: float) -> Array:
 
     Returns:
         Array of shape (T+1, 4) covering [t_0, t_end] (the last sample at or before t_end).
+
+    Raises:
+        ReferenceFileError: when it would take more than ``MAX_STEPS`` steps.
     """
     t0, t1 = float(data[0, 0]), float(data[-1, 0])
-    T = math.floor((t1 - t0) / tau + 1e-9)
+    steps = (t1 - t0) / tau
+    if not steps <= MAX_STEPS:
+        raise ReferenceFileError(
+            f"spans {steps:.3g} steps of planner.tau; at most {MAX_STEPS} per run: plan a "
+            "shorter reference or use a larger tau",
+            field="t",
+        )
+    T = math.floor(steps + 1e-9)
     t = t0 + tau * np.arange(T + 1)
     cols = [np.interp(t, data[:, 0], data[:, j]) for j in (1, 2, 3)]
     return np.column_stack([t, *cols])

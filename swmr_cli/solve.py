@@ -158,14 +158,15 @@ def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> b
     prev = np.concatenate([directions[None], Z[:-1]])  # heading / velocity before each step
     # (R_i a)' b >= 0 for i = 1, 2 (eq. 12), all wheels and steps at once
     Ra = prev @ RR  # (K, N, 4): R_1 a, R_2 a
-    if (Ra * np.concatenate([Z, Z], axis=-1)).reshape(-1, 2, 2).sum(axis=-1).min() < 0.0:
+    lowest = (Ra * np.concatenate([Z, Z], axis=-1)).reshape(-1, 2, 2).sum(axis=-1).min()
+    if not lowest >= 0.0:  # written so that NaN (e.g. from overflow) fails too
         return False
     if not model.constraints:
         return True
     traj = _prediction(model, step, nu, Z)
     for term in model.constraints:
         for ev in term.evaluate(traj):
-            if np.max(ev.used) > ev.limit - CHECK_TIGHTEN * abs(ev.limit):
+            if not np.max(ev.used) <= ev.limit - CHECK_TIGHTEN * abs(ev.limit):
                 return False
     return True
 

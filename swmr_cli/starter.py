@@ -8,6 +8,7 @@ from typing import Any
 import tomli_w
 
 from .config import parse_config
+from .model import build_model
 
 
 def _table(comment: str, data: dict[str, Any]) -> str:
@@ -95,5 +96,5 @@ def starter_layout(name: str, layout: str, **dims: float) -> str:
     text = "".join(parts)
     import tomllib
 
-    parse_config(tomllib.loads(text), "<starter>")  # what we write must load
+    build_model(parse_config(tomllib.loads(text), "<starter>"))  # what we write must load
     return text
