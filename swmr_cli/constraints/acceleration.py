@@ -43,4 +43,4 @@ class Acceleration(ConstraintTerm):
 
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         acc = np.linalg.norm(traj.u, axis=1) / traj.tau
-        return [Evaluation("acceleration", acc, self.options.max, "1/s^2")]
+        return [Evaluation("acceleration", acc, self.options.max, "m/s^2|rad/s^2")]
