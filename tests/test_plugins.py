@@ -632,3 +632,41 @@ def test_keepout_tight_line_holds_on_the_executed_path(
     assert "infeasible" not in set(cols["status"])
     res = runner.invoke(app, ["check", str(path), str(out)], env=WIDE)
     assert res.exit_code == 0, res.output
+
+
+def test_plan_without_feasible_command_warns_and_exits_1(keepout: None, tmp_path: Path) -> None:
+    """A slow-braking rover spinning toward a wall: some periods have no feasible command."""
+    ref = tmp_path / "circle.csv"
+    res = runner.invoke(
+        app,
+        [
+            "ref",
+            "circle",
+            "--radius",
+            "0.3",
+            "--duration",
+            "4",
+            "--heading",
+            "spinning",
+            "--spin-rate",
+            "3",
+            "-o",
+            str(ref),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    layout = tmp_path / "rover.toml"
+    layout.write_text(
+        (ROOT / "layouts" / "rover6.toml").read_text()
+        + '\n[[constraints]]\ntype = "keepout"\nhalf_planes = [[0.0, 1.0, 0.1]]\n'
+    )
+    out = tmp_path / "plan.csv"
+    res = runner.invoke(
+        app, ["plan", str(layout), "--ref", str(ref), "-o", str(out), "-q"], env=WIDE
+    )
+    assert res.exit_code == 1
+    assert "no feasible command" in res.output and "swmr check" in res.output
+    status = read_plan(out)["status"]
+    assert "infeasible" in set(status)
+    res = runner.invoke(app, ["check", str(layout), str(out)], env=WIDE)
+    assert res.exit_code == 1  # the stop it had to command breaks the acceleration limit
