@@ -109,6 +109,8 @@ class Structure:
         ball_norm: Rows of b that receive ||w||.
         varying: For each time-varying constraint term: its index and its blocks' layouts.
         rotations: R_1, R_2 of eq. (12) with the solver's tightened delta.
+        plugin_rows: Row ranges of the constraint terms' zero, nonneg and soc blocks.
+        plugin_soc_dims: Sizes of the terms' second-order cones, in row order.
     """
 
     K: int
@@ -136,6 +138,8 @@ class Structure:
     ball_norm: np.ndarray
     varying: tuple[tuple[int, tuple[VaryingBlock, ...]], ...]
     rotations: tuple[Array, Array]
+    plugin_rows: tuple[tuple[int, int], tuple[int, int], tuple[int, int]]
+    plugin_soc_dims: tuple[int, ...]
 
 
 @dataclass(frozen=True)
@@ -344,6 +348,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     b_parts.append(np.zeros(2 * N))
     row += 2 * N
     m_nonneg = 2 * N + add_plugin("nonneg")
+    plugin_nonneg = (step1_row0 + 2 * N, row)
 
     # -- soc block: contracted balls (2N(K-1) cones of size 5), then plugins ------------
     ball_row0 = row
@@ -364,10 +369,13 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         b_parts.append(np.zeros(5 * nballs))
         row += 5 * nballs
         cones.extend(clarabel.SecondOrderConeT(5) for _ in range(nballs))
+    soc_start = row
+    soc_dims: list[int] = []
     for t, blocks in enumerate(term_blocks):
         for j, blk in enumerate(blocks):
             if blk.kind != "soc":
                 continue
+            soc_dims.extend([blk.dim] * (blk.b.size // blk.dim))
             start = cursor
             add(row + blk.rows, blk.cols, blk.vals)
             varying_offsets.setdefault(t, []).append(
@@ -448,6 +456,8 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         ball_norm=ball_norm,
         varying=varying,
         rotations=R_pair,
+        plugin_rows=((3 * K, m_zero), plugin_nonneg, (soc_start, m)),
+        plugin_soc_dims=tuple(soc_dims),
     )
 
 

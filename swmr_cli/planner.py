@@ -172,6 +172,8 @@ class Planner:
                 directions = self._directions(self._wheels(self.nu0))
                 step = build_step(m, self._structure, h, directions)
                 init = self._scaled_hold(self.nu0, step, directions)
+                if init is None:
+                    init = self._brake_profile(step, directions)
                 kind = "brake"
                 if init is None:
                     # Nothing feasible (e.g. a keep-out the last prediction missed): command a
@@ -255,6 +257,61 @@ class Planner:
         if str(sol.status) not in ("Solved", "AlmostSolved"):
             return np.zeros(3)
         return np.asarray(sol.x)
+
+    def _brake_profile(self, step: StepData, directions: Array) -> Array | None:
+        """Phase 1 along nu^0: the profile nu^k = alpha_k nu^0, 0 <= alpha <= 1, closest to
+        alpha = 1 that meets every constraint term (a small convex problem).
+
+        Every such profile keeps each wheel's direction, so the steering cones hold; only the
+        convex terms (speed, acceleration, keep-outs, ...) decide, and they are convex in alpha.
+        """
+        m, s = self.model, self._structure
+        assert s is not None
+        K = m.K
+        x0 = complete(m, step, np.zeros((K, 3)))
+        T = np.column_stack(
+            [complete(m, step, np.outer(np.eye(K)[k], self.nu0)) - x0 for k in range(K)]
+        )
+        A = s.A.copy()
+        A.data = step.A_data
+        A = sp.csr_matrix(A)
+        parts_A, parts_b, cones = [], [], []
+        margin = 1e-7  # strictly inside, so the exact check (1e-9 relative) passes
+        (z0, z1), (n0, n1), (c0, c1) = s.plugin_rows
+        if z1 > z0:
+            parts_A.append(A[z0:z1] @ T)
+            parts_b.append(step.b[z0:z1] - A[z0:z1] @ x0)
+            cones.append(clarabel.ZeroConeT(z1 - z0))
+        rows_nn = [A[n0:n1] @ T, -np.eye(K), np.eye(K)]  # plugin rows, alpha >= 0, alpha <= 1
+        b_nn = [step.b[n0:n1] - A[n0:n1] @ x0 - margin, np.zeros(K), np.ones(K)]
+        parts_A.append(np.vstack(rows_nn))
+        parts_b.append(np.concatenate(b_nn))
+        cones.append(clarabel.NonnegativeConeT(n1 - n0 + 2 * K))
+        if c1 > c0:
+            b_soc = step.b[c0:c1] - A[c0:c1] @ x0
+            row = 0
+            for dim in s.plugin_soc_dims:  # tighten every cone's radius by the margin
+                b_soc[row] -= margin
+                row += dim
+            parts_A.append(A[c0:c1] @ T)
+            parts_b.append(b_soc)
+            cones.extend(clarabel.SecondOrderConeT(d) for d in s.plugin_soc_dims)
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        solver = clarabel.DefaultSolver(
+            sp.csc_matrix(np.eye(K)),
+            -np.ones(K),
+            sp.csc_matrix(np.vstack(parts_A)),
+            np.concatenate(parts_b),
+            cones,
+            settings,
+        )
+        sol = solver.solve()
+        if "Solved" not in str(sol.status):
+            return None
+        alpha = np.clip(np.asarray(sol.x), 0.0, 1.0)
+        cand = alpha[:, None] * self.nu0
+        return cand if is_feasible(m, step, directions, cand) else None
 
     def _scaled_hold(self, nu: Array, step: object, directions: Array) -> Array | None:
         """A first iterate along ``nu``: held, scaled down or ramped until every limit holds.
