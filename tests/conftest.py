@@ -15,6 +15,20 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED_REF = ROOT.parent / "shared" / "reference" / "paper_bezier.csv"
 
 
+LAYOUT = ROOT / "layouts" / "imoro.toml"
+REF = ROOT / "examples" / "paper_bezier.csv"
+
+
+def run_cli(*args: str) -> tuple[int, str]:
+    """``swmr ARGS`` through typer's CliRunner: (exit code, output)."""
+    from typer.testing import CliRunner
+
+    from swmr_cli.cli import app
+
+    res = CliRunner().invoke(app, list(args))
+    return res.exit_code, res.output
+
+
 @pytest.fixture(scope="session")
 def imoro() -> Model:
     return build_model(load_config(ROOT / "layouts" / "imoro.toml"))

@@ -10,18 +10,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from swmr_cli.cli import app
-
-from .conftest import ROOT
+from .conftest import LAYOUT, REF
+from .conftest import run_cli as run
 
 runner = CliRunner()
-LAYOUT = ROOT / "layouts" / "imoro.toml"
-REF = ROOT / "examples" / "paper_bezier.csv"
-
-
-def run(*args: str) -> tuple[int, str]:
-    res = runner.invoke(app, list(args))
-    return res.exit_code, res.output
 
 
 def one_line_error(text: str) -> None:

@@ -10,19 +10,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from swmr_cli.cli import app
 from swmr_cli.reference import read_reference
 
-from .conftest import ROOT, read_plan
+from .conftest import LAYOUT, REF, read_plan
+from .conftest import run_cli as run
 
 runner = CliRunner()
-LAYOUT = ROOT / "layouts" / "imoro.toml"
-REF = ROOT / "examples" / "paper_bezier.csv"
-
-
-def run(*args: str) -> tuple[int, str]:
-    res = runner.invoke(app, list(args))
-    return res.exit_code, res.output
 
 
 @pytest.fixture(scope="module")

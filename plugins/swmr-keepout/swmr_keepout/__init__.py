@@ -8,7 +8,7 @@ from typing import Annotated
 import numpy as np
 from pydantic import Field
 
-from swmr_cli.expressions import Affine, Cone, Horizon, nonneg
+from swmr_cli.expressions import Cone, Horizon, nonneg
 from swmr_cli.terms import ConstraintTerm, Evaluation, TermOptions, Trajectory
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -32,12 +32,12 @@ class KeepIn(ConstraintTerm):
     time_varying = True  # the predicted poses move with the reference window
 
     def cones(self, h: Horizon) -> Sequence[Cone]:
-        rows = []
-        for ax, ay, c in self.options.half_planes:
-            G = np.array([[ax, ay, 0.0]])
-            for k in range(2, h.K + 1):  # xi^1 follows from nu^0, already commanded
-                rows.append(c - (h.pose(k).__rmatmul__(G)))
-        return [nonneg(Affine.vstack(rows))]
+        # one block for every half-plane and predicted pose xi^2..xi^K (xi^1 follows from
+        # nu^0, already commanded): rows c - a' (x, y) >= 0
+        planes = np.asarray(self.options.half_planes, dtype=float)  # (P, 3): a_x, a_y, c
+        G = np.kron(np.eye(h.K - 1), np.column_stack([planes[:, :2], np.zeros(len(planes))]))
+        later = h.poses()[slice(3, 3 * h.K)]
+        return [nonneg(np.tile(planes[:, 2], h.K - 1) - later.__rmatmul__(G))]
 
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         out = []
