@@ -8,12 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 from .conftest import LAYOUT, REF
 from .conftest import run_cli as run
-
-runner = CliRunner()
 
 
 def one_line_error(text: str) -> None:

@@ -8,14 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 from swmr_cli.reference import read_reference
 
 from .conftest import LAYOUT, REF, read_plan
 from .conftest import run_cli as run
-
-runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
