@@ -663,8 +663,8 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
     u = np.vstack([np.zeros((1, 3)), np.diff(nu, axis=0)])
     traj = Trajectory(nu=nu, u=u, poses=poses, positions=d, tau=tau)
     terms: list[CheckResult] = []
-    for term in model.constraints:
-        for ev in term.evaluate(traj):
+    for index in range(len(model.constraints)):
+        for ev in model.evaluate(index, traj):
             used = np.asarray(ev.used, dtype=float)
             if used.shape != (T,):
                 raise PluginError(

@@ -19,7 +19,7 @@ from rich.table import Table
 from . import __version__
 from .config import Config, load_config
 from .costs.tracking import Tracking
-from .errors import ConfigError, ReferenceFileError, SwmrError
+from .errors import ConfigError, PluginError, ReferenceFileError, SwmrError
 from .model import Model, build_model
 from .planio import (
     atomic_write,
@@ -83,8 +83,8 @@ def summary(model: Model, sim: Simulation) -> list[tuple[str, str]]:
     u = np.diff(sim.nu, axis=0, prepend=sim.nu[:1])
     traj = Trajectory(sim.nu, u, sim.poses, model.positions, model.tau)
     worst: dict[str, float] = {}
-    for term in model.constraints:
-        for ev in term.evaluate(traj):
+    for index in range(len(model.constraints)):
+        for ev in model.evaluate(index, traj):
             key = ev.name.split("[")[0]
             use = float(np.max(ev.used)) / ev.limit if ev.limit else float(np.max(ev.used))
             worst[key] = max(worst.get(key, -np.inf), use)
@@ -265,7 +265,12 @@ def check(
 
     try:
         _, model = _load(layout)
-        report = audit(model, load_plan(plan_file), tolerance)
+        plan = load_plan(plan_file)
+        try:
+            report = audit(model, plan, tolerance)
+        except PluginError as e:  # a term of the layout broke its contract on this plan
+            e.source = e.source or str(layout)
+            raise
     except SwmrError as e:
         raise _fail(e) from None
     if as_json:

@@ -16,6 +16,7 @@ The ball of eq. (15) for a' R b >= 0 (a = H_n nu^(k-1), b = H_n nu^k) around (a_
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, TypeAlias
 
@@ -100,13 +101,18 @@ class Structure:
         step1_row0: First row of the step-1 block.
         ball_row0: First row of the ball block.
         Mu: Increments u = Mu x + cu (with cu from nu^0), over the whole x.
-        MuT2: 2 * rho * Mu', for the proximal part of q.
-        cost_rows: Per cost square (its M, M for fast products, 2 M' diag(w)), so q is one
-            product per step.
+        prox_map: 2 * rho * Mu' Mu restricted to the nu block: the proximal part of q is
+            ``-prox_map @ nu_hat`` (cu cancels between u and u_hat).
+        cost_matrices: Per cost square its M as compiled (a term that returns the same object
+            every step takes the fast path).
         cost_weights: Per cost square its weights, which must stay fixed (P is compiled once).
-        ball_map: Maps nu_hat^1..nu_hat^K to every ball's (w, R' w), stacked.
-        ball_lin: Rows of b that receive -(w, R' w).
-        ball_norm: Rows of b that receive ||w||.
+        cost_map: Every cost square's M stacked, so g is one product per evaluation.
+        cost_w: Their weights, stacked.
+        q_map: [2 M_1' W_1 | ... | 2 M_S' W_S], so that q is one product of it with the
+            stacked constants of the squares.
+        ball_map: Maps nu_hat^1..nu_hat^K to every ball's -(w, R' w), stacked (its b rows
+            1..4; row 0 receives ||w||).
+        ball_count: Number of balls.
         varying: For each time-varying constraint term: its index and its blocks' layouts.
         rotations: R_1, R_2 of eq. (12) with the solver's tightened delta.
         plugin_rows: Row ranges of the constraint terms' zero, nonneg and soc blocks.
@@ -130,12 +136,14 @@ class Structure:
     step1_row0: int
     ball_row0: int
     Mu: sp.csr_array
-    MuT2: Matrix
-    cost_rows: tuple[tuple[sp.csr_array, Matrix, Matrix], ...]
+    prox_map: Matrix
+    cost_matrices: tuple[sp.csr_array, ...]
     cost_weights: tuple[Array, ...]
+    cost_map: Matrix
+    cost_w: Array
+    q_map: Matrix
     ball_map: Matrix
-    ball_lin: np.ndarray
-    ball_norm: np.ndarray
+    ball_count: int
     varying: tuple[tuple[int, tuple[VaryingBlock, ...]], ...]
     rotations: tuple[Array, Array]
     plugin_rows: tuple[tuple[int, int], tuple[int, int], tuple[int, int]]
@@ -149,41 +157,32 @@ class StepData:
     Attributes:
         A_data: Values of A in CSC order.
         b: b with everything but the contracted balls filled.
-        q: Linear cost without the proximal term.
-        squares: The cost term's squares as (M, c, w) (for evaluating g).
-        cu: Constant of the increments u = Mu x + cu.
+        q: Linear cost of g (the proximal term's is added per iteration).
+        cost_map: The cost squares' M stacked (the structure's, unless a term builds new
+            matrices every step).
+        cost_c: Their constants, stacked.
+        cost_w: Their weights, stacked: g(x) = sum cost_w * (cost_map x + cost_c)^2.
         horizon: The handles this step was built on.
         move: tau * Rot(psi_0)' so that a row velocity times it is a pose step (eq. 19).
         e_offset: xi(t_0) - xi_r^k for k = 1..K, shape (K, 3).
-        pose_steps: ``h.pose_steps()``, for evaluating the pose handles of constraint terms.
     """
 
     A_data: Array
     b: Array
     q: Array
-    squares: tuple[tuple[Matrix, Array, Array], ...]
-    cu: Array
+    cost_map: Matrix
+    cost_c: Array
+    cost_w: Array
     horizon: Horizon
     move: Array
     e_offset: Array
-    pose_steps: Array
 
 
 def horizon_for(
-    model: Model, nu0: Array, pose0: Array, reference: Array, headings: Array | None = None
+    model: Model, nu0: Array, pose0: Array, reference: Array, turn_rates: Array | None = None
 ) -> Horizon:
     """Handles of one horizon (reference has K+1 rows: xi_r at t_0..t_K)."""
-    return Horizon(model.K, model.tau, model.positions, nu0, pose0, reference, headings)
-
-
-def blame(model: Model, kind: str, index: int, problem: str) -> PluginError:
-    """A plugin-contract error naming the term's table and plugin (see ``Model.*_refs``)."""
-    refs = model.constraint_refs if kind == "constraint" else model.cost_refs
-    terms: tuple[object, ...] = model.constraints if kind == "constraint" else model.costs
-    field, origin = (
-        refs[index] if index < len(refs) else (f"{kind}[{index}]", type(terms[index]).__name__)
-    )
-    return PluginError(f"{origin} {problem}; fix or update that plugin", field=field)
+    return Horizon(model.K, model.tau, model.positions, nu0, pose0, reference, turn_rates)
 
 
 def _blocks(cones: list[Cone] | tuple[Cone, ...], term: str) -> list[Block]:
@@ -210,7 +209,7 @@ def _perturbed(h: Horizon) -> Horizon:
         h.nu0 + rng.normal(size=3),
         h.pose0 + rng.normal(size=3),
         h.reference + rng.normal(size=h.reference.shape),
-        None if h.headings is None else h.headings + rng.normal(size=h.headings.shape),
+        None if h.turn_rates is None else h.turn_rates + rng.normal(size=h.turn_rates.shape),
     )
 
 
@@ -251,8 +250,7 @@ def _check_invariance(model: Model, other: Horizon, blocks: list[list[Block]]) -
             for a, b in zip(mine, theirs, strict=False)
         )
         if not same:
-            raise blame(
-                model,
+            raise model.blame(
                 "constraint",
                 t,
                 "declares time_varying = False but its cones depend on the state "
@@ -278,7 +276,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         if term.time_varying:
             theirs = _term_blocks_one(model, t, other)
             if [b.kind for b in theirs] != [b.kind for b in term_blocks[t]]:
-                raise blame(model, "constraint", t, "changes its cone blocks with the state")
+                raise model.blame("constraint", t, "changes its cone blocks with the state")
             term_blocks[t] = [_union(a, b) for a, b in zip(term_blocks[t], theirs, strict=True)]
 
     rows: list[np.ndarray] = []
@@ -409,12 +407,12 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     P = P + 2.0 * model.rho * (Mu.T @ Mu)
     P = sp.triu(sp.csc_matrix(P), format="csc")
     P.sort_indices()
-    cost_rows = tuple(
-        (sq.expr.M, _fast(sq.expr.M), _fast(2.0 * (sq.expr.M.T @ sp.diags_array(sq.weights))))
-        for sq in squares
-    )
+    weights = [sq.weights for sq in squares]
+    stacked_M = sp.vstack([sq.expr.M for sq in squares] or [sp.csr_array((0, n))], format="csr")
+    stacked_w = np.concatenate(weights) if weights else np.zeros(0)
+    q_map = 2.0 * (stacked_M.T @ sp.diags_array(stacked_w))
     R_pair = steer_rotations(model.delta * (1.0 - SOLVER_TIGHTEN))
-    ball_map, ball_lin, ball_norm = _ball_map(model, R_pair, ball_row0)
+    ball_map = _ball_map(model, R_pair)
     csc_pos = np.empty_like(perm)
     csc_pos[perm] = np.arange(perm.size)  # assembly position -> CSC position
 
@@ -448,12 +446,14 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         step1_row0=step1_row0,
         ball_row0=ball_row0,
         Mu=sp.csr_array(Mu),
-        MuT2=_fast(2.0 * model.rho * Mu.T),
-        cost_rows=cost_rows,
-        cost_weights=tuple(sq.weights for sq in squares),
+        prox_map=_fast(2.0 * model.rho * (Mu.T @ Mu)[:, : 3 * K]),
+        cost_matrices=tuple(sq.expr.M for sq in squares),
+        cost_weights=tuple(weights),
+        cost_map=_fast(stacked_M),
+        cost_w=stacked_w,
+        q_map=_fast(q_map),
         ball_map=ball_map,
-        ball_lin=ball_lin,
-        ball_norm=ball_norm,
+        ball_count=2 * N * (K - 1),
         varying=varying,
         rotations=R_pair,
         plugin_rows=((3 * K, m_zero), plugin_nonneg, (soc_start, m)),
@@ -461,16 +461,14 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     )
 
 
-def _ball_map(
-    model: Model, rotations: tuple[Array, Array], row0: int
-) -> tuple[Matrix, np.ndarray, np.ndarray]:
-    """Linear map nu_hat -> (w, R' w) of every ball, with the b rows they fill.
+def _ball_map(model: Model, rotations: tuple[Array, Array]) -> Matrix:
+    """Linear map nu_hat -> -(w, R' w) of every ball, in ball order.
 
     For ball (j, k, n): w = H_n nu_hat^(k-1) + R_j H_n nu_hat^k (eq. 15 expanded).
     """
     K, N = model.K, model.N
     if K < 2:
-        return np.zeros((0, 3 * K)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return np.zeros((0, 3 * K))
     blocks = []
     for R in rotations:
         for k in range(2, K + 1):
@@ -480,11 +478,7 @@ def _ball_map(
                 W[:, 3 * (k - 2) : 3 * (k - 1)] = Hn
                 W[:, 3 * (k - 1) : 3 * k] = R @ Hn
                 blocks.append(np.vstack([W, R.T @ W]))
-    ball_map = _fast(sp.csr_array(np.vstack(blocks)))
-    count = len(blocks)
-    base = row0 + 5 * np.arange(count)
-    lin = (base[:, None] + np.arange(1, 5)[None, :]).ravel()
-    return ball_map, lin, base
+    return _fast(sp.csr_array(-np.vstack(blocks)))
 
 
 def step_directions_rows(model: Model, s: Structure, directions: Array) -> Array:
@@ -505,51 +499,51 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
             signed by its roll direction), shape (N, 2).
     """
     K, tau = model.K, model.tau
-    c, si = np.cos(h.pose0[2]), np.sin(h.pose0[2])
+    c, si = math.cos(h.pose0[2]), math.sin(h.pose0[2])
     A_data = s.A.data.copy()
     if K > 1:
-        A_data[s.rot_pos] = np.array([-tau * c, tau * si, -tau * si, -tau * c])
+        A_data[s.rot_pos] = (-tau * c, tau * si, -tau * si, -tau * c)
     A_data[s.step1_pos] = -step_directions_rows(model, s, directions)
     b = s.b_const.copy()
-    rot = np.array([[c, -si, 0.0], [si, c, 0.0], [0.0, 0.0, 1.0]])
-    dref = np.diff(h.reference, axis=0)  # (K, 3)
-    b[: 3 * K] = -dref.ravel()
-    b[:3] = h.pose0 + tau * rot @ h.nu0 - h.reference[1]
+    ref = h.reference
+    b[: 3 * K] = (ref[:-1] - ref[1:]).ravel()
+    vx, vy, om = h.nu0
+    b[:3] = h.pose0 - ref[1]
+    b[:3] += (tau * (c * vx - si * vy), tau * (si * vx + c * vy), tau * om)
     for t, metas in s.varying:
         blocks = _term_blocks_one(model, t, h)
         if len(blocks) != len(metas):
-            raise blame(model, "constraint", t, "changed its number of cone blocks")
+            raise model.blame("constraint", t, "changed its number of cone blocks")
         for meta in metas:
             blk = blocks[meta.index]
             new = (meta.row0 + blk.rows) * s.n + blk.cols
             at = np.minimum(np.searchsorted(meta.keys, new), meta.keys.size - 1)
             if blk.b.size != meta.b_size or np.any(meta.keys[at] != new):
-                raise blame(model, "constraint", t, "changed its sparsity between steps")
+                raise model.blame("constraint", t, "changed its sparsity between steps")
             A_data[meta.positions] = 0.0  # entries this state leaves out are zeros
             A_data[meta.positions[at]] = blk.vals
             b[meta.row0 : meta.row0 + meta.b_size] = blk.b
     squares = cost_squares(model, h)
-    if len(squares) != len(s.cost_rows):
+    if len(squares) != len(s.cost_matrices):
         raise PluginError("a cost term changed its number of squares between steps")
-    q = np.zeros(s.n)
-    fast: list[tuple[Matrix, Array, Array]] = []
-    for sq, (M, M_fast, MtW2), W in zip(squares, s.cost_rows, s.cost_weights, strict=True):
+    same = True
+    for sq, M, W in zip(squares, s.cost_matrices, s.cost_weights, strict=True):
         if sq.weights is not W and not np.array_equal(sq.weights, W):
             raise PluginError(
                 "a cost term changed its weights between steps (P is compiled once per horizon); "
                 "keep the weights fixed and move what changes into the constant"
             )
-        if sq.expr.M is M:
-            q += MtW2 @ sq.expr.c
-            fast.append((M_fast, sq.expr.c, sq.weights))
-        else:  # a cost term that builds new matrices every step: correct, only slower
-            q += 2.0 * (sq.expr.M.T @ (sq.weights * sq.expr.c))
-            fast.append((sp.csr_array(sq.expr.M), sq.expr.c, sq.weights))
-    cu = h.increments().c
-    q += s.MuT2 @ cu
-    return StepData(
-        A_data, b, q, tuple(fast), cu, h, tau * rot.T, h.pose0 - h.reference[1:], h.pose_steps()
-    )
+        same = same and sq.expr.M is M
+    consts = [sq.expr.c for sq in squares]
+    cost_c = np.concatenate(consts) if consts else np.zeros(0)
+    if same:
+        cost_map = s.cost_map
+        q = s.q_map @ cost_c
+    else:  # a cost term that builds new matrices every step: correct, only slower
+        cost_map = sp.vstack([sq.expr.M for sq in squares], format="csr")
+        q = 2.0 * (cost_map.T @ (s.cost_w * cost_c))
+    move = np.array([[tau * c, tau * si, 0.0], [-tau * si, tau * c, 0.0], [0.0, 0.0, tau]])
+    return StepData(A_data, b, q, cost_map, cost_c, s.cost_w, h, move, h.pose0 - h.reference[1:])
 
 
 def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
@@ -560,10 +554,10 @@ def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
             squares = list(term.squares(h))
         except Exception as err:  # a plugin may fail in any way; name it
             problem = f"failed in squares(): {type(err).__name__}: {err}"
-            raise blame(model, "cost", i, problem) from None
+            raise model.blame("cost", i, problem) from None
         for sq in squares:
             if not isinstance(sq, Square) or sq.expr.M.shape[1] != h.n:
-                raise blame(model, "cost", i, "returned something that is not a Square of h")
+                raise model.blame("cost", i, "returned something that is not a Square of h")
         out.extend(squares)
     return tuple(out)
 
@@ -573,13 +567,13 @@ def _term_blocks_one(model: Model, t: int, h: Horizon) -> list[Block]:
     try:
         blocks = _blocks(list(term.cones(h)), type(term).__name__)
     except PluginError as err:
-        raise blame(model, "constraint", t, err.message) from None
+        raise model.blame("constraint", t, err.message) from None
     except Exception as err:  # a plugin may fail in any way; name it
         problem = f"failed in cones(): {type(err).__name__}: {err}"
-        raise blame(model, "constraint", t, problem) from None
+        raise model.blame("constraint", t, problem) from None
     for b in blocks:
         if b.cols.size and b.cols.max() >= h.n:
-            raise blame(model, "constraint", t, "wrote outside the decision vector")
+            raise model.blame("constraint", t, "wrote outside the decision vector")
     return blocks
 
 
@@ -594,16 +588,16 @@ def iteration_data(
     Returns:
         (b, q) for Clarabel.
     """
-    b = step.b
-    if model.K > 1:
-        b = b.copy()
-        wr = s.ball_map @ nu_hat.ravel()  # per ball: w (2), R' w (2)
-        b[s.ball_lin] = -wr
-        w = wr.reshape(-1, 4)[:, :2]
-        b[s.ball_norm] = np.sqrt(np.einsum("ij,ij->i", w, w))
     flat = nu_hat.ravel()
-    u_hat = flat - np.concatenate([step.horizon.nu0, flat[:-3]])
-    q = step.q - s.MuT2 @ u_hat
+    b = step.b
+    if s.ball_count:
+        b = b.copy()
+        wr = s.ball_map @ flat  # per ball: -w (2), -R' w (2)
+        row0, count = s.ball_row0, s.ball_count
+        balls = b[row0 : row0 + 5 * count].reshape(count, 5)
+        balls[:, 1:] = wr.reshape(count, 4)
+        balls[:, 0] = np.hypot(wr[0::4], wr[1::4])
+    q = step.q - s.prox_map @ flat
     return b, q
 
 
@@ -617,14 +611,11 @@ def complete(model: Model, step: StepData, nu: Array) -> Array:
 def predicted_poses(step: StepData, nu: Array) -> Array:
     """xi^1..xi^K for velocities nu^1..nu^K, as the pose handles give them, shape (K, 3)."""
     nus = np.concatenate([step.horizon.nu0[None], nu[:-1]])
-    moves = np.einsum("lij,lj->li", step.pose_steps, nus)
+    moves = np.einsum("lij,lj->li", step.horizon.pose_steps(), nus)
     return np.asarray(step.horizon.pose0 + np.cumsum(moves, axis=0))
 
 
 def cost_value(step: StepData, x: Array) -> float:
-    """g at a decision vector: sum of the cost term's weighted squares."""
-    total = 0.0
-    for M, c, w in step.squares:
-        r = M @ x + c
-        total += float(w @ (r * r))
-    return total
+    """g at a decision vector: sum of the cost terms' weighted squares."""
+    r = step.cost_map @ x + step.cost_c
+    return float(step.cost_w @ (r * r))

@@ -167,8 +167,9 @@ class Horizon:
         nu0: Current chassis velocity nu^0, shape (3,) [m/s, m/s, rad/s].
         pose0: Current pose xi(t_0) in the world frame, shape (3,) [m, m, rad].
         reference: Reference poses xi_r^0..xi_r^K, shape (K+1, 3) [m, m, rad].
-        headings: Heading psi-hat^l at which nu^l moves the robot, l = 0..K-1, for the pose
-            handles (see :meth:`poses`); None holds psi_0 throughout, as eq. (19) does.
+        turn_rates: Angular velocities omega-hat^l, l = 0..K-1, that schedule the headings at
+            which nu^l moves the robot in the pose handles (see :meth:`headings`); None holds
+            psi_0 throughout, as eq. (19) does [rad/s].
     """
 
     K: int
@@ -177,7 +178,7 @@ class Horizon:
     nu0: Array
     pose0: Array
     reference: Array
-    headings: Array | None = None
+    turn_rates: Array | None = None
 
     @property
     def n(self) -> int:
@@ -209,10 +210,10 @@ class Horizon:
     def poses(self) -> Affine:
         """Predicted world poses xi^1..xi^K stacked, shape (3K,) [m, m, rad].
 
-        xi^k = xi_0 + tau * sum_{l<k} Rot(psi-hat^l) nu^l, with the headings of ``headings``
+        xi^k = xi_0 + tau * sum_{l<k} Rot(psi-hat^l) nu^l, with the headings of :meth:`headings`
         (the planner schedules them from its current plan; for k <= 2 this is exactly the
         forward-Euler motion the simulation uses, since nu^0 and omega^0 are known). With
-        ``headings`` None this is eq. (19).
+        ``turn_rates`` None this is eq. (19).
         The tracking cost keeps eq. (19) through :meth:`errors`.
         """
         cached: Affine | None = self.__dict__.get("_poses")
@@ -221,13 +222,25 @@ class Horizon:
             self.__dict__["_poses"] = cached
         return cached
 
+    def headings(self) -> Array:
+        """psi-hat^l = psi_0 + tau * sum_{j<l} omega-hat^j for l = 0..K-1, shape (K,) [rad]."""
+        psi0 = float(self.pose0[2])
+        if self.turn_rates is None:
+            return np.full(self.K, psi0)
+        turned = np.cumsum(self.turn_rates[:-1]) * self.tau
+        return np.concatenate([[psi0], psi0 + turned])
+
     def pose_steps(self) -> Array:
         """tau * Rot(psi-hat^l) for l = 0..K-1, shape (K, 3, 3) (see :meth:`poses`)."""
-        psi = np.full(self.K, self.pose0[2]) if self.headings is None else self.headings
-        c, s = np.cos(psi), np.sin(psi)
-        R = np.zeros((self.K, 3, 3))
-        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
-        return self.tau * R
+        cached: Array | None = self.__dict__.get("_pose_steps")
+        if cached is None:
+            psi = self.headings()
+            c, s = np.cos(psi), np.sin(psi)
+            R = np.zeros((self.K, 3, 3))
+            R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
+            cached = self.tau * R
+            self.__dict__["_pose_steps"] = cached
+        return cached
 
     def _build_poses(self) -> Affine:
         K = self.K

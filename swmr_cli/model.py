@@ -12,7 +12,7 @@ from .config import Config, TermSpec, Wheel, format_validation_error, wheel_prob
 from .errors import ConfigError, PluginError
 from .kinematics import characteristic_matrices
 from .registry import find, resolve
-from .terms import Array, ConstraintTerm, CostTerm, LayoutTerm
+from .terms import Array, ConstraintTerm, CostTerm, Evaluation, LayoutTerm, Trajectory
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,29 @@ class Model:
     def delta(self) -> float:
         """delta_omega = omega_max * tau of eq. (11) [rad]."""
         return self.steer_rate * self.tau
+
+    def blame(self, kind: str, index: int, problem: str) -> PluginError:
+        """A plugin-contract error naming the term's table and plugin (see ``*_refs``).
+
+        Args:
+            kind: ``constraint`` or ``cost``.
+            index: The term's index in :attr:`constraints` or :attr:`costs`.
+            problem: What the term did wrong.
+        """
+        refs = self.constraint_refs if kind == "constraint" else self.cost_refs
+        terms: tuple[object, ...] = self.constraints if kind == "constraint" else self.costs
+        field, origin = (
+            refs[index] if index < len(refs) else (f"{kind}[{index}]", type(terms[index]).__name__)
+        )
+        return PluginError(f"{origin} {problem}; fix or update that plugin", field=field)
+
+    def evaluate(self, index: int, traj: Trajectory) -> list[Evaluation]:
+        """Constraint term ``index`` evaluated on ``traj``; a plugin that fails is named."""
+        try:
+            return list(self.constraints[index].evaluate(traj))
+        except Exception as err:  # a plugin may fail in any way; name it
+            problem = f"failed in evaluate(): {type(err).__name__}: {err}"
+            raise self.blame("constraint", index, problem) from None
 
     def with_settings(self, **changes: object) -> Model:
         """A copy with some settings replaced (e.g. ``K``, ``max_iterations``, ``rho``)."""

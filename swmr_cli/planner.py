@@ -76,30 +76,29 @@ class Planner:
         z = np.asarray(nu) @ self._H_rows.T
         return np.asarray(z.reshape(*z.shape[:-1], self.model.N, 2))
 
-    def _directions(self, z1: Array) -> Array:
-        """Step-1 headings: held angle, signed by roll direction (chosen by z1 when stopped)."""
+    def _directions(self, z1: Array | None) -> Array:
+        """Step-1 headings: held angle, signed by roll direction (chosen by z1 when stopped;
+        z1 may be None when every wheel moves)."""
         e = np.empty((self.model.N, 2))
         np.cos(self.angles, out=e[:, 0])
         np.sin(self.angles, out=e[:, 1])
-        if self._all_moving:
+        if self._all_moving or z1 is None:
             return np.asarray(self.signs[:, None] * e)
         along = (e * z1).sum(axis=1)
         signs = np.where(self._moving, self.signs, np.where(along < 0, -1.0, 1.0))
         return np.asarray(signs[:, None] * e)
 
-    def _set_motion(self, z0: Array | None = None) -> None:
-        z0 = self._wheels(self.nu0) if z0 is None else z0
+    def _set_motion(self) -> None:
+        z0 = self._wheels(self.nu0)
         self._moving = np.hypot(z0[:, 0], z0[:, 1]) > STOP_SPEED
         self._all_moving = bool(self._moving.all())
 
-    def _headings(self, psi0: float) -> Array:
-        """Headings psi-hat^0..psi-hat^(K-1) for the pose handles: exact for the first two
-        periods (omega^0 is known), then from the previous plan's angular velocities."""
-        m = self.model
-        omegas = np.full(m.K, self.nu0[2])
-        if self.previous is not None:
-            omegas[1:] = self.previous[1:, 2]  # the shifted plan: nu-hat^k = previous^(k+1)
-        return np.asarray(psi0 + m.tau * np.concatenate([[0.0], np.cumsum(omegas[:-1])]))
+    def _turn_rates(self) -> Array:
+        """omega-hat^0..omega-hat^(K-1) for the pose handles' headings: omega^0 is known, the
+        rest come from the shifted previous plan (nu-hat^l = previous^(l+1))."""
+        if self.previous is None:
+            return np.full(self.model.K, self.nu0[2])
+        return np.concatenate([self.nu0[2:], self.previous[1:, 2]])
 
     def desired_velocity(self, pose: Array, reference: Array) -> Array:
         """Mean chassis velocity that reaches the horizon's last reference pose."""
@@ -125,7 +124,7 @@ class Planner:
         deadline = None if m.time_budget_ms is None else t0 + 1e-3 * m.time_budget_ms
         pose = np.asarray(pose, dtype=float)
         reference = np.asarray(reference, dtype=float)
-        h = horizon_for(m, self.nu0, pose, reference, self._headings(pose[2]))
+        h = horizon_for(m, self.nu0, pose, reference, self._turn_rates())
         if self._structure is None:
             self._structure = build_structure(m, h)
             self._solver = ConicSolver(self._structure)
@@ -134,9 +133,8 @@ class Planner:
         at_rest = not self._moving.any()
         kind = "warm"
         init: Array | None = None
-        directions = np.zeros((m.N, 2))
+        directions: Array | None = None
         step = None
-        x_init: Array | None = None
         if at_rest:
             desired = self.desired_velocity(pose, reference)
             if np.linalg.norm(desired) <= 1e-9:
@@ -153,20 +151,21 @@ class Planner:
                 return self._turn_in_place(z_d, t0)
             kind = "rest"
         else:
-            candidates = []
-            if self.previous is not None:
-                candidates.append(("warm", np.vstack([self.previous[1:], self.previous[-1:]])))
-            candidates.append(("hold", np.tile(self.nu0, (m.K, 1))))
             built: tuple[Array, StepData] | None = None
-            for name, cand in candidates:
+            for name in ("warm", "hold"):
+                if name == "warm":
+                    if self.previous is None:
+                        continue
+                    cand = np.concatenate([self.previous[1:], self.previous[-1:]])
+                else:
+                    cand = np.repeat(self.nu0[None], m.K, axis=0)
                 # headings depend on the candidate only through stopped wheels
                 if built is None or not self._all_moving:
-                    dirs = self._directions(self._wheels(cand[0]))
+                    dirs = self._directions(None if self._all_moving else self._wheels(cand[0]))
                     built = (dirs, build_step(m, self._structure, h, dirs))
                 dirs, st = built
-                x_cand = complete(m, st, cand)
                 if is_feasible(m, st, dirs, cand):
-                    kind, init, directions, step, x_init = name, cand, dirs, st, x_cand
+                    kind, init, directions, step = name, cand, dirs, st
                     break
             if init is None:  # nu0 itself breaks a limit: brake along it (keeps every heading)
                 directions = self._directions(self._wheels(self.nu0))
@@ -179,7 +178,7 @@ class Planner:
                     # Nothing feasible (e.g. a keep-out the last prediction missed): command a
                     # stop, as an emergency stop would, and flag the row; `status` says so.
                     return self._finish(np.zeros((m.K, 3)), None, "infeasible", t0)
-        assert step is not None and init is not None
+        assert step is not None and init is not None and directions is not None
         outcome = algorithm1(
             m,
             self._structure,
@@ -189,7 +188,6 @@ class Planner:
             directions,
             deadline,
             trace,  # type: ignore[arg-type]
-            x_init,
         )
         return self._finish(outcome.nu, outcome, f"{kind}:{outcome.status}", t0)
 
@@ -203,14 +201,25 @@ class Planner:
     ) -> StepResult:
         nu = np.concatenate([self.nu0[None], plan])
         z1 = self._wheels(plan[0])
-        new_angles = next_angles(self.angles, z1) if angles is None else angles
-        speeds = signed_speeds(z1, new_angles)
-        moving = np.hypot(z1[:, 0], z1[:, 1]) > STOP_SPEED
-        self.signs = np.where(moving, np.where(speeds < 0, -1.0, 1.0), self.signs)
+        speed = np.hypot(z1[:, 0], z1[:, 1])
+        moving = speed > STOP_SPEED
+        if angles is None:
+            # as kinematics.next_angles, sharing the speed: the heading modulo pi nearest the
+            # held angle, which a stopped wheel keeps
+            heading = np.arctan2(z1[:, 1], z1[:, 0])
+            turned = self.angles + wrap_half_pi(heading - self.angles)
+            new_angles = np.where(moving, turned, self.angles)
+            # angle and heading differ by a multiple of pi: an odd one rolls the wheel backward
+            backward = np.cos(new_angles - heading) < 0.0
+        else:
+            new_angles = angles
+            backward = signed_speeds(z1, new_angles) < 0.0
+        self.signs = np.where(moving, np.where(backward, -1.0, 1.0), self.signs)
         self.angles = new_angles
         self.nu0 = plan[0].copy()
         self.previous = plan.copy()
-        self._set_motion(z1)
+        self._moving = moving
+        self._all_moving = bool(moving.all())
         return StepResult(
             nu=nu,
             angles=new_angles.copy(),

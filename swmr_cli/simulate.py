@@ -109,8 +109,8 @@ def _check_start(
                 field="initial.angles",
             )
     traj = Trajectory(nu0[None], np.zeros((1, 3)), pose[None], model.positions, model.tau)
-    for term in model.constraints:
-        for ev in term.evaluate(traj):
+    for index in range(len(model.constraints)):
+        for ev in model.evaluate(index, traj):
             if np.any(ev.used > ev.limit):
                 raise ConfigError(
                     f"{what} breaks {ev.name} ({float(np.max(ev.used)):.6g} > {ev.limit:.6g} "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -10,7 +11,14 @@ from typing import Any
 import clarabel
 import numpy as np
 
-from .compile import StepData, Structure, complete, cost_value, iteration_data, predicted_poses
+from .compile import (
+    StepData,
+    Structure,
+    complete,
+    cost_value,
+    iteration_data,
+    predicted_poses,
+)
 from .kinematics import steer_rotations
 from .model import Model
 from .terms import Array, Trajectory
@@ -119,7 +127,8 @@ class ConicSolver:
         # Any finite answer is worth trying (e.g. one cut short by the time limit): it is
         # checked exactly and for descent before it is used.
         x = np.asarray(sol.x, dtype=float)
-        if "Infeasible" in status or x.shape != (s.n,) or not np.all(np.isfinite(x)):
+        # the sum is finite only if every entry is
+        if "Infeasible" in status or x.shape != (s.n,) or not math.isfinite(x.sum()):
             return None, status, elapsed
         return x, status, elapsed
 
@@ -135,7 +144,7 @@ def _prediction(model: Model, step: StepData, nu: Array, Z: Array) -> Trajectory
     """The predicted horizon as terms evaluate it (row k: nu^k, u^k, xi^k)."""
     return Trajectory(
         nu=nu,
-        u=nu - np.concatenate([step.horizon.nu0[None], nu[:-1]]),
+        u=lambda: nu - np.concatenate([step.horizon.nu0[None], nu[:-1]]),
         poses=lambda: predicted_poses(step, nu),
         positions=model.positions,
         tau=model.tau,
@@ -164,10 +173,14 @@ def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> b
     if not model.constraints:
         return True
     traj = _prediction(model, step, nu, Z)
-    for term in model.constraints:
-        for ev in term.evaluate(traj):
-            if not np.max(ev.used) <= ev.limit - CHECK_TIGHTEN * abs(ev.limit):
-                return False
+    for t, term in enumerate(model.constraints):
+        try:
+            ok = term.satisfied(traj, CHECK_TIGHTEN)
+        except Exception as err:  # a plugin may fail in any way; name it
+            problem = f"failed in evaluate(): {type(err).__name__}: {err}"
+            raise model.blame("constraint", t, problem) from None
+        if not ok:
+            return False
     return True
 
 
@@ -243,8 +256,9 @@ def algorithm1(
             break
         cand, g_c, t_len = accepted
         d = cand - nu_hat
-        d[1:] -= (cand - nu_hat)[:-1]  # u-space step: u^k = nu^k - nu^(k-1), nu^0 fixed
-        size = float(np.sqrt(np.einsum("ij,ij->", d, d)))
+        du = d.copy()
+        du[1:] -= d[:-1]  # u-space step: u^k = nu^k - nu^(k-1), nu^0 fixed
+        size = math.sqrt(float(np.vdot(du, du)))
         if trace is not None:
             trace.append(IterationRecord(nu_hat, nu_new, cand, g_hat, g_new, g_c, size))
         nu_hat, g_hat = cand, g_c

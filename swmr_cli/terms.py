@@ -30,7 +30,8 @@ class Trajectory:
 
     Attributes:
         nu: Chassis velocities, shape (T, 3) [m/s, m/s, rad/s].
-        u: Increments nu^k - nu^(k-1), shape (T, 3).
+        u: Increments nu^k - nu^(k-1), shape (T, 3); like ``poses``, may be given as a
+            function.
         poses: World poses at the same samples, shape (T, 3) [m, m, rad]; may be given as a
             function, computed on first use (most terms never look at poses).
         positions: Wheel positions, shape (N, 2) [m].
@@ -44,7 +45,7 @@ class Trajectory:
     def __init__(
         self,
         nu: Array,
-        u: Array,
+        u: Array | Callable[[], Array],
         poses: Array | Callable[[], Array],
         positions: Array,
         tau: float,
@@ -52,12 +53,19 @@ class Trajectory:
         fixed_rows: int = 0,
     ):
         self.nu = nu
-        self.u = u
+        self._u = u
         self._poses = poses
         self.positions = positions
         self.tau = tau
         self.z = z
         self.fixed_rows = fixed_rows
+
+    @property
+    def u(self) -> Array:
+        """Increments nu^k - nu^(k-1), shape (T, 3)."""
+        if callable(self._u):
+            self._u = np.asarray(self._u(), dtype=float)
+        return self._u
 
     @property
     def poses(self) -> Array:
@@ -120,6 +128,18 @@ class ConstraintTerm(ABC):
     @abstractmethod
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         """Evaluate the constraint on every row of ``traj``."""
+
+    def satisfied(self, traj: Trajectory, margin: float) -> bool:
+        """Whether every row meets every evaluation with a relative margin:
+        ``used <= limit - margin * |limit|`` (NaN fails).
+
+        The planner calls this on every candidate plan; the default runs :meth:`evaluate`.
+        A term may override it with a faster check of exactly the same set.
+        """
+        for ev in self.evaluate(traj):
+            if not np.asarray(ev.used).max() <= ev.limit - margin * abs(ev.limit):
+                return False
+        return True
 
 
 class CostTerm(ABC):

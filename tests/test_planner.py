@@ -122,3 +122,54 @@ def test_more_iterations_never_cost_more_within_a_step(imoro: Model) -> None:
 def _ref_start(model: Model, samples: np.ndarray) -> tuple[np.ndarray, None]:
     d = (samples[1, 1:] - samples[0, 1:]) / model.tau
     return d, None
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_roll_direction_state_follows_the_commands(seed: int) -> None:
+    """Back and forth on random layouts: after every step each moving wheel's roll sign (the
+    planner's state for its step-1 half-planes) is the sign of its signed speed, and every
+    moving wheel points along its velocity. The run starts rolling backward: the wheels point
+    against the first velocity."""
+    from swmr_cli.kinematics import signed_speeds
+    from swmr_cli.reference import window
+    from swmr_cli.simulate import integrate
+
+    rng = np.random.default_rng(seed)
+    N = int(rng.integers(3, 7))
+    ang = np.sort(rng.uniform(0.0, 2 * np.pi, N))
+    rad = rng.uniform(0.2, 0.6, N)
+    wheels = [
+        {"name": f"w{i}", "position": [float(r * np.cos(a)), float(r * np.sin(a))]}
+        for i, (a, r) in enumerate(zip(ang, rad, strict=True))
+    ]
+    model = build_model(
+        parse_config(
+            {
+                "robot": {"wheels": wheels},
+                "limits": {"steer_rate": 5 * np.pi},
+                "planner": {"max_iterations": 2},
+                "constraints": [{"type": "wheel_speed", "max": 5.0}],
+            },
+            "test",
+        )
+    )
+    t = np.arange(0.0, 1.5001, model.tau)
+    heading = rng.uniform(-np.pi, np.pi)
+    s = 0.4 * np.sin(2 * np.pi * t / 1.5)  # forward, then back through the start, then forward
+    ref = np.column_stack([t, s * np.cos(heading), s * np.sin(heading), 0.2 * s])
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
+    planner = Planner(model, nu0, np.full(N, heading + np.pi))
+    assert np.all(planner.signs == -1.0)
+    pose = ref[0, 1:4].copy()
+    backward_seen = 0
+    for k in range(t.size - 1):
+        res = planner.step(pose, window(ref, k, model.K))
+        pose = integrate(pose, res.nu[0], model.tau)
+        z = wheel_velocities(planner.nu0, model.positions)
+        speeds = signed_speeds(z, planner.angles)
+        moving = np.hypot(z[:, 0], z[:, 1]) > 1e-6
+        assert np.all(np.where(moving, np.sign(speeds) == planner.signs, True)), k
+        across = -np.sin(planner.angles) * z[:, 0] + np.cos(planner.angles) * z[:, 1]
+        assert np.all(np.abs(across) <= 1e-9 * (1.0 + np.abs(speeds))), k
+        backward_seen += int(np.any(moving & (planner.signs < 0)))
+    assert backward_seen > 10  # the backward roll is kept, not flipped at once

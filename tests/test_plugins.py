@@ -134,6 +134,27 @@ class Liar(ConstraintTerm):
 
     def evaluate(self, traj):
         return [Evaluation("liar", np.zeros(traj.nu.shape[0]), 1.0)]
+
+
+class Explodes(ConstraintTerm):
+    """Valid cones; evaluate() raises on every trajectory."""
+
+    time_varying = False
+
+    def cones(self, h):
+        return [soc(Affine.constant(np.array([100.0]), h.n), h.nu(1))]
+
+    def evaluate(self, traj):
+        raise ZeroDivisionError("fake evaluate divided by zero")
+
+
+class ExplodesLater(Explodes):
+    """evaluate() passes the one-row start check and raises on a planned horizon."""
+
+    def evaluate(self, traj):
+        if traj.nu.shape[0] > 1:
+            raise ZeroDivisionError("fake evaluate divided by zero")
+        return [Evaluation("explodes_later", np.zeros(1), 1.0)]
 '''
 
 TWIN = "[swmr.constraints]\ntwin = fake_good_mod:LinearSpeed\n"
@@ -173,6 +194,8 @@ FAKE_DISTS: dict[str, tuple[str, str, str]] = {
         not_a_term = fake_contract_mod:NotATerm
         bad_cones = fake_contract_mod:BadCones
         liar = fake_contract_mod:Liar
+        explodes = fake_contract_mod:Explodes
+        explodes_later = fake_contract_mod:ExplodesLater
         """,
     ),
 }
@@ -181,7 +204,16 @@ FAKE_MODULES = {
     "fake_broken_mod": BROKEN_MODULE,
     "fake_contract_mod": CONTRACT_MODULE,
 }
-FAKE_CONSTRAINTS = ["aaa_first", "bad_cones", "broken_import", "fake_speed", "liar", "not_a_term"]
+FAKE_CONSTRAINTS = [
+    "aaa_first",
+    "bad_cones",
+    "broken_import",
+    "explodes",
+    "explodes_later",
+    "fake_speed",
+    "liar",
+    "not_a_term",
+]
 
 
 @pytest.fixture
@@ -339,6 +371,9 @@ def test_broken_import_rejected_by_build_model(fakes: Path, tmp_path: Path) -> N
     [
         ("bad_cones", "BadCones", "not a Cone"),
         ("liar", "Liar", "time_varying = False"),
+        # raised by the start check, then by the planner's exact check of a horizon
+        ("explodes", "Explodes", "failed in evaluate(): ZeroDivisionError"),
+        ("explodes_later", "ExplodesLater", "failed in evaluate(): ZeroDivisionError"),
     ],
 )
 def test_contract_breach_rejected_when_planning(
@@ -363,6 +398,28 @@ def test_contract_breach_cli_exit_2_one_line(fakes: Path, tmp_path: Path) -> Non
     line = res.output.strip()
     assert "\n" not in line, line
     assert "'liar'" in line and "time_varying" in line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["plan", "check"])
+def test_failing_evaluate_cli_exit_2_one_line(fakes: Path, tmp_path: Path, command: str) -> None:
+    plan = tmp_path / "plan.csv"
+    res = runner.invoke(app, ["plan", str(LAYOUT), "--ref", str(REF), "-o", str(plan)], env=WIDE)
+    assert res.exit_code == 0, res.output
+    path = _layout(tmp_path, '[[constraints]]\ntype = "explodes_later"\n')
+    out = tmp_path / "again.csv"
+    args = (
+        ["plan", str(path), "--ref", str(REF), "-o", str(out)]
+        if command == "plan"
+        else ["check", str(path), str(plan)]
+    )
+    res = runner.invoke(app, args, env=WIDE)
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output
+    line = res.output.strip()
+    assert "\n" not in line, line
+    assert str(path) in line and "constraints[1]" in line
+    assert "'explodes_later' from swmr-contract 0.3.0 failed in evaluate()" in line
     assert not out.exists()
 
 

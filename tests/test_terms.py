@@ -100,3 +100,56 @@ def test_effort_lowers_wheel_speeds(free: Simulation) -> None:
     speeds = np.abs(sim.speeds).mean()
     assert speeds < np.abs(free.speeds).mean()
     assert steering_ok(sim, m)
+
+
+ALL_TERMS: list[dict[str, Any]] = [
+    {"type": "chassis_velocity", "max": 1.5, "linear": 1.2, "angular": 2.0},
+    {"type": "acceleration", "max": 20.0},
+    {"type": "velocity_direction", "wheel": "fr", "beta": [1.0, 0.5]},
+]
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_fast_checks_agree_with_evaluate(seed: int) -> None:
+    """A term's ``satisfied`` (the planner's check) accepts exactly what its evaluations accept,
+    also at the margin's edge and with NaN."""
+    from swmr_cli.terms import ConstraintTerm, Trajectory
+
+    rng = np.random.default_rng(seed)
+    m = model(ALL_TERMS)
+    margin = 1e-9
+    for index, term in enumerate(m.constraints):
+        nu = rng.normal(scale=1.0, size=(6, 3))
+        u = np.diff(nu, axis=0, prepend=np.zeros((1, 3)))
+        traj = Trajectory(nu, u, np.zeros((6, 3)), m.positions, m.tau)
+        evs = m.evaluate(index, traj)
+        worst = (
+            max(float(np.max(ev.used)) / ev.limit for ev in evs if ev.limit > 0)
+            if any(ev.limit > 0 for ev in evs)
+            else 1.0
+        )
+        # scale the trajectory so its worst use lands on, just inside or just outside the edge
+        for target in (1.0 - margin, 1.0 - 2 * margin, 1.0 - margin / 2, 1.0, 0.5, 2.0):
+            scale = target / worst
+            t = Trajectory(nu * scale, u * scale, np.zeros((6, 3)), m.positions, m.tau)
+            expected = ConstraintTerm.satisfied(term, t, margin)
+            assert term.satisfied(t, margin) is expected, (type(term).__name__, target)
+        bad = nu.copy()
+        bad[2, 0] = np.nan
+        t = Trajectory(bad, np.diff(bad, axis=0, prepend=0), np.zeros((6, 3)), m.positions, m.tau)
+        assert not term.satisfied(t, margin)
+        assert not ConstraintTerm.satisfied(term, t, margin)
+
+
+def test_default_check_is_the_evaluations_with_margin() -> None:
+    """The base-class check reads ``used <= limit - margin * |limit|`` off the evaluations."""
+    from swmr_cli.terms import ConstraintTerm, Trajectory
+
+    m = model([])
+    term = m.constraints[0]  # wheel_speed, max 5 m/s
+    nu = np.zeros((3, 3))
+    for speed, ok in ((5.0, False), (5.0 * (1 - 2e-9), True), (5.0 * (1 - 0.5e-9), False)):
+        nu[1, 0] = speed  # every wheel at this speed on row 1
+        traj = Trajectory(nu, nu, np.zeros((3, 3)), m.positions, m.tau)
+        assert ConstraintTerm.satisfied(term, traj, 1e-9) is ok, speed
+        assert term.satisfied(traj, 1e-9) is ok, speed

@@ -34,6 +34,13 @@ class WheelSpeed(ConstraintTerm):
             soc_batch([soc(limit, h.wheel(n, k)) for k in range(1, h.K + 1) for n in range(h.N)])
         ]
 
+    def satisfied(self, traj: Trajectory, margin: float) -> bool:
+        """All wheels at once; the same numbers as :meth:`evaluate` (sqrt is monotone)."""
+        z = traj.wheels()
+        fastest = np.sqrt((z * z).sum(axis=-1).max())
+        limit = self.options.max
+        return bool(fastest <= limit - margin * limit)
+
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         z = traj.wheels()
         speed = np.sqrt(z[..., 0] ** 2 + z[..., 1] ** 2)
