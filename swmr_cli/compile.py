@@ -604,7 +604,7 @@ def iteration_data(
 def complete(model: Model, step: StepData, nu: Array) -> Array:
     """The full decision vector for velocities nu^1..nu^K with exact errors of eq. (19)."""
     nus = np.concatenate([step.horizon.nu0[None], nu[:-1]])  # nu^0..nu^(K-1)
-    e = step.e_offset + np.cumsum(nus @ step.move, axis=0)
+    e = step.e_offset + np.add.accumulate(nus @ step.move, axis=0)
     return np.concatenate([nu.ravel(), e.ravel()])
 
 

@@ -149,7 +149,9 @@ class Square:
     weights: Array
 
     def __post_init__(self) -> None:
-        if self.weights.shape != (self.expr.size,) or np.any(self.weights < 0):
+        w = self.weights
+        # written so that NaN fails too
+        if w.shape != self.expr.c.shape or not (w >= 0.0).all():
             raise ValueError("weights must be non-negative, one per row")
 
 

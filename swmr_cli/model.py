@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -67,6 +68,11 @@ class Model:
     def cost(self) -> CostTerm:
         """The first cost term (the only one in most layouts)."""
         return self.costs[0]
+
+    @cached_property
+    def wheel_map(self) -> Array:
+        """All H_n stacked and transposed, shape (3, 2N): ``nu @ wheel_map`` is every z_n."""
+        return np.ascontiguousarray(self.H.reshape(-1, 3).T)
 
     @property
     def delta(self) -> float:

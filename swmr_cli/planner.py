@@ -57,7 +57,6 @@ class Planner:
 
     def __init__(self, model: Model, nu0: Array | None = None, angles: Array | None = None):
         self.model = model
-        self._H_rows = model.H.reshape(-1, 3)  # all H_n stacked, (2N, 3)
         self.nu0 = np.zeros(3) if nu0 is None else np.asarray(nu0, dtype=float).copy()
         z0 = np.einsum("nij,j->ni", model.H, self.nu0)
         start = np.zeros(model.N) if angles is None else np.asarray(angles, dtype=float).copy()
@@ -73,7 +72,7 @@ class Planner:
     # -- helpers --------------------------------------------------------------------------
     def _wheels(self, nu: Array) -> Array:
         """z_n = H_n nu for one velocity (3,) or a sequence (..., 3), shape (..., N, 2)."""
-        z = np.asarray(nu) @ self._H_rows.T
+        z = np.asarray(nu) @ self.model.wheel_map
         return np.asarray(z.reshape(*z.shape[:-1], self.model.N, 2))
 
     def _directions(self, z1: Array | None) -> Array:
@@ -130,7 +129,7 @@ class Planner:
             self._solver = ConicSolver(self._structure)
         assert self._solver is not None
 
-        at_rest = not self._moving.any()
+        at_rest = not np.count_nonzero(self._moving)
         kind = "warm"
         init: Array | None = None
         directions: Array | None = None
@@ -201,28 +200,30 @@ class Planner:
     ) -> StepResult:
         nu = np.concatenate([self.nu0[None], plan])
         z1 = self._wheels(plan[0])
-        speed = np.hypot(z1[:, 0], z1[:, 1])
-        moving = speed > STOP_SPEED
+        moving = np.hypot(z1[:, 0], z1[:, 1]) > STOP_SPEED
+        all_moving = np.count_nonzero(moving) == self.model.N
         if angles is None:
-            # as kinematics.next_angles, sharing the speed: the heading modulo pi nearest the
-            # held angle, which a stopped wheel keeps
+            # as kinematics.next_angles: the heading modulo pi nearest the held angle
             heading = np.arctan2(z1[:, 1], z1[:, 0])
-            turned = self.angles + wrap_half_pi(heading - self.angles)
-            new_angles = np.where(moving, turned, self.angles)
+            new_angles = self.angles + wrap_half_pi(heading - self.angles)
             # angle and heading differ by a multiple of pi: an odd one rolls the wheel backward
-            backward = np.cos(new_angles - heading) < 0.0
+            roll = np.copysign(1.0, np.cos(new_angles - heading))
+            if not all_moving:  # a stopped wheel keeps its angle
+                new_angles = np.where(moving, new_angles, self.angles)
         else:
             new_angles = angles
-            backward = signed_speeds(z1, new_angles) < 0.0
-        self.signs = np.where(moving, np.where(backward, -1.0, 1.0), self.signs)
+            roll = np.copysign(1.0, signed_speeds(z1, new_angles))
+        self.signs = roll if all_moving else np.where(moving, roll, self.signs)
+        # the state arrays are replaced, never written in place, so the result may share them
+        new_angles.flags.writeable = False
         self.angles = new_angles
-        self.nu0 = plan[0].copy()
-        self.previous = plan.copy()
+        self.nu0 = plan[0]
+        self.previous = plan
         self._moving = moving
-        self._all_moving = bool(moving.all())
+        self._all_moving = all_moving
         return StepResult(
             nu=nu,
-            angles=new_angles.copy(),
+            angles=new_angles,
             iterations=0 if outcome is None else outcome.iterations,
             status=status,
             cost=0.0 if outcome is None else outcome.cost,

@@ -160,14 +160,15 @@ def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> b
         directions: Step-1 headings of the wheels (unit), shape (N, 2).
         nu: Velocities, shape (K, 3).
     """
-    if not np.isfinite(nu.sum()):  # NaN or inf anywhere makes the sum non-finite
+    if not math.isfinite(np.add.reduce(nu, axis=None)):  # finite only if every entry is
         return False
     RR = _check_rotations_stacked(model.delta)
-    Z = (nu @ model.H.reshape(-1, 3).T).reshape(nu.shape[0], model.N, 2)  # z_n^k = H_n nu^k
+    K, N = nu.shape[0], model.N
+    Z = (nu @ model.wheel_map).reshape(K, N, 2)  # z_n^k = H_n nu^k
     prev = np.concatenate([directions[None], Z[:-1]])  # heading / velocity before each step
     # (R_i a)' b >= 0 for i = 1, 2 (eq. 12), all wheels and steps at once
-    Ra = prev @ RR  # (K, N, 4): R_1 a, R_2 a
-    lowest = (Ra * np.concatenate([Z, Z], axis=-1)).reshape(-1, 2, 2).sum(axis=-1).min()
+    Rab = (prev @ RR).reshape(K, N, 2, 2) * Z[:, :, None, :]  # (K, N, i, xy)
+    lowest = np.minimum.reduce(Rab[..., 0] + Rab[..., 1], axis=None)
     if not lowest >= 0.0:  # written so that NaN (e.g. from overflow) fails too
         return False
     if not model.constraints:
@@ -209,7 +210,7 @@ def algorithm1(
         x_init: ``complete(model, step, nu_init)`` if the caller has it already.
     """
     K = model.K
-    nu_hat = np.array(nu_init, dtype=float)
+    nu_hat = np.asarray(nu_init, dtype=float)  # never written in place
     g_hat = cost_value(step, complete(model, step, nu_hat) if x_init is None else x_init)
     history = [g_hat]
     status = "max_iterations"

@@ -35,15 +35,15 @@ class WheelSpeed(ConstraintTerm):
         ]
 
     def satisfied(self, traj: Trajectory, margin: float) -> bool:
-        """All wheels at once; the same numbers as :meth:`evaluate` (sqrt is monotone)."""
+        """All wheels at once, on the same numbers as :meth:`evaluate`."""
         z = traj.wheels()
-        fastest = np.sqrt((z * z).sum(axis=-1).max())
+        fastest = np.maximum.reduce(np.hypot(z[..., 0], z[..., 1]), axis=None)
         limit = self.options.max
         return bool(fastest <= limit - margin * limit)
 
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         z = traj.wheels()
-        speed = np.sqrt(z[..., 0] ** 2 + z[..., 1] ** 2)
+        speed = np.hypot(z[..., 0], z[..., 1])
         return [
             Evaluation(f"wheel_speed[{name}]", speed[:, n], self.options.max, "m/s")
             for n, name in enumerate(self.wheel_names)

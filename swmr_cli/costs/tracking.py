@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import lru_cache
 from typing import Annotated
 
 import numpy as np
@@ -34,11 +33,12 @@ class Tracking(CostTerm):
     options: TrackingOptions
 
     def squares(self, h: Horizon) -> Sequence[Square]:
-        q, r = self._weights(h.K)
-        return [Square(h.errors(), q), Square(h.increments(), r)]
-
-    @lru_cache(maxsize=8)  # noqa: B019 - a term lives as long as its model
-    def _weights(self, K: int) -> tuple[np.ndarray, np.ndarray]:
-        q = np.tile(np.asarray(self.options.q, float), K)
-        r = np.tile(np.asarray(self.options.r, float), K)
-        return q, r
+        # The error square is the same every period (the reference enters through the dynamics
+        # of eq. 19), so it is built once per horizon; the increments carry -nu^0.
+        cache: dict[int, tuple[Square, np.ndarray]] = self.__dict__.setdefault("_cache", {})
+        if h.K not in cache:
+            q = np.tile(np.asarray(self.options.q, float), h.K)
+            r = np.tile(np.asarray(self.options.r, float), h.K)
+            cache[h.K] = (Square(h.errors(), q), r)
+        errors, r = cache[h.K]
+        return [errors, Square(h.increments(), r)]
