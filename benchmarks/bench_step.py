@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import argparse
 import platform
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +18,7 @@ import swmr_cli.planner as planner_mod
 from swmr_cli.config import load_config, parse_config
 from swmr_cli.model import Model, build_model
 from swmr_cli.reference import paper_bezier, resample
-from swmr_cli.simulate import simulate
+from swmr_cli.simulate import Simulation, simulate
 from swmr_cli.solve import ConicSolver
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,68 +49,126 @@ def polygon_model(base: Model, count: int, radius: float = 0.37) -> Model:
     return build_model(cfg)
 
 
-def measure(model: Model, samples: np.ndarray, repeats: int) -> tuple[float, float, float]:
-    """Median step ms, median Clarabel ms, median share of the step outside Clarabel.
+@dataclass
+class Figures:
+    """Per-step samples of one configuration, pooled over rounds (first step of a run left out,
+    it builds the solver)."""
 
-    The first step of each run (which builds the solver) is left out.
-    """
-    steps, solver = [], []
-    for _ in range(repeats):
-        sim = simulate(model, samples, "reference")
-        steps.append(sim.solve_ms[2:])
-        solver.append(sim.solver_ms[2:])
-    a, b = np.concatenate(steps), np.concatenate(solver)
-    return float(np.median(a)), float(np.median(b)), float(np.median((a - b) / a))
+    step: list[np.ndarray] = field(default_factory=list)
+    solver: list[np.ndarray] = field(default_factory=list)
+    ipm: list[np.ndarray] = field(default_factory=list)
+
+    def add(self, sim: Simulation) -> None:
+        self.step.append(sim.solve_ms[2:])
+        self.solver.append(sim.solver_ms[2:])
+        self.ipm.append(sim.solver_iterations[2:])
+
+    @property
+    def median_step(self) -> float:
+        return float(np.median(np.concatenate(self.step)))
+
+    @property
+    def median_solver(self) -> float:
+        return float(np.median(np.concatenate(self.solver)))
+
+    @property
+    def outside(self) -> float:
+        """Median over steps of the share of the step spent outside Clarabel."""
+        a, b = np.concatenate(self.step), np.concatenate(self.solver)
+        return float(np.median((a - b) / a))
+
+    @property
+    def mean_ipm(self) -> float:
+        return float(np.mean(np.concatenate(self.ipm)))
+
+
+def measure(runs: dict[str, Callable[[], Simulation]], rounds: int) -> dict[str, Figures]:
+    """Run every configuration once per round, round-robin, so that a shared machine's drift in
+    speed hits all of them alike (their ratios are the figures that matter)."""
+    out = {name: Figures() for name in runs}
+    for _ in range(rounds):
+        for name, run in runs.items():
+            out[name].add(run())
+    return out
+
+
+def rebuilt(model: Model, samples: np.ndarray) -> Simulation:
+    """Baseline: the same subproblems with Clarabel rebuilt for every solve."""
+    original = planner_mod.ConicSolver  # type: ignore[attr-defined]
+    setattr(planner_mod, "ConicSolver", lambda s: ConicSolver(s, reuse=False))  # noqa: B010
+    try:
+        return simulate(model, samples, "reference")
+    finally:
+        setattr(planner_mod, "ConicSolver", original)  # noqa: B010
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=5, help="rounds (each runs 99 steps)")
     args = ap.parse_args()
     base = build_model(load_config(ROOT / "layouts" / "imoro.toml"))
     samples = resample(paper_bezier(), base.tau)
     print(f"# {platform.processor() or platform.machine()}, python {platform.python_version()}")
+    print(f"# {args.repeats} rounds of 99 steps per configuration, configurations interleaved")
 
     one = base.with_settings(max_iterations=1)
-    measure(one, samples, 2)  # warm-up: caches, CPU clock, lazy imports
-    step, clar, outside = measure(one, samples, args.repeats)
-    print(
-        f"paper scenario, 1 iteration, {args.repeats} x 99 steps: median step {step:.3f} ms, "
-        f"Clarabel {clar:.3f} ms, outside Clarabel {100 * outside:.1f}% (median per step)"
-    )
-
-    # baseline in the same run: the same subproblems, Clarabel rebuilt for every solve
-    original = planner_mod.ConicSolver
-    planner_mod.ConicSolver = lambda s: ConicSolver(s, reuse=False)  # type: ignore[misc,assignment]
-    try:
-        rstep, _rclar, _ = measure(one, samples, args.repeats)
-    finally:
-        planner_mod.ConicSolver = original  # type: ignore[misc]
-    print(
-        f"baseline (solver rebuilt per solve): median step {rstep:.3f} ms; "
-        f"update path is {rstep / step:.2f}x faster"
-    )
-
     three = base.with_settings(max_iterations=3)
-    step3, clar3, _ = measure(three, samples, args.repeats)
-    print(f"paper scenario, 3 iterations: median step {step3:.3f} ms, Clarabel {clar3:.3f} ms")
+    simulate(one, samples, "reference")  # warm-up: caches, CPU clock, lazy imports
+    paper = measure(
+        {
+            "one": lambda: simulate(one, samples, "reference"),
+            "rebuilt": lambda: rebuilt(one, samples),
+            "three": lambda: simulate(three, samples, "reference"),
+        },
+        args.repeats,
+    )
+    f1, fr, f3 = paper["one"], paper["rebuilt"], paper["three"]
+    print(
+        f"paper scenario, 1 iteration: median step {f1.median_step:.3f} ms, "
+        f"Clarabel {f1.median_solver:.3f} ms, outside Clarabel {100 * f1.outside:.1f}% "
+        f"(median per step), {f1.mean_ipm:.2f} interior-point iterations per step"
+    )
+    print(
+        f"baseline (solver rebuilt per solve): median step {fr.median_step:.3f} ms; "
+        f"update path is {fr.median_step / f1.median_step:.2f}x faster"
+    )
+    print(
+        f"paper scenario, 3 iterations: median step {f3.median_step:.3f} ms, "
+        f"Clarabel {f3.median_solver:.3f} ms"
+    )
 
+    horizons = (6, 12, 25, 50)
+    models = {K: one.with_settings(K=K) for K in horizons}
+    growth = measure(
+        {str(K): partial(simulate, models[K], samples, "reference") for K in horizons},
+        max(1, args.repeats // 2),
+    )
     print("\ngrowth in K (N = 4, 1 iteration)")
-    ref6 = step
-    for K in (6, 12, 25, 50):
-        s, c, _ = measure(one.with_settings(K=K), samples, max(1, args.repeats // 2))
+    print("  the last ratio divides out Clarabel's interior-point iteration count")
+    g6 = growth["6"]
+    for K in horizons:
+        g = growth[str(K)]
+        per_step = (g.median_step / K) / (g6.median_step / 6)
+        per_ipm = (g.median_solver / K / g.mean_ipm) / (g6.median_solver / 6 / g6.mean_ipm)
         print(
-            f"  K = {K:3d}: step {s:7.3f} ms  Clarabel {c:7.3f} ms  "
-            f"step/K ratio vs K=6: {(s / K) / (ref6 / 6):.2f}"
+            f"  K = {K:3d}: step {g.median_step:7.3f} ms  Clarabel {g.median_solver:7.3f} ms  "
+            f"IPM iterations {g.mean_ipm:5.2f}  step/K vs K=6: {per_step:.2f}  "
+            f"Clarabel/K per IPM iteration vs K=6: {per_ipm:.2f}"
         )
+
+    counts = (3, 4, 6, 8)
+    wheels = {N: polygon_model(one, N) for N in counts}
+    growth = measure(
+        {str(N): partial(simulate, wheels[N], samples, "reference") for N in counts},
+        max(1, args.repeats // 2),
+    )
     print("\ngrowth in N (K = 6, 1 iteration, wheels on a 0.37 m circle)")
-    per_wheel = {}
-    for N in (3, 4, 6, 8):
-        s, c, _ = measure(polygon_model(one, N), samples, max(1, args.repeats // 2))
-        per_wheel[N] = s / N
+    g3 = growth["3"]
+    for N in counts:
+        g = growth[str(N)]
         print(
-            f"  N = {N}: step {s:7.3f} ms  Clarabel {c:7.3f} ms  "
-            f"step/N ratio vs N=3: {per_wheel[N] / per_wheel[3]:.2f}"
+            f"  N = {N}: step {g.median_step:7.3f} ms  Clarabel {g.median_solver:7.3f} ms  "
+            f"step/N vs N=3: {(g.median_step / N) / (g3.median_step / 3):.2f}"
         )
 
 

@@ -507,7 +507,7 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
     b = s.b_const.copy()
     ref = h.reference
     b[: 3 * K] = (ref[:-1] - ref[1:]).ravel()
-    vx, vy, om = h.nu0
+    vx, vy, om = h.nu0.tolist()  # Python floats: scalar arithmetic on numpy scalars is slow
     b[:3] = h.pose0 - ref[1]
     b[:3] += (tau * (c * vx - si * vy), tau * (si * vx + c * vy), tau * om)
     for t, metas in s.varying:

@@ -34,6 +34,7 @@ class StepResult:
         solve_ms: Wall time of the whole step [ms].
         solver_ms: Wall time inside Clarabel (update and solve calls) [ms].
         history: g of every accepted iterate.
+        solver_iterations: Clarabel's interior-point iterations in this step.
     """
 
     nu: Array
@@ -44,6 +45,7 @@ class StepResult:
     solve_ms: float
     solver_ms: float
     history: tuple[float, ...]
+    solver_iterations: int = 0
 
 
 class Planner:
@@ -230,6 +232,7 @@ class Planner:
             solve_ms=1e3 * (time.perf_counter() - t0),
             solver_ms=0.0 if outcome is None else outcome.solver_ms,
             history=() if outcome is None else tuple(outcome.history),
+            solver_iterations=0 if outcome is None else outcome.solver_iterations,
         )
 
     def _turn_in_place(self, z_target: Array, t0: float) -> StepResult:

@@ -28,6 +28,8 @@ class Simulation:
         rates: (angle_k - angle_(k-1)) / tau [rad/s] (0 in row 0).
         reference: Reference poses at t_k.
         iterations, solve_ms, cost, status: Per row, from the step that planned nu^k.
+        solver_ms, solver_iterations: Per row, Clarabel's wall time [ms] and interior-point
+            iterations in that step.
         predictions: Planned nu^1..nu^K of each step, shape (T, K, 3).
     """
 
@@ -41,6 +43,7 @@ class Simulation:
     iterations: np.ndarray
     solve_ms: Array
     solver_ms: Array
+    solver_iterations: np.ndarray
     cost: Array
     status: list[str]
     predictions: Array
@@ -166,6 +169,7 @@ def simulate(
         iterations=np.array([0] + [r.iterations for r in results]),
         solve_ms=np.array([0.0] + [r.solve_ms for r in results]),
         solver_ms=np.array([0.0] + [r.solver_ms for r in results]),
+        solver_iterations=np.array([0] + [r.solver_iterations for r in results]),
         cost=np.array([0.0] + [r.cost for r in results]),
         status=["start"] + [r.status for r in results],
         predictions=np.array([r.nu[1:] for r in results]).reshape(T, model.K, 3),

@@ -58,6 +58,7 @@ class Outcome:
             was rejected and the previous iterate returned).
         solver_ms: Wall time inside Clarabel (update and solve calls) [ms].
         history: g of every accepted iterate, starting with the initial one.
+        solver_iterations: Clarabel's interior-point iterations, summed over the subproblems.
     """
 
     nu: Array
@@ -66,6 +67,7 @@ class Outcome:
     status: str
     solver_ms: float
     history: list[float] = field(default_factory=list)
+    solver_iterations: int = 0
 
 
 class ConicSolver:
@@ -76,6 +78,7 @@ class ConicSolver:
         self.reuse = reuse  # False rebuilds Clarabel for every solve (a benchmark baseline)
         self._solver: Any = None
         self._A_data: Array | None = None
+        self.last_iterations = 0  # Clarabel's interior-point iterations in the last solve
 
     def solve(
         self, A_data: Array | None, b: Array, q: Array, time_limit: float | None
@@ -124,6 +127,7 @@ class ConicSolver:
         sol = self._solver.solve()
         elapsed = time.perf_counter() - started
         status = str(sol.status)
+        self.last_iterations = int(sol.iterations)
         # Any finite answer is worth trying (e.g. one cut short by the time limit): it is
         # checked exactly and for descent before it is used.
         x = np.asarray(sol.x, dtype=float)
@@ -216,6 +220,7 @@ def algorithm1(
     status = "max_iterations"
     solver_s = 0.0
     iterations = 0
+    ipm = 0
     A_pending: Array | None = step.A_data
     for _ in range(model.max_iterations):
         remaining = None
@@ -228,6 +233,7 @@ def algorithm1(
         x, solver_status, t = solver.solve(A_pending, b, q, remaining)
         A_pending = None
         solver_s += t
+        ipm += solver.last_iterations
         iterations += 1
         if x is None:
             status = f"kept:{solver_status}"
@@ -271,4 +277,4 @@ def algorithm1(
             break
         if t_len == 1.0:
             status = "max_iterations"
-    return Outcome(nu_hat, g_hat, iterations, status, 1e3 * solver_s, history)
+    return Outcome(nu_hat, g_hat, iterations, status, 1e3 * solver_s, history, ipm)
