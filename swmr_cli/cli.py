@@ -317,24 +317,26 @@ def ref_cmd(
         str, typer.Argument(help="Generator: paper-bezier, line, circle, lemniscate, polyline.")
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="CSV file to write.")],
-    duration: Annotated[float | None, typer.Option(help="Duration [s].")] = None,
-    dt: Annotated[float | None, typer.Option(help="Sample spacing [s].")] = None,
-    length: Annotated[float | None, typer.Option(help="line: length [m].")] = None,
+    duration: Annotated[float | None, typer.Option(help="Duration \\[s].")] = None,
+    dt: Annotated[float | None, typer.Option(help="Sample spacing \\[s].")] = None,
+    length: Annotated[float | None, typer.Option(help="line: length \\[m].")] = None,
     heading_angle: Annotated[
-        float | None, typer.Option(help="line: direction of travel [rad].")
+        float | None, typer.Option(help="line: direction of travel \\[rad].")
     ] = None,
-    radius: Annotated[float | None, typer.Option(help="circle: radius [m].")] = None,
+    radius: Annotated[float | None, typer.Option(help="circle: radius \\[m].")] = None,
     turns: Annotated[float | None, typer.Option(help="circle / paper-bezier: turns.")] = None,
-    size: Annotated[float | None, typer.Option(help="lemniscate: half-width [m].")] = None,
-    waypoints: Annotated[str | None, typer.Option(help='polyline: "x0,y0;x1,y1;..." [m].')] = None,
-    speed: Annotated[float | None, typer.Option(help="polyline: speed [m/s].")] = None,
+    size: Annotated[float | None, typer.Option(help="lemniscate: half-width \\[m].")] = None,
+    waypoints: Annotated[
+        str | None, typer.Option(help='polyline: "x0,y0;x1,y1;..." \\[m].')
+    ] = None,
+    speed: Annotated[float | None, typer.Option(help="polyline: speed \\[m/s].")] = None,
     heading: Annotated[
         str | None, typer.Option(help="Heading profile: fixed, tangent, spinning (paper).")
     ] = None,
     heading_value: Annotated[
-        float | None, typer.Option(help="fixed: heading; spinning: start heading [rad].")
+        float | None, typer.Option(help="fixed: heading; spinning: start heading \\[rad].")
     ] = None,
-    spin_rate: Annotated[float | None, typer.Option(help="spinning: rate [rad/s].")] = None,
+    spin_rate: Annotated[float | None, typer.Option(help="spinning: rate \\[rad/s].")] = None,
 ) -> None:
     """Write a reference trajectory CSV (t,x,y,psi) that ``swmr plan --ref`` reads."""
     from .generators import generate, to_csv_text
@@ -381,11 +383,11 @@ class LayoutKind(StrEnum):
 def init(
     path: Annotated[Path, typer.Argument(help="Layout TOML file to create.")],
     layout: Annotated[LayoutKind, typer.Option(help="Wheel layout.")] = LayoutKind.rectangle,
-    length: Annotated[float, typer.Option(min=0.0, help="rectangle: wheelbase [m].")] = 0.6,
-    width: Annotated[float, typer.Option(min=0.0, help="rectangle: track [m].")] = 0.4,
+    length: Annotated[float, typer.Option(min=0.0, help="rectangle: wheelbase \\[m].")] = 0.6,
+    width: Annotated[float, typer.Option(min=0.0, help="rectangle: track \\[m].")] = 0.4,
     count: Annotated[int, typer.Option(min=2, help="regular_polygon: wheels.")] = 3,
-    radius: Annotated[float, typer.Option(min=0.0, help="regular_polygon: radius [m].")] = 0.3,
-    phase: Annotated[float, typer.Option(help="regular_polygon: first wheel [rad].")] = 0.0,
+    radius: Annotated[float, typer.Option(min=0.0, help="regular_polygon: radius \\[m].")] = 0.3,
+    phase: Annotated[float, typer.Option(help="regular_polygon: first wheel \\[rad].")] = 0.0,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
 ) -> None:
     """Write a commented starter layout TOML."""

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from swmr_cli.cli import app
 
-from .conftest import ROOT, audit_plan, read_plan
+from .conftest import ROOT, audit_plan, read_plan, run_cli
 
 runner = CliRunner()
 LAYOUT = ROOT / "layouts" / "imoro.toml"
@@ -155,3 +155,12 @@ def test_ref_generator_matches_example(tmp_path: Path) -> None:
     res = runner.invoke(app, ["ref", "paper-bezier", "-o", str(out)])
     assert res.exit_code == 0
     assert out.read_text() == REF.read_text()
+
+
+def test_help_keeps_units() -> None:
+    """Units are written in brackets ("[m/s]"); rich markup must not swallow them."""
+    code, out = run_cli("ref", "--help")
+    assert code == 0
+    flat = " ".join(out.split())
+    for unit in ("[s]", "[m]", "[m/s]", "[rad]", "[rad/s]"):
+        assert unit in flat, unit
