@@ -40,3 +40,7 @@ class PlanError(SwmrError):
 
 class OutputError(SwmrError):
     """An output file cannot be written where it was asked for."""
+
+
+class StateError(SwmrError):
+    """A state handed to the planner (pose, velocity, reference window) is unusable."""

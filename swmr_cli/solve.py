@@ -21,7 +21,7 @@ from .compile import (
 )
 from .kinematics import steer_rotations
 from .model import Model
-from .terms import Array, Trajectory
+from .terms import Array, ConstraintTerm, Trajectory
 
 #: Relative margin of the exact float64 check: a plan passes only if it satisfies every limit
 #: tightened by this much, so an independent audit (with its own rounding) sees no violation.
@@ -78,6 +78,7 @@ class ConicSolver:
         self.reuse = reuse  # False rebuilds Clarabel for every solve (a benchmark baseline)
         self._solver: Any = None
         self._A_data: Array | None = None
+        self._settings: Any = None
         self.last_iterations = 0  # Clarabel's interior-point iterations in the last solve
 
     def solve(
@@ -117,13 +118,17 @@ class ConicSolver:
             if time_limit is not None:
                 # One subproblem may use at most the whole budget of a period.
                 settings.time_limit = max(time_limit, 1e-4)
+            self._settings = settings
             self._solver = clarabel.DefaultSolver(s.P, q, A, b, s.cones, settings)
         else:
             solver = self._solver
+            data: dict[str, Any] = {"b": b, "q": q}
             if A_data is not None:
-                solver.update(A=A_data, b=b, q=q)
-            else:
-                solver.update(b=b, q=q)
+                data["A"] = A_data
+            if time_limit is not None:  # the settings keep the first solve's limit otherwise
+                self._settings.time_limit = max(time_limit, 1e-4)
+                data["settings"] = self._settings
+            solver.update(**data)
         sol = self._solver.solve()
         elapsed = time.perf_counter() - started
         status = str(sol.status)
@@ -180,9 +185,12 @@ def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> b
     traj = _prediction(model, step, nu, Z)
     for t, term in enumerate(model.constraints):
         try:
-            ok = term.satisfied(traj, CHECK_TIGHTEN)
+            ok = bool(term.satisfied(traj, CHECK_TIGHTEN))
         except Exception as err:  # a plugin may fail in any way; name it
-            problem = f"failed in evaluate(): {type(err).__name__}: {err}"
+            method = (
+                "evaluate()" if type(term).satisfied is ConstraintTerm.satisfied else "satisfied()"
+            )
+            problem = f"failed in {method}: {type(err).__name__}: {err}"
             raise model.blame("constraint", t, problem) from None
         if not ok:
             return False
@@ -214,7 +222,7 @@ def algorithm1(
         x_init: ``complete(model, step, nu_init)`` if the caller has it already.
     """
     K = model.K
-    nu_hat = np.asarray(nu_init, dtype=float)  # never written in place
+    nu_hat = np.array(nu_init, dtype=float)  # a copy: the outcome never aliases the input
     g_hat = cost_value(step, complete(model, step, nu_hat) if x_init is None else x_init)
     history = [g_hat]
     status = "max_iterations"
@@ -238,7 +246,8 @@ def algorithm1(
         if x is None:
             status = f"kept:{solver_status}"
             if trace is not None:
-                trace.append(IterationRecord(nu_hat, None, nu_hat, g_hat, None, g_hat, 0.0))
+                kept = nu_hat.copy()
+                trace.append(IterationRecord(kept, None, kept, g_hat, None, g_hat, 0.0))
             break
         nu_new = x[: 3 * K].reshape(K, 3)
         g_new = float("nan")
@@ -259,7 +268,8 @@ def algorithm1(
             # no-descent: every step length raised g (the answer is at solver noise)
             status = "kept:infeasible" if descent_seen else "kept:no-descent"
             if trace is not None:
-                trace.append(IterationRecord(nu_hat, nu_new, nu_hat, g_hat, g_new, g_hat, 0.0))
+                kept = nu_hat.copy()
+                trace.append(IterationRecord(kept, nu_new.copy(), kept, g_hat, g_new, g_hat, 0.0))
             break
         cand, g_c, t_len = accepted
         d = cand - nu_hat
@@ -267,7 +277,11 @@ def algorithm1(
         du[1:] -= d[:-1]  # u-space step: u^k = nu^k - nu^(k-1), nu^0 fixed
         size = math.sqrt(float(np.vdot(du, du)))
         if trace is not None:
-            trace.append(IterationRecord(nu_hat, nu_new, cand, g_hat, g_new, g_c, size))
+            # copies: the planner keeps the accepted plan as its state
+            record = IterationRecord(
+                nu_hat.copy(), nu_new.copy(), cand.copy(), g_hat, g_new, g_c, size
+            )
+            trace.append(record)
         nu_hat, g_hat = cand, g_c
         history.append(g_hat)
         if t_len < 1.0:

@@ -553,3 +553,22 @@ def test_start_from_rest_moves_within_limits(seed, kind, vmax):
     # ...and follows it: the tracking error is small compared with the path length.
     err = np.linalg.norm(sim.poses[:, :2] - sim.reference[:, :2], axis=1)
     assert err[-1] < 0.25 * start_dist
+
+
+def test_reused_solver_takes_each_solves_time_limit() -> None:
+    """Clarabel keeps its settings across ``update``: a later, shorter budget must reach it."""
+    from swmr_cli.compile import iteration_data
+    from swmr_cli.solve import ConicSolver
+
+    pos, nu0, pose0, ref, vmax = make_case(0, False)
+    m = make_model(pos, vmax)
+    h = horizon_for(m, nu0, pose0, ref)
+    s = build_structure(m, h)
+    dirs = Planner(m, nu0)._directions(None)
+    step = build_step(m, s, h, dirs)
+    b, q = iteration_data(m, s, step, np.tile(nu0, (m.K, 1)))
+    solver = ConicSolver(s)
+    _, status, _ = solver.solve(step.A_data, b, q, None)
+    assert status == "Solved"
+    _, status, _ = solver.solve(None, b, q, 1e-4)  # 0.1 ms, a fraction of one solve
+    assert status == "MaxTime"
