@@ -2,21 +2,32 @@
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from .compile import StepData, Structure, build_step, build_structure, complete, horizon_for
+from .compile import (
+    StepData,
+    Structure,
+    build_step,
+    build_structure,
+    complete,
+    cost_value,
+    horizon_for,
+)
+from .errors import StateError
 from .kinematics import STOP_SPEED, next_angles, signed_speeds, steer_rotations, wrap_half_pi
 from .model import Model
 from .solve import CHECK_TIGHTEN, ConicSolver, Outcome, algorithm1, is_feasible
 from .terms import Array
 
-#: At rest, drive off along the best motion the held angles allow when it achieves at least this
-#: fraction of the desired velocity; otherwise turn the wheels in place first.
+#: At rest, drive off along the best motion the held angles allow when it gains at least this
+#: fraction of the cost reduction the best unconstrained-angle motion gains; otherwise turn the
+#: wheels in place toward that motion first.
 DRIVE_FIT = 0.5
 
 
@@ -26,7 +37,8 @@ class StepResult:
 
     Attributes:
         nu: Planned nu^0..nu^K, shape (K+1, 3); nu[1] is the command [m/s, m/s, rad/s].
-        angles: Steering angles after executing nu[1], shape (N,) [rad].
+        angles: Steering angles after executing nu[1], shape (N,) [rad]; read-only (the
+            planner keeps the same array as its state).
         iterations: Subproblems solved.
         status: How the step ended (see :class:`swmr_cli.solve.Outcome`), or ``rest``
             (nothing to do), ``turn`` (wheels turning in place), ``start:<kind>`` prefixes.
@@ -125,6 +137,13 @@ class Planner:
         deadline = None if m.time_budget_ms is None else t0 + 1e-3 * m.time_budget_ms
         pose = np.asarray(pose, dtype=float)
         reference = np.asarray(reference, dtype=float)
+        if pose.shape != (3,) or reference.shape != (m.K + 1, 3):
+            raise StateError(
+                f"pose must have shape (3,) and reference ({m.K + 1}, 3), got {pose.shape} "
+                f"and {reference.shape}; pass x, y, psi and the horizon's K+1 reference poses"
+            )
+        if not math.isfinite(np.add.reduce(pose) + np.add.reduce(reference, axis=None)):
+            raise StateError("pose or reference is not finite; pass finite x, y, psi values")
         h = horizon_for(m, self.nu0, pose, reference, self._turn_rates())
         if self._structure is None:
             self._structure = build_structure(m, h)
@@ -140,16 +159,26 @@ class Planner:
             desired = self.desired_velocity(pose, reference)
             if np.linalg.norm(desired) <= 1e-9:
                 return self._finish(np.zeros((m.K, 3)), None, "rest", t0)
-            z_d = self._wheels(desired)
-            directions = self._directions(z_d)
-            drive = self._best_motion(desired, directions)
-            fit = float(drive @ desired) / float(desired @ desired)
-            if fit < DRIVE_FIT:
-                return self._turn_in_place(z_d, t0)
+            directions = self._directions(self._wheels(desired))
             step = build_step(m, self._structure, h, directions)
+            # the constant motion the cost likes best among those every constraint term allows
+            g_rest = cost_value(step, complete(m, step, np.zeros((m.K, 3))))
+            target = self._held_motion(step, None)
+            gain = 0.0 if target is None else g_rest - self._held_cost(step, target)
+            if target is None or gain <= 1e-12 * max(1.0, g_rest):
+                return self._finish(np.zeros((m.K, 3)), None, "rest", t0)
+            z_t = self._wheels(target)
+            directions = self._directions(z_t)
+            step = build_step(m, self._structure, h, directions)
+            # ... and the best one the held wheel angles allow: drive off if it gains at least
+            # DRIVE_FIT of what the target gains, else turn the wheels toward the target first
+            drive = self._held_motion(step, directions)
+            fit = 0.0 if drive is None else (g_rest - self._held_cost(step, drive)) / gain
+            if drive is None or fit < DRIVE_FIT:
+                return self._turn_in_place(z_t, t0)
             init = self._scaled_hold(drive, step, directions)
             if init is None:
-                return self._turn_in_place(z_d, t0)
+                return self._turn_in_place(z_t, t0)
             kind = "rest"
         else:
             built: tuple[Array, StepData] | None = None
@@ -190,6 +219,15 @@ class Planner:
             deadline,
             trace,  # type: ignore[arg-type]
         )
+        stop = np.zeros((m.K, 3))
+        g_stop = cost_value(step, complete(m, step, stop)) if kind != "rest" else np.inf
+        if g_stop < outcome.cost and is_feasible(m, step, directions, stop):
+            # Standing still beats the best motion the contraction reached: the iterates would
+            # only creep toward a stop (a wheel reverses only through zero speed, and the
+            # contracted cones never contain it). Stop now; stopped, the wheels may roll
+            # either way next period, keeping their angles.
+            stopped = replace(outcome, nu=stop, cost=g_stop, status="stop")
+            return self._finish(stop, stopped, f"{kind}:stop", t0)
         return self._finish(outcome.nu, outcome, f"{kind}:{outcome.status}", t0)
 
     def _finish(
@@ -214,7 +252,7 @@ class Planner:
                 new_angles = np.where(moving, new_angles, self.angles)
         else:
             new_angles = angles
-            roll = np.copysign(1.0, signed_speeds(z1, new_angles))
+            roll = np.where(signed_speeds(z1, new_angles) < 0.0, -1.0, 1.0)
         self.signs = roll if all_moving else np.where(moving, roll, self.signs)
         # the state arrays are replaced, never written in place, so the result may share them
         new_angles.flags.writeable = False
@@ -245,31 +283,37 @@ class Planner:
         angles = self.angles + np.where(moving, turn, 0.0)
         return self._finish(np.zeros((m.K, 3)), None, "turn", t0, angles)
 
-    def _best_motion(self, desired: Array, directions: Array) -> Array:
-        """Velocity closest to ``desired`` whose wheels all lie within delta/2 of their headings."""
+    def _held_cost(self, step: StepData, nu: Array) -> float:
+        """g of holding ``nu`` over the whole horizon."""
         m = self.model
-        R1, R2 = steer_rotations(0.5 * m.delta)
-        G = np.concatenate(
-            [
-                np.einsum("ni,nij->nj", directions @ R1.T, m.H),
-                np.einsum("ni,nij->nj", directions @ R2.T, m.H),
-            ]
-        )
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        P = sp.csc_matrix(np.eye(3))
-        solver = clarabel.DefaultSolver(
-            P,
-            -desired,
-            sp.csc_matrix(-G),
-            np.zeros(G.shape[0]),
-            [clarabel.NonnegativeConeT(G.shape[0])],
-            settings,
-        )
-        sol = solver.solve()
-        if str(sol.status) not in ("Solved", "AlmostSolved"):
-            return np.zeros(3)
-        return np.asarray(sol.x)
+        return cost_value(step, complete(m, step, np.tile(nu, (m.K, 1))))
+
+    def _held_motion(self, step: StepData, directions: Array | None) -> Array | None:
+        """The velocity whose hold over the whole horizon has the least cost g among those
+        that meet every constraint term (strictly, by a small margin) and, when ``directions``
+        is given, keep every wheel within delta/2 of its heading. None when not solved.
+        """
+        m = self.model
+        x0 = complete(m, step, np.zeros((m.K, 3)))
+        T = np.column_stack([complete(m, step, np.tile(e, (m.K, 1))) - x0 for e in np.eye(3)])
+        # g(x0 + T nu) = sum w (F nu + f)^2 with F = M T, f = M x0 + c
+        F = np.asarray(step.cost_map @ T)
+        f = step.cost_map @ x0 + step.cost_c
+        WF = step.cost_w[:, None] * F
+        P = 2.0 * (F.T @ WF)
+        q = 2.0 * (WF.T @ f)
+        extra: list[tuple[Array, Array]] = []
+        if directions is not None:
+            R1, R2 = steer_rotations(0.5 * m.delta)
+            G = np.concatenate(
+                [
+                    np.einsum("ni,nij->nj", directions @ R1.T, m.H),
+                    np.einsum("ni,nij->nj", directions @ R2.T, m.H),
+                ]
+            )
+            extra.append((-G, np.zeros(G.shape[0])))  # G nu >= 0
+        sol = self._small_program(step, x0, T, P, q, extra)
+        return None if sol is None else np.asarray(sol)
 
     def _brake_profile(self, step: StepData, directions: Array) -> Array | None:
         """Phase 1 along nu^0: the profile nu^k = alpha_k nu^0, 0 <= alpha <= 1, closest to
@@ -278,28 +322,49 @@ class Planner:
         Every such profile keeps each wheel's direction, so the steering cones hold; only the
         convex terms (speed, acceleration, keep-outs, ...) decide, and they are convex in alpha.
         """
-        m, s = self.model, self._structure
-        assert s is not None
+        m = self.model
         K = m.K
         x0 = complete(m, step, np.zeros((K, 3)))
         T = np.column_stack(
             [complete(m, step, np.outer(np.eye(K)[k], self.nu0)) - x0 for k in range(K)]
         )
+        bounds = [(-np.eye(K), np.zeros(K)), (np.eye(K), np.ones(K))]  # 0 <= alpha <= 1
+        sol = self._small_program(step, x0, T, np.eye(K), -np.ones(K), bounds)
+        if sol is None:
+            return None
+        cand = np.clip(sol, 0.0, 1.0)[:, None] * self.nu0
+        return cand if is_feasible(m, step, directions, cand) else None
+
+    def _small_program(
+        self,
+        step: StepData,
+        x0: Array,
+        T: Array,
+        P: Array,
+        q: Array,
+        extra: list[tuple[Array, Array]],
+    ) -> Array | None:
+        """min 1/2 theta' P theta + q' theta over plans x = x0 + T theta that meet every
+        constraint term strictly (inequalities and cone radii tightened by a small margin, so
+        the exact check passes), and the extra rows ``G theta <= h`` given as (G, h).
+        """
+        s = self._structure
+        assert s is not None
         A = s.A.copy()
         A.data = step.A_data
         A = sp.csr_matrix(A)
-        parts_A, parts_b, cones = [], [], []
         margin = 1e-7  # strictly inside, so the exact check (1e-9 relative) passes
         (z0, z1), (n0, n1), (c0, c1) = s.plugin_rows
+        parts_A, parts_b, cones = [], [], []
         if z1 > z0:
             parts_A.append(A[z0:z1] @ T)
             parts_b.append(step.b[z0:z1] - A[z0:z1] @ x0)
             cones.append(clarabel.ZeroConeT(z1 - z0))
-        rows_nn = [A[n0:n1] @ T, -np.eye(K), np.eye(K)]  # plugin rows, alpha >= 0, alpha <= 1
-        b_nn = [step.b[n0:n1] - A[n0:n1] @ x0 - margin, np.zeros(K), np.ones(K)]
+        rows_nn = [A[n0:n1] @ T, *(G for G, _ in extra)]
+        b_nn = [step.b[n0:n1] - A[n0:n1] @ x0 - margin, *(h for _, h in extra)]
         parts_A.append(np.vstack(rows_nn))
         parts_b.append(np.concatenate(b_nn))
-        cones.append(clarabel.NonnegativeConeT(n1 - n0 + 2 * K))
+        cones.append(clarabel.NonnegativeConeT(parts_b[-1].size))
         if c1 > c0:
             b_soc = step.b[c0:c1] - A[c0:c1] @ x0
             row = 0
@@ -312,19 +377,18 @@ class Planner:
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         solver = clarabel.DefaultSolver(
-            sp.csc_matrix(np.eye(K)),
-            -np.ones(K),
+            sp.csc_matrix(P),
+            q,
             sp.csc_matrix(np.vstack(parts_A)),
             np.concatenate(parts_b),
             cones,
             settings,
         )
         sol = solver.solve()
-        if "Solved" not in str(sol.status):
+        x = np.asarray(sol.x, dtype=float)
+        if "Solved" not in str(sol.status) or not np.all(np.isfinite(x)):
             return None
-        alpha = np.clip(np.asarray(sol.x), 0.0, 1.0)
-        cand = alpha[:, None] * self.nu0
-        return cand if is_feasible(m, step, directions, cand) else None
+        return x
 
     def _scaled_hold(self, nu: Array, step: object, directions: Array) -> Array | None:
         """A first iterate along ``nu``: held, scaled down or ramped until every limit holds.

@@ -173,3 +173,93 @@ def test_roll_direction_state_follows_the_commands(seed: int) -> None:
         assert np.all(np.abs(across) <= 1e-9 * (1.0 + np.abs(speeds))), k
         backward_seen += int(np.any(moving & (planner.signs < 0)))
     assert backward_seen > 10  # the backward roll is kept, not flipped at once
+
+
+def test_reversal_stops_then_rolls_backward(imoro: Model) -> None:
+    """Back and forth along x: the robot stops at each turning point and drives back with its
+    wheels at the same angle (rolling backward), instead of creeping while it steers them
+    around by pi."""
+    from swmr_cli.kinematics import signed_speeds
+
+    t = np.arange(0.0, 1.5001, imoro.tau)
+    s = 0.4 * np.sin(2 * np.pi * t / 1.5)
+    ref = np.column_stack([t, s, np.zeros_like(t), np.zeros_like(t)])
+    sim = simulate(imoro, ref, "reference")
+    _no_violation(sim, imoro)
+    assert sum(st.endswith(":stop") for st in sim.status) >= 2  # one per turning point
+    assert np.max(np.abs(sim.angles)) < 1e-9  # the wheels never steer
+    speeds = signed_speeds(wheel_velocities(sim.nu, imoro.positions), sim.angles)
+    assert speeds.min() < -1.0 and speeds.max() > 1.0  # they roll both ways
+    err = np.hypot(*(sim.poses[:, :2] - sim.reference[:, :2]).T)
+    assert err.max() < 0.03
+
+
+def test_start_from_rest_respects_constraint_terms() -> None:
+    """At rest, the first motion is chosen among those the constraint terms allow: with the
+    front-left wheel barred from rolling rearward, a reference straight back does not leave
+    the planner turning its (already aligned) wheels in place forever."""
+    from swmr_cli.terms import Trajectory
+
+    wheels = [
+        {"name": "fl", "position": [0.3275, 0.1675]},
+        {"name": "rl", "position": [-0.3275, 0.1675]},
+        {"name": "fr", "position": [0.3275, -0.1675]},
+        {"name": "rr", "position": [-0.3275, -0.1675]},
+    ]
+    model = build_model(
+        parse_config(
+            {
+                "robot": {"wheels": wheels},
+                "limits": {"steer_rate": 5 * np.pi},
+                "constraints": [
+                    {"type": "wheel_speed", "max": 5.0},
+                    {"type": "velocity_direction", "wheel": "fl", "beta": [1.0, 0.0]},
+                ],
+            },
+            "test",
+        )
+    )
+    t = np.arange(0.0, 1.0001, model.tau)
+    ref = np.column_stack([t, -0.5 * t, np.zeros_like(t), np.zeros_like(t)])
+    sim = simulate(model, ref, "rest")
+    _no_violation(sim, model)
+    turning = [k for k, st in enumerate(sim.status) if st == "turn"]
+    assert all(np.abs(sim.rates[k]).max() > 0.0 for k in turning)  # no idle turns
+    assert len(turning) < 30
+    assert sim.poses[:, 0].min() < -0.2  # it does go back
+    traj = Trajectory(sim.nu, sim.nu, sim.poses, model.positions, model.tau)
+    assert all(ev.used.max() <= ev.limit for ev in model.evaluate(1, traj))
+
+
+@pytest.mark.parametrize(
+    ("pose", "reference"),
+    [
+        (np.array([0.0, 0.0, np.inf]), np.zeros((7, 3))),
+        (np.array([0.0, np.nan, 0.0]), np.zeros((7, 3))),
+        (np.zeros(3), np.full((7, 3), np.nan)),
+        (np.zeros(2), np.zeros((7, 3))),
+        (np.zeros(3), np.zeros((6, 3))),
+    ],
+)
+def test_step_refuses_unusable_state(imoro: Model, pose: np.ndarray, reference: np.ndarray) -> None:
+    from swmr_cli.errors import StateError
+
+    planner = Planner(imoro, np.array([0.5, 0.0, 0.0]))
+    with pytest.raises(StateError):
+        planner.step(pose, reference)
+
+
+def test_results_and_traces_do_not_alias_the_planner_state(imoro: Model) -> None:
+    from swmr_cli.reference import window
+
+    planner = Planner(imoro, np.array([0.5, 0.0, 0.0]))
+    ref = resample(paper_bezier(), imoro.tau)
+    trace: list = []
+    res = planner.step(ref[0, 1:4], window(ref, 0, imoro.K), trace)
+    nu0 = planner.nu0.copy()
+    trace[-1].nu_next[:] += 1.0  # a caller scribbling on the trace
+    trace[-1].nu_hat[:] += 1.0
+    res.nu[:] += 1.0  # ... or on the result's velocities
+    assert np.array_equal(planner.nu0, nu0)
+    with pytest.raises(ValueError):
+        res.angles[0] = 1.0  # the angles are the planner's state: read-only
