@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, replace
 
@@ -22,7 +21,14 @@ from .compile import (
 from .errors import StateError
 from .kinematics import STOP_SPEED, next_angles, signed_speeds, steer_rotations, wrap_half_pi
 from .model import Model
-from .solve import CHECK_TIGHTEN, ConicSolver, Outcome, algorithm1, is_feasible
+from .solve import (
+    CHECK_TIGHTEN,
+    SOLVER_TOLERANCE,
+    ConicSolver,
+    Outcome,
+    algorithm1,
+    is_feasible,
+)
 from .terms import Array
 
 #: At rest, drive off along the best motion the held angles allow when it gains at least this
@@ -142,7 +148,7 @@ class Planner:
                 f"pose must have shape (3,) and reference ({m.K + 1}, 3), got {pose.shape} "
                 f"and {reference.shape}; pass x, y, psi and the horizon's K+1 reference poses"
             )
-        if not math.isfinite(np.add.reduce(pose) + np.add.reduce(reference, axis=None)):
+        if not (np.isfinite(pose).all() and np.isfinite(reference).all()):
             raise StateError("pose or reference is not finite; pass finite x, y, psi values")
         h = horizon_for(m, self.nu0, pose, reference, self._turn_rates())
         if self._structure is None:
@@ -156,23 +162,25 @@ class Planner:
         directions: Array | None = None
         step = None
         if at_rest:
-            desired = self.desired_velocity(pose, reference)
-            if np.linalg.norm(desired) <= 1e-9:
-                return self._finish(np.zeros((m.K, 3)), None, "rest", t0)
-            directions = self._directions(self._wheels(desired))
+            # the desired velocity only picks the roll signs of the first small problem
+            directions = self._directions(self._wheels(self.desired_velocity(pose, reference)))
             step = build_step(m, self._structure, h, directions)
-            # the constant motion the cost likes best among those every constraint term allows
             g_rest = cost_value(step, complete(m, step, np.zeros((m.K, 3))))
-            target = self._held_motion(step, None)
+            # the constant motion the cost likes best among those every constraint term allows
+            target = None if not g_rest > 0.0 else self._held_motion(step, None, g_rest, deadline)
             gain = 0.0 if target is None else g_rest - self._held_cost(step, target)
-            if target is None or gain <= 1e-12 * max(1.0, g_rest):
+            if target is None or gain <= 1e-9 * g_rest:  # no allowed motion lowers the cost
                 return self._finish(np.zeros((m.K, 3)), None, "rest", t0)
             z_t = self._wheels(target)
             directions = self._directions(z_t)
             step = build_step(m, self._structure, h, directions)
             # ... and the best one the held wheel angles allow: drive off if it gains at least
             # DRIVE_FIT of what the target gains, else turn the wheels toward the target first
-            drive = self._held_motion(step, directions)
+            G = self._wedge(directions)
+            if np.all(G @ target >= 0.0):
+                drive: Array | None = target
+            else:
+                drive = self._held_motion(step, G, g_rest, deadline)
             fit = 0.0 if drive is None else (g_rest - self._held_cost(step, drive)) / gain
             if drive is None or fit < DRIVE_FIT:
                 return self._turn_in_place(z_t, t0)
@@ -221,12 +229,17 @@ class Planner:
         )
         stop = np.zeros((m.K, 3))
         g_stop = cost_value(step, complete(m, step, stop)) if kind != "rest" else np.inf
-        if g_stop < outcome.cost and is_feasible(m, step, directions, stop):
+        # a gain within the solver's own tolerance is noise: do not stop for it
+        if g_stop < outcome.cost - SOLVER_TOLERANCE * max(1.0, g_stop) and is_feasible(
+            m, step, directions, stop
+        ):
             # Standing still beats the best motion the contraction reached: the iterates would
             # only creep toward a stop (a wheel reverses only through zero speed, and the
             # contracted cones never contain it). Stop now; stopped, the wheels may roll
             # either way next period, keeping their angles.
-            stopped = replace(outcome, nu=stop, cost=g_stop, status="stop")
+            stopped = replace(
+                outcome, nu=stop, cost=g_stop, status="stop", history=[*outcome.history, g_stop]
+            )
             return self._finish(stop, stopped, f"{kind}:stop", t0)
         return self._finish(outcome.nu, outcome, f"{kind}:{outcome.status}", t0)
 
@@ -288,10 +301,28 @@ class Planner:
         m = self.model
         return cost_value(step, complete(m, step, np.tile(nu, (m.K, 1))))
 
-    def _held_motion(self, step: StepData, directions: Array | None) -> Array | None:
+    def _wedge(self, directions: Array) -> Array:
+        """Rows G with G nu >= 0 iff every wheel's velocity lies within delta/2 of its heading."""
+        m = self.model
+        R1, R2 = steer_rotations(0.5 * m.delta)
+        return np.concatenate(
+            [
+                np.einsum("ni,nij->nj", directions @ R1.T, m.H),
+                np.einsum("ni,nij->nj", directions @ R2.T, m.H),
+            ]
+        )
+
+    def _held_motion(
+        self, step: StepData, wedge: Array | None, scale: float, deadline: float | None
+    ) -> Array | None:
         """The velocity whose hold over the whole horizon has the least cost g among those
-        that meet every constraint term (strictly, by a small margin) and, when ``directions``
-        is given, keep every wheel within delta/2 of its heading. None when not solved.
+        that meet every constraint term (strictly, by a small margin) and, when ``wedge`` rows
+        are given, satisfy ``wedge @ nu >= 0``. None when not solved.
+
+        Args:
+            scale: A typical value of g (the cost of standing still), which the objective is
+                divided by so that the solver's tolerances are relative to it.
+            deadline: ``time.perf_counter()`` value the solve should end by, or None.
         """
         m = self.model
         x0 = complete(m, step, np.zeros((m.K, 3)))
@@ -300,19 +331,12 @@ class Planner:
         F = np.asarray(step.cost_map @ T)
         f = step.cost_map @ x0 + step.cost_c
         WF = step.cost_w[:, None] * F
-        P = 2.0 * (F.T @ WF)
-        q = 2.0 * (WF.T @ f)
-        extra: list[tuple[Array, Array]] = []
-        if directions is not None:
-            R1, R2 = steer_rotations(0.5 * m.delta)
-            G = np.concatenate(
-                [
-                    np.einsum("ni,nij->nj", directions @ R1.T, m.H),
-                    np.einsum("ni,nij->nj", directions @ R2.T, m.H),
-                ]
-            )
-            extra.append((-G, np.zeros(G.shape[0])))  # G nu >= 0
-        sol = self._small_program(step, x0, T, P, q, extra)
+        # scaled to O(1); the tiny ridge picks the slowest of equally good motions (a cost
+        # blind to one velocity component would otherwise leave it to solver noise)
+        P = 2.0 * (F.T @ WF) / scale + 1e-6 * np.eye(3)
+        q = 2.0 * (WF.T @ f) / scale
+        extra = [] if wedge is None else [(-wedge, np.zeros(wedge.shape[0]))]
+        sol = self._small_program(step, x0, T, P, q, extra, deadline)
         return None if sol is None else np.asarray(sol)
 
     def _brake_profile(self, step: StepData, directions: Array) -> Array | None:
@@ -329,7 +353,7 @@ class Planner:
             [complete(m, step, np.outer(np.eye(K)[k], self.nu0)) - x0 for k in range(K)]
         )
         bounds = [(-np.eye(K), np.zeros(K)), (np.eye(K), np.ones(K))]  # 0 <= alpha <= 1
-        sol = self._small_program(step, x0, T, np.eye(K), -np.ones(K), bounds)
+        sol = self._small_program(step, x0, T, np.eye(K), -np.ones(K), bounds, None)
         if sol is None:
             return None
         cand = np.clip(sol, 0.0, 1.0)[:, None] * self.nu0
@@ -343,10 +367,13 @@ class Planner:
         P: Array,
         q: Array,
         extra: list[tuple[Array, Array]],
+        deadline: float | None,
     ) -> Array | None:
         """min 1/2 theta' P theta + q' theta over plans x = x0 + T theta that meet every
         constraint term strictly (inequalities and cone radii tightened by a small margin, so
         the exact check passes), and the extra rows ``G theta <= h`` given as (G, h).
+
+        An answer cut short by the deadline is returned too: callers check what they use.
         """
         s = self._structure
         assert s is not None
@@ -376,6 +403,8 @@ class Planner:
             cones.extend(clarabel.SecondOrderConeT(d) for d in s.plugin_soc_dims)
         settings = clarabel.DefaultSettings()
         settings.verbose = False
+        if deadline is not None:
+            settings.time_limit = max(deadline - time.perf_counter(), 1e-4)
         solver = clarabel.DefaultSolver(
             sp.csc_matrix(P),
             q,
@@ -386,7 +415,8 @@ class Planner:
         )
         sol = solver.solve()
         x = np.asarray(sol.x, dtype=float)
-        if "Solved" not in str(sol.status) or not np.all(np.isfinite(x)):
+        status = str(sol.status)
+        if ("Solved" not in status and status != "MaxTime") or not np.all(np.isfinite(x)):
             return None
         return x
 

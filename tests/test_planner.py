@@ -224,11 +224,66 @@ def test_start_from_rest_respects_constraint_terms() -> None:
     sim = simulate(model, ref, "rest")
     _no_violation(sim, model)
     turning = [k for k, st in enumerate(sim.status) if st == "turn"]
-    assert all(np.abs(sim.rates[k]).max() > 0.0 for k in turning)  # no idle turns
+    # no idle turns: every turning period steers some wheel at a real fraction of the limit
+    assert all(np.abs(sim.rates[k]).max() > 1e-3 * model.steer_rate for k in turning)
     assert len(turning) < 30
     assert sim.poses[:, 0].min() < -0.2  # it does go back
-    traj = Trajectory(sim.nu, sim.nu, sim.poses, model.positions, model.tau)
+    traj = Trajectory(
+        sim.nu, np.diff(sim.nu, axis=0, prepend=0.0), sim.poses, model.positions, 0.01
+    )
     assert all(ev.used.max() <= ev.limit for ev in model.evaluate(1, traj))
+
+
+@pytest.mark.parametrize(("q", "r"), [(1e-6, 0.3), (1e-4, 0.3), (30.0, 0.3), (1e4, 1e4)])
+def test_start_from_rest_does_not_depend_on_the_cost_scale(q: float, r: float) -> None:
+    """The small problems at rest are scaled by the cost of standing still: with tiny or huge
+    weights the robot still drives off toward a reference 0.5 m ahead (slowly when tracking
+    weighs little against the increments: that is the cost's own optimum)."""
+    wheels = [
+        {"name": "fl", "position": [0.3275, 0.1675]},
+        {"name": "rl", "position": [-0.3275, 0.1675]},
+        {"name": "fr", "position": [0.3275, -0.1675]},
+        {"name": "rr", "position": [-0.3275, -0.1675]},
+    ]
+    model = build_model(
+        parse_config(
+            {
+                "robot": {"wheels": wheels},
+                "limits": {"steer_rate": 5 * np.pi},
+                "cost": {"type": "tracking", "q": [q] * 3, "r": [r] * 3},
+                "constraints": [{"type": "wheel_speed", "max": 5.0}],
+            },
+            "test",
+        )
+    )
+    planner = Planner(model)
+    ref = np.tile([0.5, 0.0, 0.0], (model.K + 1, 1))
+    statuses = [planner.step(np.zeros(3), ref).status for _ in range(3)]
+    assert statuses[0].startswith("rest:"), statuses  # it drove off at once
+    assert all(st.startswith("warm:") for st in statuses[1:]), statuses
+    assert planner.nu0[0] > 0.0 and abs(planner.nu0[1]) < 1e-9 * planner.nu0[0]
+
+
+def test_a_stop_reports_its_own_cost(imoro: Model) -> None:
+    """A period that stops reports the stop's g, also as the last entry of its history."""
+    t = np.arange(0.0, 1.5001, imoro.tau)
+    s = 0.4 * np.sin(2 * np.pi * t / 1.5)
+    ref = np.column_stack([t, s, np.zeros_like(t), np.zeros_like(t)])
+    from swmr_cli.reference import window
+    from swmr_cli.simulate import integrate
+
+    planner = Planner(imoro, (ref[1, 1:4] - ref[0, 1:4]) / imoro.tau)
+    pose = ref[0, 1:4].copy()
+    stops = 0
+    for k in range(t.size - 1):
+        res = planner.step(pose, window(ref, k, imoro.K))
+        pose = integrate(pose, res.nu[0], imoro.tau)
+        assert res.cost == res.history[-1] or not res.history
+        if res.status.endswith(":stop"):
+            stops += 1
+            assert np.all(res.nu[1:] == 0.0)
+            assert res.cost < res.history[-2]  # it beat Algorithm 1's plan
+    assert stops >= 2
 
 
 @pytest.mark.parametrize(
