@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
@@ -83,12 +84,18 @@ class Figures:
 
 
 def measure(runs: dict[str, Callable[[], Simulation]], rounds: int) -> dict[str, Figures]:
-    """Run every configuration once per round, round-robin, so that a shared machine's drift in
-    speed hits all of them alike (their ratios are the figures that matter)."""
+    """Run every configuration once per round, in a shuffled order each round, so that a
+    shared machine's drift in speed, and whatever one configuration leaves behind for the next
+    (caches, garbage), hit all of them alike; each is run once untimed first."""
+    for run in runs.values():
+        run()
     out = {name: Figures() for name in runs}
+    order = list(runs)
+    rng = random.Random(0)
     for _ in range(rounds):
-        for name, run in runs.items():
-            out[name].add(run())
+        rng.shuffle(order)
+        for name in order:
+            out[name].add(runs[name]())
     return out
 
 
@@ -109,11 +116,10 @@ def main() -> None:
     base = build_model(load_config(ROOT / "layouts" / "imoro.toml"))
     samples = resample(paper_bezier(), base.tau)
     print(f"# {platform.processor() or platform.machine()}, python {platform.python_version()}")
-    print(f"# {args.repeats} rounds of 99 steps per configuration, configurations interleaved")
+    print(f"# {args.repeats} rounds of 99 steps per configuration, in shuffled order per round")
 
     one = base.with_settings(max_iterations=1)
     three = base.with_settings(max_iterations=3)
-    simulate(one, samples, "reference")  # warm-up: caches, CPU clock, lazy imports
     paper = measure(
         {
             "one": lambda: simulate(one, samples, "reference"),
