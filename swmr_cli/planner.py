@@ -213,6 +213,12 @@ class Planner:
                     init = self._brake_profile(step, directions)
                 kind = "brake"
                 if init is None:
+                    # slowing down along nu^0 is not enough (e.g. drifting into a keep-out
+                    # under an acceleration limit): the nearest velocity, held, that steers
+                    # the wheels by at most delta/2 and meets every term
+                    init = self._nearest_hold(step, directions, deadline)
+                    kind = "steer"
+                if init is None:
                     # Nothing feasible (e.g. a keep-out the last prediction missed): command a
                     # stop, as an emergency stop would, and flag the row; `status` says so.
                     return self._finish(np.zeros((m.K, 3)), None, "infeasible", t0)
@@ -339,6 +345,22 @@ class Planner:
         sol = self._small_program(step, x0, T, P, q, extra, deadline)
         return None if sol is None else np.asarray(sol)
 
+    def _nearest_hold(
+        self, step: StepData, directions: Array, deadline: float | None
+    ) -> Array | None:
+        """The plan holding the velocity nearest nu^0 that keeps every wheel within delta/2 of
+        its heading and meets every constraint term, if it passes the exact check."""
+        m = self.model
+        x0 = complete(m, step, np.zeros((m.K, 3)))
+        T = np.column_stack([complete(m, step, np.tile(e, (m.K, 1))) - x0 for e in np.eye(3)])
+        wedge = self._wedge(directions)
+        extra = [(-wedge, np.zeros(wedge.shape[0]))]
+        sol = self._small_program(step, x0, T, np.eye(3), -self.nu0, extra, deadline)
+        if sol is None:
+            return None
+        cand = np.tile(sol, (m.K, 1))
+        return cand if is_feasible(m, step, directions, cand) else None
+
     def _brake_profile(self, step: StepData, directions: Array) -> Array | None:
         """Phase 1 along nu^0: the profile nu^k = alpha_k nu^0, 0 <= alpha <= 1, closest to
         alpha = 1 that meets every constraint term (a small convex problem).
@@ -387,18 +409,24 @@ class Planner:
             parts_A.append(A[z0:z1] @ T)
             parts_b.append(step.b[z0:z1] - A[z0:z1] @ x0)
             cones.append(clarabel.ZeroConeT(z1 - z0))
-        rows_nn = [A[n0:n1] @ T, *(G for G, _ in extra)]
-        b_nn = [step.b[n0:n1] - A[n0:n1] @ x0 - margin, *(h for _, h in extra)]
+        # only rows that theta moves get the margin: a row fixed by the state (e.g. one on
+        # xi^1, already decided by nu^0) holds or not whatever theta is
+        AT_nn = A[n0:n1] @ T
+        moved = np.abs(AT_nn).sum(axis=1) > 0.0
+        rows_nn = [AT_nn, *(G for G, _ in extra)]
+        b_nn = [step.b[n0:n1] - A[n0:n1] @ x0 - margin * moved, *(h for _, h in extra)]
         parts_A.append(np.vstack(rows_nn))
         parts_b.append(np.concatenate(b_nn))
         cones.append(clarabel.NonnegativeConeT(parts_b[-1].size))
         if c1 > c0:
             b_soc = step.b[c0:c1] - A[c0:c1] @ x0
+            AT_soc = A[c0:c1] @ T
             row = 0
-            for dim in s.plugin_soc_dims:  # tighten every cone's radius by the margin
-                b_soc[row] -= margin
+            for dim in s.plugin_soc_dims:  # tighten the radius of every cone theta moves
+                if np.any(AT_soc[row : row + dim]):
+                    b_soc[row] -= margin
                 row += dim
-            parts_A.append(A[c0:c1] @ T)
+            parts_A.append(AT_soc)
             parts_b.append(b_soc)
             cones.extend(clarabel.SecondOrderConeT(d) for d in s.plugin_soc_dims)
         settings = clarabel.DefaultSettings()

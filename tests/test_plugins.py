@@ -691,6 +691,31 @@ def test_keepout_tight_line_holds_on_the_executed_path(
     assert res.exit_code == 0, res.output
 
 
+def test_sliding_along_a_keepout_under_an_acceleration_limit_stays_feasible(
+    keepout: None, tmp_path: Path
+) -> None:
+    """Held against a keep-out, the robot drifted into it by solver noise (1e-8 m) faster than
+    its acceleration limit could brake along the current velocity, and the planner had to
+    command an emergency stop (8 times on this path). Steering the wheels by a hair is the way
+    out: the fallback holds the nearest velocity within delta/2 of the wheel headings."""
+    ref = tmp_path / "poly.csv"
+    args = ["ref", "polyline", "--waypoints", "0,0;1,0;0,0.2;1,0.4;1,-0.4", "--speed", "0.8"]
+    res = runner.invoke(app, [*args, "--heading", "fixed", "-o", str(ref)])
+    assert res.exit_code == 0, res.output
+    path = _layout(
+        tmp_path,
+        '[[constraints]]\ntype = "keepout"\nhalf_planes = [[1.0, 0.0, 0.35]]\n'
+        '[[constraints]]\ntype = "acceleration"\nmax = 50.0\n',
+    )
+    out = tmp_path / "plan.csv"
+    res = runner.invoke(app, ["plan", str(path), "--ref", str(ref), "-o", str(out), "-q"], env=WIDE)
+    assert res.exit_code == 0, res.output
+    statuses = read_plan(out)["status"]
+    assert "infeasible" not in list(statuses)
+    res = runner.invoke(app, ["check", str(path), str(out)], env=WIDE)
+    assert res.exit_code == 0, res.output
+
+
 def test_plan_without_feasible_command_warns_and_exits_1(keepout: None, tmp_path: Path) -> None:
     """A slow-braking rover spinning toward a wall: some periods have no feasible command."""
     ref = tmp_path / "circle.csv"
