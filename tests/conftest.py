@@ -78,3 +78,39 @@ def audit_plan(
     if max(np.max(np.abs(ex - x[1:])), np.max(np.abs(ey - y[1:]))) > 1e-9:
         problems.append("poses do not follow from the velocities")
     return problems
+
+
+#: The paper's robot, for tests that build variants of its layout in code.
+IMORO_WHEELS = [
+    {"name": "fl", "position": [0.3275, 0.1675]},
+    {"name": "rl", "position": [-0.3275, 0.1675]},
+    {"name": "fr", "position": [0.3275, -0.1675]},
+    {"name": "rr", "position": [-0.3275, -0.1675]},
+]
+
+
+def imoro_variant(constraints: list[dict[str, object]] | None = None, cost: object = None) -> Model:
+    """The paper's robot (5*pi rad/s, defaults elsewhere) with other terms; ``constraints``
+    empty or None means wheel_speed 5 m/s alone."""
+    from swmr_cli.config import parse_config
+
+    doc: dict[str, object] = {
+        "robot": {"wheels": IMORO_WHEELS},
+        "limits": {"steer_rate": 5 * np.pi},
+        "constraints": [{"type": "wheel_speed", "max": 5.0}]
+        if constraints is None
+        else constraints,
+    }
+    if cost is not None:
+        doc["cost"] = cost
+    return build_model(parse_config(doc, "test"))
+
+
+def check_simulation(model: Model, sim: object, path: Path) -> None:
+    """Write ``sim`` as a plan CSV and audit it as ``swmr check`` does; fail on any violation."""
+    from swmr_cli.audit import audit, load_plan
+    from swmr_cli.planio import write_plan_csv
+
+    write_plan_csv(path, sim, model.wheel_names)  # type: ignore[arg-type]
+    report = audit(model, load_plan(path))
+    assert report.ok, [c.row() for c in report.failed]

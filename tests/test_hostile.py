@@ -45,6 +45,7 @@ def test_written_files_follow_the_umask(tmp_path: Path) -> None:
     finally:
         os.umask(old)
     assert stat.S_IMODE(out.stat().st_mode) == 0o644
+    assert run("check", str(LAYOUT), str(out))[0] == 0
 
 
 def test_format_must_match_extension(tmp_path: Path) -> None:
@@ -80,7 +81,9 @@ def test_init_refuses_what_would_not_load(tmp_path: Path, args: list[str], optio
 def test_reference_with_byte_order_mark_plans(tmp_path: Path) -> None:
     ref = tmp_path / "bom.csv"
     ref.write_bytes(b"\xef\xbb\xbf" + REF.read_bytes())
-    assert run("plan", str(LAYOUT), "--ref", str(ref), "-o", str(tmp_path / "p.csv"), "-q")[0] == 0
+    out = tmp_path / "p.csv"
+    assert run("plan", str(LAYOUT), "--ref", str(ref), "-o", str(out), "-q")[0] == 0
+    assert run("check", str(LAYOUT), str(out))[0] == 0
 
 
 def test_reference_duplicate_column(tmp_path: Path) -> None:

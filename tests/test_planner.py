@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,8 @@ from swmr_cli.model import Model, build_model
 from swmr_cli.planner import Planner
 from swmr_cli.reference import paper_bezier, resample
 from swmr_cli.simulate import Simulation, simulate
+
+from .conftest import check_simulation, imoro_variant
 
 
 def _line(duration: float = 1.0, speed: float = 1.0, heading: float = 0.0) -> np.ndarray:
@@ -175,7 +179,7 @@ def test_roll_direction_state_follows_the_commands(seed: int) -> None:
     assert backward_seen > 10  # the backward roll is kept, not flipped at once
 
 
-def test_reversal_stops_then_rolls_backward(imoro: Model) -> None:
+def test_reversal_stops_then_rolls_backward(imoro: Model, tmp_path: Path) -> None:
     """Back and forth along x: the robot stops at each turning point and drives back with its
     wheels at the same angle (rolling backward), instead of creeping while it steers them
     around by pi."""
@@ -192,32 +196,18 @@ def test_reversal_stops_then_rolls_backward(imoro: Model) -> None:
     assert speeds.min() < -1.0 and speeds.max() > 1.0  # they roll both ways
     err = np.hypot(*(sim.poses[:, :2] - sim.reference[:, :2]).T)
     assert err.max() < 0.03
+    check_simulation(imoro, sim, tmp_path / "plan.csv")
 
 
-def test_start_from_rest_respects_constraint_terms() -> None:
+def test_start_from_rest_respects_constraint_terms(tmp_path: Path) -> None:
     """At rest, the first motion is chosen among those the constraint terms allow: with the
     front-left wheel barred from rolling rearward, a reference straight back does not leave
     the planner turning its (already aligned) wheels in place forever."""
-    from swmr_cli.terms import Trajectory
-
-    wheels = [
-        {"name": "fl", "position": [0.3275, 0.1675]},
-        {"name": "rl", "position": [-0.3275, 0.1675]},
-        {"name": "fr", "position": [0.3275, -0.1675]},
-        {"name": "rr", "position": [-0.3275, -0.1675]},
-    ]
-    model = build_model(
-        parse_config(
-            {
-                "robot": {"wheels": wheels},
-                "limits": {"steer_rate": 5 * np.pi},
-                "constraints": [
-                    {"type": "wheel_speed", "max": 5.0},
-                    {"type": "velocity_direction", "wheel": "fl", "beta": [1.0, 0.0]},
-                ],
-            },
-            "test",
-        )
+    model = imoro_variant(
+        [
+            {"type": "wheel_speed", "max": 5.0},
+            {"type": "velocity_direction", "wheel": "fl", "beta": [1.0, 0.0]},
+        ]
     )
     t = np.arange(0.0, 1.0001, model.tau)
     ref = np.column_stack([t, -0.5 * t, np.zeros_like(t), np.zeros_like(t)])
@@ -228,10 +218,7 @@ def test_start_from_rest_respects_constraint_terms() -> None:
     assert all(np.abs(sim.rates[k]).max() > 1e-3 * model.steer_rate for k in turning)
     assert len(turning) < 30
     assert sim.poses[:, 0].min() < -0.2  # it does go back
-    traj = Trajectory(
-        sim.nu, np.diff(sim.nu, axis=0, prepend=0.0), sim.poses, model.positions, 0.01
-    )
-    assert all(ev.used.max() <= ev.limit for ev in model.evaluate(1, traj))
+    check_simulation(model, sim, tmp_path / "plan.csv")
 
 
 @pytest.mark.parametrize(("q", "r"), [(1e-6, 0.3), (1e-4, 0.3), (30.0, 0.3), (1e4, 1e4)])
@@ -239,23 +226,7 @@ def test_start_from_rest_does_not_depend_on_the_cost_scale(q: float, r: float) -
     """The small problems at rest are scaled by the cost of standing still: with tiny or huge
     weights the robot still drives off toward a reference 0.5 m ahead (slowly when tracking
     weighs little against the increments: that is the cost's own optimum)."""
-    wheels = [
-        {"name": "fl", "position": [0.3275, 0.1675]},
-        {"name": "rl", "position": [-0.3275, 0.1675]},
-        {"name": "fr", "position": [0.3275, -0.1675]},
-        {"name": "rr", "position": [-0.3275, -0.1675]},
-    ]
-    model = build_model(
-        parse_config(
-            {
-                "robot": {"wheels": wheels},
-                "limits": {"steer_rate": 5 * np.pi},
-                "cost": {"type": "tracking", "q": [q] * 3, "r": [r] * 3},
-                "constraints": [{"type": "wheel_speed", "max": 5.0}],
-            },
-            "test",
-        )
-    )
+    model = imoro_variant(cost={"type": "tracking", "q": [q] * 3, "r": [r] * 3})
     planner = Planner(model)
     ref = np.tile([0.5, 0.0, 0.0], (model.K + 1, 1))
     statuses = [planner.step(np.zeros(3), ref).status for _ in range(3)]

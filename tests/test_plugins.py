@@ -406,6 +406,7 @@ def test_failing_evaluate_cli_exit_2_one_line(fakes: Path, tmp_path: Path, comma
     plan = tmp_path / "plan.csv"
     res = runner.invoke(app, ["plan", str(LAYOUT), "--ref", str(REF), "-o", str(plan)], env=WIDE)
     assert res.exit_code == 0, res.output
+    assert runner.invoke(app, ["check", str(LAYOUT), str(plan)], env=WIDE).exit_code == 0
     path = _layout(tmp_path, '[[constraints]]\ntype = "explodes_later"\n')
     out = tmp_path / "again.csv"
     args = (

@@ -7,29 +7,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from swmr_cli.config import parse_config
 from swmr_cli.kinematics import wheel_velocities
-from swmr_cli.model import Model, build_model
+from swmr_cli.model import Model
 from swmr_cli.reference import paper_bezier, resample
 from swmr_cli.simulate import Simulation, simulate
 
-WHEELS = [
-    {"name": "fl", "position": [0.3275, 0.1675]},
-    {"name": "rl", "position": [-0.3275, 0.1675]},
-    {"name": "fr", "position": [0.3275, -0.1675]},
-    {"name": "rr", "position": [-0.3275, -0.1675]},
-]
+from .conftest import imoro_variant
 
 
 def model(constraints: list[dict[str, Any]], cost: Any = None) -> Model:
-    doc: dict[str, Any] = {
-        "robot": {"wheels": WHEELS},
-        "limits": {"steer_rate": 5 * np.pi},
-        "constraints": [{"type": "wheel_speed", "max": 5.0}, *constraints],
-    }
-    if cost is not None:
-        doc["cost"] = cost
-    return build_model(parse_config(doc, "test"))
+    return imoro_variant([{"type": "wheel_speed", "max": 5.0}, *constraints], cost)
 
 
 def run(m: Model, start: str = "rest") -> Simulation:
