@@ -302,6 +302,27 @@ class Planner:
         angles = self.angles + np.where(moving, turn, 0.0)
         return self._finish(np.zeros((m.K, 3)), None, "turn", t0, angles)
 
+    def _hold_basis(self) -> Array:
+        """Plans holding e_x, e_y, e_omega over the horizon, shape (3, K, 3)."""
+        return np.repeat(np.eye(3)[:, None, :], self.model.K, axis=1)
+
+    def _plan_map(self, step: StepData, basis: Array) -> tuple[Array, Array]:
+        """x0, T with ``complete(sum_j theta_j basis_j) = x0 + T theta`` (complete is affine).
+
+        Args:
+            basis: Velocity plans nu^1..nu^K, shape (J, K, 3).
+
+        Returns:
+            x0, shape (6K,), and T, shape (6K, J).
+        """
+        J = basis.shape[0]
+        x0 = complete(self.model, step, np.zeros(basis.shape[1:]))
+        # the errors' linear part: e^k gains tau Rot(psi_0)' nu^(k-1) for every k > 1 (eq. 19)
+        before = np.concatenate([np.zeros((J, 1, 3)), basis[:, :-1]], axis=1)
+        e = np.cumsum(before @ step.move, axis=1)
+        T = np.concatenate([basis.reshape(J, -1), e.reshape(J, -1)], axis=1).T
+        return x0, T
+
     def _held_cost(self, step: StepData, nu: Array) -> float:
         """g of holding ``nu`` over the whole horizon."""
         m = self.model
@@ -330,9 +351,7 @@ class Planner:
                 divided by so that the solver's tolerances are relative to it.
             deadline: ``time.perf_counter()`` value the solve should end by, or None.
         """
-        m = self.model
-        x0 = complete(m, step, np.zeros((m.K, 3)))
-        T = np.column_stack([complete(m, step, np.tile(e, (m.K, 1))) - x0 for e in np.eye(3)])
+        x0, T = self._plan_map(step, self._hold_basis())
         # g(x0 + T nu) = sum w (F nu + f)^2 with F = M T, f = M x0 + c
         F = np.asarray(step.cost_map @ T)
         f = step.cost_map @ x0 + step.cost_c
@@ -351,8 +370,7 @@ class Planner:
         """The plan holding the velocity nearest nu^0 that keeps every wheel within delta/2 of
         its heading and meets every constraint term, if it passes the exact check."""
         m = self.model
-        x0 = complete(m, step, np.zeros((m.K, 3)))
-        T = np.column_stack([complete(m, step, np.tile(e, (m.K, 1))) - x0 for e in np.eye(3)])
+        x0, T = self._plan_map(step, self._hold_basis())
         wedge = self._wedge(directions)
         extra = [(-wedge, np.zeros(wedge.shape[0]))]
         sol = self._small_program(step, x0, T, np.eye(3), -self.nu0, extra, deadline)
@@ -370,10 +388,7 @@ class Planner:
         """
         m = self.model
         K = m.K
-        x0 = complete(m, step, np.zeros((K, 3)))
-        T = np.column_stack(
-            [complete(m, step, np.outer(np.eye(K)[k], self.nu0)) - x0 for k in range(K)]
-        )
+        x0, T = self._plan_map(step, np.eye(K)[:, :, None] * self.nu0)  # theta = alpha
         bounds = [(-np.eye(K), np.zeros(K)), (np.eye(K), np.ones(K))]  # 0 <= alpha <= 1
         sol = self._small_program(step, x0, T, np.eye(K), -np.ones(K), bounds, None)
         if sol is None:

@@ -289,3 +289,22 @@ def test_results_and_traces_do_not_alias_the_planner_state(imoro: Model) -> None
     assert np.array_equal(planner.nu0, nu0)
     with pytest.raises(ValueError):
         res.angles[0] = 1.0  # the angles are the planner's state: read-only
+
+
+def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
+    """The small problems' plans x0 + T theta equal the exact completion of sum theta_j B_j."""
+    from swmr_cli.compile import build_step, complete, horizon_for
+    from swmr_cli.reference import window
+
+    ref = resample(paper_bezier(), imoro.tau)
+    planner = Planner(imoro, np.array([0.7, -0.2, 1.1]))
+    planner.step(ref[0, 1:4], window(ref, 0, imoro.K))
+    assert planner._structure is not None
+    h = horizon_for(imoro, planner.nu0, np.array([0.1, 0.2, 0.7]), window(ref, 3, imoro.K))
+    step = build_step(imoro, planner._structure, h, planner._directions(None))
+    rng = np.random.default_rng(1)
+    for basis in (planner._hold_basis(), rng.normal(size=(4, imoro.K, 3))):
+        x0, T = planner._plan_map(step, basis)
+        theta = rng.normal(size=basis.shape[0])
+        exact = complete(imoro, step, np.tensordot(theta, basis, 1))
+        assert np.allclose(x0 + T @ theta, exact, rtol=0.0, atol=1e-12)
