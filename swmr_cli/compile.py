@@ -469,16 +469,19 @@ def _ball_map(model: Model, rotations: tuple[Array, Array]) -> Matrix:
     K, N = model.K, model.N
     if K < 2:
         return np.zeros((0, 3 * K))
-    blocks = []
-    for R in rotations:
-        for k in range(2, K + 1):
-            for n in range(N):
-                Hn = model.H[n]
-                W = np.zeros((2, 3 * K))
-                W[:, 3 * (k - 2) : 3 * (k - 1)] = Hn
-                W[:, 3 * (k - 1) : 3 * k] = R @ Hn
-                blocks.append(np.vstack([W, R.T @ W]))
-    return _fast(sp.csr_array(-np.vstack(blocks)))
+    R = np.stack(rotations)[:, None]  # (j, 1, 2, 2)
+    Rt = R.transpose(0, 1, 3, 2)
+    RH = R @ model.H  # R_j H_n, (j, n, 2, 3)
+    RtH = Rt @ model.H  # R_j' H_n
+    RtRH = Rt @ RH  # R_j' R_j H_n (= H_n up to rounding)
+    # ball (j, k, n) rows: w (2) then R_j' w (2); columns: steps k-1 and k of nu_hat
+    M = np.zeros((2, K - 1, N, 4, K, 3))
+    i = np.arange(K - 1)  # k - 2
+    M[:, i, :, :2, i, :] = model.H[None, None]
+    M[:, i, :, :2, i + 1, :] = RH[None]
+    M[:, i, :, 2:, i, :] = RtH[None]
+    M[:, i, :, 2:, i + 1, :] = RtRH[None]
+    return _fast(sp.csr_array(-M.reshape(-1, 3 * K)))
 
 
 def step_directions_rows(model: Model, s: Structure, directions: Array) -> Array:

@@ -572,3 +572,22 @@ def test_reused_solver_takes_each_solves_time_limit() -> None:
     assert status == "Solved"
     _, status, _ = solver.solve(None, b, q, 1e-4)  # 0.1 ms, a fraction of one solve
     assert status == "MaxTime"
+
+
+def test_ball_map_gives_every_balls_centre() -> None:
+    """Rows of the ball map are -(w, R_j' w), w = H_n nu_hat^(k-1) + R_j H_n nu_hat^k (eq. 15),
+    in ball order (j, k, n), checked ball by ball on a random layout and iterate."""
+    from swmr_cli.compile import SOLVER_TIGHTEN, _ball_map
+    from swmr_cli.kinematics import steer_rotations
+
+    rng = np.random.default_rng(3)
+    m = make_model(random_layout(rng, 5), 5.0)
+    R = steer_rotations(m.delta * (1.0 - SOLVER_TIGHTEN))
+    nu = rng.normal(size=(m.K, 3))
+    M = _ball_map(m, R)
+    got = -(M @ nu.ravel()).reshape(2, m.K - 1, m.N, 4)
+    for j in range(2):
+        for k in range(2, m.K + 1):
+            for n in range(m.N):
+                w = m.H[n] @ nu[k - 2] + R[j] @ m.H[n] @ nu[k - 1]
+                assert np.allclose(got[j, k - 2, n], np.r_[w, R[j].T @ w], rtol=0, atol=1e-12)
