@@ -17,7 +17,7 @@ The ball of eq. (15) for a' R b >= 0 (a = H_n nu^(k-1), b = H_n nu^k) around (a_
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, TypeAlias
 
 import clarabel
@@ -489,6 +489,13 @@ def step_directions_rows(model: Model, s: Structure, directions: Array) -> Array
     # (R_j d)' H = d' (R_j' H): one batched product with the precomputed R_j' H_n
     d = np.concatenate([directions, directions])[:, None, :]  # (2N, 1, 2)
     return np.asarray((d @ s.step1_maps)[:, 0, :])
+
+
+def redirect(model: Model, s: Structure, step: StepData, directions: Array) -> StepData:
+    """``step`` with other step-1 headings: only the half-plane rows of A change."""
+    A_data = step.A_data.copy()
+    A_data[s.step1_pos] = -step_directions_rows(model, s, directions)
+    return replace(step, A_data=A_data)
 
 
 def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> StepData:

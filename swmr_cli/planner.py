@@ -17,6 +17,7 @@ from .compile import (
     complete,
     cost_value,
     horizon_for,
+    redirect,
 )
 from .errors import StateError
 from .kinematics import STOP_SPEED, next_angles, signed_speeds, steer_rotations, wrap_half_pi
@@ -173,7 +174,7 @@ class Planner:
                 return self._finish(np.zeros((m.K, 3)), None, "rest", t0)
             z_t = self._wheels(target)
             directions = self._directions(z_t)
-            step = build_step(m, self._structure, h, directions)
+            step = redirect(m, self._structure, step, directions)
             # ... and the best one the held wheel angles allow: drive off if it gains at least
             # DRIVE_FIT of what the target gains, else turn the wheels toward the target first
             G = self._wedge(directions)
@@ -206,8 +207,9 @@ class Planner:
                     kind, init, directions, step = name, cand, dirs, st
                     break
             if init is None:  # nu0 itself breaks a limit: brake along it (keeps every heading)
+                assert built is not None  # the hold candidate always builds a step
                 directions = self._directions(self._wheels(self.nu0))
-                step = build_step(m, self._structure, h, directions)
+                step = redirect(m, self._structure, built[1], directions)
                 init = self._scaled_hold(self.nu0, step, directions)
                 if init is None:
                     init = self._brake_profile(step, directions)

@@ -591,3 +591,21 @@ def test_ball_map_gives_every_balls_centre() -> None:
             for n in range(m.N):
                 w = m.H[n] @ nu[k - 2] + R[j] @ m.H[n] @ nu[k - 1]
                 assert np.allclose(got[j, k - 2, n], np.r_[w, R[j].T @ w], rtol=0, atol=1e-12)
+
+
+def test_redirect_equals_a_fresh_build() -> None:
+    """Changing the step-1 headings of built step data gives what building anew gives."""
+    from swmr_cli.compile import redirect
+
+    pos, nu0, pose0, ref, vmax = make_case(2, False)
+    m = make_model(pos, vmax)
+    h = horizon_for(m, nu0, pose0, ref)
+    s = build_structure(m, h)
+    rng = np.random.default_rng(4)
+    d1, d2 = (rng.normal(size=(m.N, 2)) for _ in range(2))
+    d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
+    d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
+    moved, fresh = redirect(m, s, build_step(m, s, h, d1), d2), build_step(m, s, h, d2)
+    assert np.array_equal(moved.A_data, fresh.A_data)
+    assert np.array_equal(moved.b, fresh.b) and np.array_equal(moved.q, fresh.q)
+    assert not np.array_equal(moved.A_data, build_step(m, s, h, d1).A_data)
