@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -128,6 +129,7 @@ def simulate(
     start: str = "rest",
     progress: Callable[[int, int], None] | None = None,
     trace: list[object] | None = None,
+    make_planner: Callable[[Model, Array, Array | None], Any] | None = None,
 ) -> Simulation:
     """Follow a resampled reference (rows t, x, y, psi on the tau grid) in closed loop.
 
@@ -137,10 +139,13 @@ def simulate(
         start: ``rest`` or ``reference``, see :func:`start_state`.
         progress: Called with (done, total) after every step.
         trace: Optional list receiving every iteration record of every step.
+        make_planner: Builds the planner from (model, nu0, angles) instead of
+            :class:`Planner` (e.g. a baseline of :mod:`swmr_cli.baselines` with the same
+            ``step``, ``nu0`` and ``angles``).
     """
     T = samples.shape[0] - 1
     pose, nu0, angles0 = start_state(model, samples, start)
-    planner = Planner(model, nu0, angles0)
+    planner = (make_planner or Planner)(model, nu0, angles0)
     poses = [pose]
     nus = [planner.nu0.copy()]
     angles = [planner.angles.copy()]
