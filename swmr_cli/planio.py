@@ -1,4 +1,4 @@
-"""Plan files: the CSV contract, written atomically (temporary file, then rename)."""
+"""Plan files: the CSV and JSON contract, streamed to a temporary file renamed at the end."""
 
 from __future__ import annotations
 
@@ -6,14 +6,17 @@ import csv
 import io
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from types import TracebackType
+from typing import Any, TextIO
 
 import numpy as np
 
 from .errors import OutputError
-from .simulate import Simulation
+from .simulate import Rows, Simulation
 
 
 def plan_columns(wheel_names: Sequence[str]) -> list[str]:
@@ -24,17 +27,249 @@ def plan_columns(wheel_names: Sequence[str]) -> list[str]:
     return [*cols, "ref_x", "ref_y", "ref_psi", "iterations", "solve_ms", "cost", "status"]
 
 
-def plan_rows(sim: Simulation) -> list[list[object]]:
+def _numbers(rows: Rows) -> list[list[float]]:
+    """The float columns t .. ref_psi of every row, as Python floats."""
+    wheels = np.stack([rows.angles, rows.speeds, rows.rates], axis=2).reshape(rows.n, -1)
+    out: list[list[float]] = np.column_stack(
+        [rows.t, rows.poses, rows.nu, wheels, rows.reference]
+    ).tolist()
+    return out
+
+
+def plan_rows(rows: Rows | Simulation) -> list[list[object]]:
     """Rows of the plan CSV (floats kept at full precision, so an audit sees what was planned)."""
-    rows: list[list[object]] = []
-    wheels = np.stack([sim.angles, sim.speeds, sim.rates], axis=2).reshape(sim.t.size, -1)
-    for k in range(sim.t.size):
-        numbers = [sim.t[k], *sim.poses[k], *sim.nu[k], *wheels[k], *sim.reference[k]]
-        row: list[object] = [k, *(repr(float(v)) for v in numbers)]
-        row += [int(sim.iterations[k]), repr(float(sim.solve_ms[k])), repr(float(sim.cost[k]))]
-        row.append(sim.status[k])
-        rows.append(row)
-    return rows
+    b = rows.rows() if isinstance(rows, Simulation) else rows
+    out: list[list[object]] = []
+    for i, numbers in enumerate(_numbers(b)):
+        row: list[object] = [b.k0 + i, *map(repr, numbers)]
+        row += [int(b.iterations[i]), repr(float(b.solve_ms[i])), repr(float(b.cost[i]))]
+        row.append(b.status[i])
+        out.append(row)
+    return out
+
+
+def _json_rows(b: Rows) -> list[list[object]]:
+    """Rows of the JSON plan (numbers as JSON numbers)."""
+    return [
+        [
+            b.k0 + i,
+            *numbers,
+            int(b.iterations[i]),
+            float(b.solve_ms[i]),
+            float(b.cost[i]),
+            b.status[i],
+        ]
+        for i, numbers in enumerate(_numbers(b))
+    ]
+
+
+class _PlanStream:
+    """The plan document written to text handles as blocks of rows arrive.
+
+    CSV: the plan to ``main``, the predictions (``k,j,t,vx,vy,omega``) to ``side``. JSON:
+    ``{"swmr_plan": 1, "columns": [...], "rows": [...], "predictions": [...], "header": {...}}``
+    with the rows to ``main`` and the predictions to ``side`` (a spool copied after the rows),
+    so that the header, whose summary is known only at the end, comes last.
+    """
+
+    def __init__(
+        self, main: TextIO, side: TextIO | None, json_format: bool, wheel_names: Sequence[str]
+    ):
+        self.main = main
+        self.side = side
+        self.json = json_format
+        self.rows_written = 0
+        self.steps_written = 0
+        self._t_prev = np.nan  # t of the previous row (predictions are planned at t_(k-1))
+        self._dt = np.nan  # t_1 - t_0: the predictions' spacing
+        cols = plan_columns(wheel_names)
+        if self.json:
+            main.write('{"swmr_plan": 1,\n "columns": ' + json.dumps(cols) + ',\n "rows": [\n')
+        else:
+            self._csv = csv.writer(main, lineterminator="\n")
+            self._csv.writerow(cols)
+            if side is not None:
+                self._side_csv = csv.writer(side, lineterminator="\n")
+                self._side_csv.writerow(["k", "j", "t", "vx", "vy", "omega"])
+
+    def write(self, b: Rows) -> None:
+        """Append a block of rows (and, with a side handle, their predictions)."""
+        if b.n == 0:
+            return
+        if self.json:
+            lines = [json.dumps(r, allow_nan=False) for r in _json_rows(b)]
+            lead = ",\n" if self.rows_written else ""
+            self.main.write(lead + ",\n".join(lines))
+        else:
+            self._csv.writerows(plan_rows(b))
+        self.rows_written += b.n
+        if self.side is not None:
+            self._predictions(b)
+
+    def _predictions(self, b: Rows) -> None:
+        assert self.side is not None
+        t = np.concatenate([[self._t_prev], b.t])  # t[i] is the t of row b.k0 + i - 1
+        for i in range(b.n):
+            if b.k0 + i == 0:
+                continue
+            if b.k0 + i == 1:
+                self._dt = float(b.t[i] - t[i])
+            step = b.k0 + i - 1  # the step at t_(k-1) planned this row's nu^k ... nu^(k+K-1)
+            pred = b.predictions[i]
+            if self.json:
+                lead = ",\n" if self.steps_written else ""
+                self.side.write(lead + json.dumps(pred.tolist(), allow_nan=False))
+            else:
+                for j in range(pred.shape[0]):
+                    at = t[i] + (j + 1) * self._dt
+                    self._side_csv.writerow(
+                        [step, j + 1, repr(float(at)), *(repr(float(v)) for v in pred[j])]
+                    )
+            self.steps_written += 1
+        self._t_prev = float(b.t[-1])
+
+    def finish(self, header: dict[str, Any] | None) -> None:
+        """Close the JSON document: predictions (if any) and the header."""
+        if not self.json:
+            return
+        self.main.write("\n ]")
+        if self.side is not None:
+            self.main.write(',\n "predictions": [\n')
+            self.side.seek(0)
+            shutil.copyfileobj(self.side, self.main)
+            self.main.write("\n ]")
+        text = json.dumps({} if header is None else header, indent=1, allow_nan=False)
+        self.main.write(',\n "header": ' + text.replace("\n", "\n ") + "\n}\n")
+
+
+class PlanWriter:
+    """Streams a plan to a temporary file next to its target, renamed into place on
+    :meth:`commit`; on an error (or without a commit) no target is touched.
+
+    Use as a context manager::
+
+        with PlanWriter(path, names, json_format=False, predictions=True) as w:
+            for block in blocks(closed_loop(...), 512, K):
+                w.write(block)
+            w.commit()
+
+    Args:
+        path: The plan file.
+        wheel_names: Wheel names in column order.
+        json_format: Write the JSON plan format instead of CSV.
+        predictions: Also write every step's planned horizon (JSON: in the document; CSV:
+            to :func:`predictions_path`).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        wheel_names: Sequence[str],
+        json_format: bool = False,
+        predictions: bool = False,
+    ):
+        self.path = Path(path)
+        self.wheel_names = list(wheel_names)
+        self.json_format = json_format
+        self.predictions = predictions
+        self._temps: list[tuple[str, Path]] = []
+        self._handles: list[TextIO] = []
+        self._stream: _PlanStream | None = None
+
+    def __enter__(self) -> PlanWriter:
+        main = self._open(self.path)
+        side: TextIO | None = None
+        if self.predictions and self.json_format:
+            side = self._spool()
+        elif self.predictions:
+            side = self._open(predictions_path(self.path))
+        self._stream = _PlanStream(main, side, self.json_format, self.wheel_names)
+        return self
+
+    def _open(self, path: Path) -> TextIO:
+        tmp, fh = _temp_beside(path)
+        self._temps.append((tmp, path))
+        self._handles.append(fh)
+        return fh
+
+    def _spool(self) -> TextIO:
+        try:  # closed by __exit__ or commit, like the temporary files
+            fh = tempfile.TemporaryFile(  # noqa: SIM115
+                "w+", encoding="utf-8", newline="", dir=self.path.parent or "."
+            )
+        except OSError as err:
+            where = str(self.path)
+            raise OutputError(f"cannot write there: {err.strerror}", source=where) from None
+        self._handles.append(fh)
+        return fh
+
+    def write(self, rows: Rows) -> None:
+        """Append a block of rows."""
+        assert self._stream is not None, "use PlanWriter as a context manager"
+        try:
+            self._stream.write(rows)
+        except OSError as err:
+            raise OutputError(f"cannot write: {err.strerror}", source=str(self.path)) from None
+
+    @property
+    def rows_written(self) -> int:
+        """Rows written so far."""
+        return 0 if self._stream is None else self._stream.rows_written
+
+    def commit(self, header: dict[str, Any] | None = None) -> None:
+        """Finish the document (JSON: with ``header`` last) and rename every file into place."""
+        assert self._stream is not None, "use PlanWriter as a context manager"
+        try:
+            self._stream.finish(header)
+            for fh in self._handles:
+                fh.close()
+        except OSError as err:
+            raise OutputError(f"cannot write: {err.strerror}", source=str(self.path)) from None
+        _rename_all(self._temps)
+        self._temps = []
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        for fh in self._handles:
+            fh.close()
+        for tmp, _ in self._temps:  # not committed: leave every target as it was
+            Path(tmp).unlink(missing_ok=True)
+        self._temps = []
+
+
+def _temp_beside(path: Path) -> tuple[str, TextIO]:
+    """A temporary file in ``path``'s folder, open for writing text, with a plain file's mode.
+
+    Raises:
+        OutputError: naming the path when it is a folder or its folder cannot be written.
+    """
+    if path.is_dir():
+        raise OutputError("is a folder; give a file name", source=str(path))
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+    except OSError as err:
+        raise OutputError(f"cannot write there: {err.strerror}", source=str(path)) from None
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a plan is an ordinary file
+    return tmp, os.fdopen(fd, "w", encoding="utf-8", newline="")
+
+
+def _rename_all(temps: Sequence[tuple[str, Path]]) -> None:
+    """Rename every temporary file onto its target (the temporary files are gone after)."""
+    try:
+        for tmp, path in temps:
+            try:
+                os.replace(tmp, path)
+            except OSError as err:
+                raise OutputError(f"cannot write: {err.strerror}", source=str(path)) from None
+    finally:
+        for tmp, _ in temps:
+            Path(tmp).unlink(missing_ok=True)
 
 
 def atomic_write(path: str | Path, text: str) -> None:
@@ -48,39 +283,24 @@ def atomic_write_all(files: Sequence[tuple[Path, str]]) -> None:
     Raises:
         OutputError: naming the path that cannot be written; no target is touched then.
     """
-    umask = os.umask(0)
-    os.umask(umask)
     temps: list[tuple[str, Path]] = []
     try:
         for path, text in files:
-            if path.is_dir():
-                raise OutputError("is a folder; give a file name", source=str(path))
-            try:
-                fd, tmp = tempfile.mkstemp(
-                    prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or "."
-                )
-            except OSError as err:
-                raise OutputError(f"cannot write there: {err.strerror}", source=str(path)) from None
+            tmp, fh = _temp_beside(path)
             temps.append((tmp, path))
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a plan is an ordinary file
-            with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            with fh:
                 fh.write(text)
-        for tmp, path in temps:
-            try:
-                os.replace(tmp, path)
-            except OSError as err:
-                raise OutputError(f"cannot write: {err.strerror}", source=str(path)) from None
-    finally:
+    except BaseException:
         for tmp, _ in temps:
             Path(tmp).unlink(missing_ok=True)
+        raise
+    _rename_all(temps)
 
 
 def plan_csv(sim: Simulation, wheel_names: Sequence[str]) -> str:
     """A simulation as plan CSV text (the contract of ``swmr plan``)."""
     buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(plan_columns(wheel_names))
-    w.writerows(plan_rows(sim))
+    _PlanStream(buf, None, False, wheel_names).write(sim.rows())
     return buf.getvalue()
 
 
@@ -97,41 +317,23 @@ def plan_json(
 ) -> str:
     """The plan as JSON: the CSV contract's columns and rows, with a header object.
 
-    Format: ``{"swmr_plan": 1, "header": {...}, "columns": [...], "rows": [[...], ...]}`` and,
-    with ``predictions``, ``"predictions"``: per step the planned nu^1..nu^K, shape (T, K, 3).
+    Format: ``{"swmr_plan": 1, "columns": [...], "rows": [[...], ...], "header": {...}}`` and,
+    with ``predictions``, ``"predictions"``: per step the planned nu^1..nu^K, shape (T, K, 3),
+    before the header (keys may come in any order; readers look them up by name).
     """
-    cols = plan_columns(wheel_names)
-    wheels = np.stack([sim.angles, sim.speeds, sim.rates], axis=2).reshape(sim.t.size, -1)
-    numbers = np.column_stack([sim.t, sim.poses, sim.nu, wheels, sim.reference])
-    rows = [
-        [
-            k,
-            *numbers[k].tolist(),
-            int(sim.iterations[k]),
-            float(sim.solve_ms[k]),
-            float(sim.cost[k]),
-            sim.status[k],
-        ]
-        for k in range(sim.t.size)
-    ]
-    doc: dict[str, object] = {"swmr_plan": 1, "header": header, "columns": cols, "rows": rows}
-    if predictions:
-        doc["predictions"] = sim.predictions.tolist()
-    return json.dumps(doc, indent=1, allow_nan=False) + "\n"
+    buf = io.StringIO()
+    side = io.StringIO() if predictions else None
+    stream = _PlanStream(buf, side, True, wheel_names)
+    stream.write(sim.rows())
+    stream.finish(header)
+    return buf.getvalue()
 
 
 def predictions_csv(sim: Simulation) -> str:
     """Every step's predicted horizon: ``k,j,t,vx,vy,omega`` (planned at t_k for t_k + j*tau)."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["k", "j", "t", "vx", "vy", "omega"])
-    T, K, _ = sim.predictions.shape
-    tau = float(sim.t[1] - sim.t[0]) if sim.t.size > 1 else 0.0
-    for k in range(T):
-        for j in range(K):
-            t = sim.t[k] + (j + 1) * tau
-            w.writerow([k, j + 1, repr(float(t)), *(repr(float(v)) for v in sim.predictions[k, j])])
-    return buf.getvalue()
+    main, side = io.StringIO(), io.StringIO()
+    _PlanStream(main, side, False, []).write(sim.rows())
+    return side.getvalue()
 
 
 def predictions_path(plan_path: str | Path) -> Path:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -11,7 +11,7 @@ import numpy as np
 from .errors import ConfigError
 from .kinematics import signed_speeds, wheel_velocities
 from .model import Model
-from .planner import Planner, StepResult
+from .planner import Planner
 from .reference import window
 from .terms import Array, Trajectory
 
@@ -48,6 +48,28 @@ class Simulation:
     cost: Array
     status: list[str]
     predictions: Array
+
+    def rows(self) -> Rows:
+        """The whole plan as one block of rows (what plan writers consume)."""
+        K = self.predictions.shape[1]
+        return Rows(
+            k0=0,
+            previous_nu=self.nu[0],
+            t=self.t,
+            poses=self.poses,
+            nu=self.nu,
+            angles=self.angles,
+            speeds=self.speeds,
+            rates=self.rates,
+            reference=self.reference,
+            iterations=self.iterations,
+            solve_ms=self.solve_ms,
+            solver_ms=self.solver_ms,
+            solver_iterations=self.solver_iterations,
+            cost=self.cost,
+            status=self.status,
+            predictions=np.concatenate([np.full((1, K, 3), np.nan), self.predictions]),
+        )
 
     def metric(self, q: Array, r: Array) -> float:
         """Metric (21): sum over k = 1..T of e_k' Q e_k + u_k' R u_k."""
@@ -123,6 +145,204 @@ def _check_start(
                 )
 
 
+@dataclass(frozen=True)
+class PlanRow:
+    """One row of an executed plan, as the closed loop produces it (the plan file's columns).
+
+    Attributes:
+        k: Step index (0 is the start).
+        t: Time t_k [s].
+        pose: World pose (x, y, psi) at t_k [m, m, rad].
+        nu: Chassis velocity nu^k, held over [t_k, t_k+1) [m/s, m/s, rad/s].
+        angles, speeds, rates: Per wheel: steering angle [rad], signed speed [m/s],
+            (angle_k - angle_(k-1)) / tau [rad/s] (0 in row 0).
+        reference: Reference pose at t_k.
+        iterations, solve_ms, solver_ms, solver_iterations, cost, status: From the step that
+            planned nu^k (0 and ``start`` in row 0).
+        prediction: That step's planned nu^1..nu^K, shape (K, 3); None in row 0.
+    """
+
+    k: int
+    t: float
+    pose: Array
+    nu: Array
+    angles: Array
+    speeds: Array
+    rates: Array
+    reference: Array
+    iterations: int
+    solve_ms: float
+    solver_ms: float
+    solver_iterations: int
+    cost: float
+    status: str
+    prediction: Array | None
+
+
+@dataclass(frozen=True)
+class Rows:
+    """Consecutive plan rows k0..k0+n-1 as column arrays (what writers and summaries consume).
+
+    Attributes:
+        k0: Step index of the first row.
+        previous_nu: nu of row k0 - 1 (row 0's own nu when k0 = 0, so that u_0 = 0) [m/s,
+            m/s, rad/s].
+        predictions: Per row the planned nu^1..nu^K, shape (n, K, 3); NaN in row 0.
+        The other attributes are as in :class:`Simulation`, one entry per row.
+    """
+
+    k0: int
+    previous_nu: Array
+    t: Array
+    poses: Array
+    nu: Array
+    angles: Array
+    speeds: Array
+    rates: Array
+    reference: Array
+    iterations: np.ndarray
+    solve_ms: Array
+    solver_ms: Array
+    solver_iterations: np.ndarray
+    cost: Array
+    status: list[str]
+    predictions: Array
+
+    @property
+    def n(self) -> int:
+        """Number of rows."""
+        return int(self.t.size)
+
+    @property
+    def k(self) -> np.ndarray:
+        """Step index of every row."""
+        return np.arange(self.k0, self.k0 + self.n)
+
+    def increments(self) -> Array:
+        """u_k = nu^k - nu^(k-1) of every row (u_0 = 0), shape (n, 3)."""
+        return np.diff(self.nu, axis=0, prepend=self.previous_nu[None])
+
+    @staticmethod
+    def stack(rows: Sequence[PlanRow], previous_nu: Array, K: int) -> Rows:
+        """Rows from per-step records (at least one; consecutive)."""
+
+        def col(name: str) -> Array:
+            return np.array([getattr(r, name) for r in rows])
+
+        pred = np.full((len(rows), K, 3), np.nan)
+        for i, r in enumerate(rows):
+            if r.prediction is not None:
+                pred[i] = r.prediction
+        return Rows(
+            k0=rows[0].k,
+            previous_nu=np.asarray(previous_nu, dtype=float),
+            t=col("t"),
+            poses=col("pose"),
+            nu=col("nu"),
+            angles=col("angles"),
+            speeds=col("speeds"),
+            rates=col("rates"),
+            reference=col("reference"),
+            iterations=col("iterations"),
+            solve_ms=col("solve_ms"),
+            solver_ms=col("solver_ms"),
+            solver_iterations=col("solver_iterations"),
+            cost=col("cost"),
+            status=[r.status for r in rows],
+            predictions=pred,
+        )
+
+
+def closed_loop(
+    model: Model,
+    samples: Array,
+    start: str = "rest",
+    progress: Callable[[int, int], None] | None = None,
+    trace: list[object] | None = None,
+    make_planner: Callable[[Model, Array, Array | None], Any] | None = None,
+) -> Iterator[PlanRow]:
+    """The closed loop as a stream of rows 0..T; nothing is kept from one row to the next.
+
+    The start state is checked (and the planner built) when this is called, so a refused
+    start raises here, before any row; see :func:`simulate` for the arguments.
+    """
+    pose, nu0, angles0 = start_state(model, samples, start)
+    planner = (make_planner or Planner)(model, nu0, angles0)
+    return _rows(model, samples, planner, pose, progress, trace)
+
+
+def _rows(
+    model: Model,
+    samples: Array,
+    planner: Any,
+    pose: Array,
+    progress: Callable[[int, int], None] | None,
+    trace: list[object] | None,
+) -> Iterator[PlanRow]:
+    T = samples.shape[0] - 1
+    nu = np.array(planner.nu0, dtype=float)
+    angles = np.array(planner.angles, dtype=float)
+    zeros = np.zeros(model.N)
+    yield _row(model, 0, samples[0], pose, nu, angles, zeros, None, "start")
+    for k in range(T):
+        res = planner.step(pose, window(samples, k, model.K), trace)
+        pose = integrate(pose, nu, model.tau)
+        nu = np.array(res.nu[1], dtype=float)
+        rates = (res.angles - angles) / model.tau
+        angles = np.array(res.angles, dtype=float)
+        yield _row(model, k + 1, samples[k + 1], pose, nu, angles, rates, res, res.status)
+        if progress is not None:
+            progress(k + 1, T)
+
+
+def _row(
+    model: Model,
+    k: int,
+    sample: Array,
+    pose: Array,
+    nu: Array,
+    angles: Array,
+    rates: Array,
+    res: Any,
+    status: str,
+) -> PlanRow:
+    z = wheel_velocities(nu, model.positions)
+    return PlanRow(
+        k=k,
+        t=float(sample[0]),
+        pose=pose,
+        nu=nu,
+        angles=angles,
+        speeds=signed_speeds(z, angles),
+        rates=np.asarray(rates, dtype=float),
+        reference=np.array(sample[1:4], dtype=float),
+        iterations=0 if res is None else int(res.iterations),
+        solve_ms=0.0 if res is None else float(res.solve_ms),
+        solver_ms=0.0 if res is None else float(res.solver_ms),
+        solver_iterations=0 if res is None else int(res.solver_iterations),
+        cost=0.0 if res is None else float(res.cost),
+        status=status,
+        prediction=None if res is None else np.array(res.nu[1:], dtype=float),
+    )
+
+
+def blocks(rows: Iterable[PlanRow], size: int, K: int) -> Iterator[Rows]:
+    """Group a stream of rows into :class:`Rows` blocks of at most ``size`` rows."""
+    previous: Array | None = None
+    buf: list[PlanRow] = []
+    for row in rows:
+        if previous is None:
+            previous = row.nu
+        buf.append(row)
+        if len(buf) == size:
+            yield Rows.stack(buf, previous, K)
+            previous = buf[-1].nu
+            buf = []
+    if buf:
+        assert previous is not None
+        yield Rows.stack(buf, previous, K)
+
+
 def simulate(
     model: Model,
     samples: Array,
@@ -132,6 +352,9 @@ def simulate(
     make_planner: Callable[[Model, Array, Array | None], Any] | None = None,
 ) -> Simulation:
     """Follow a resampled reference (rows t, x, y, psi on the tau grid) in closed loop.
+
+    The whole run in memory (for the library and tests); ``swmr plan`` streams the rows of
+    :func:`closed_loop` to its file instead.
 
     Args:
         model: The planner model.
@@ -143,39 +366,21 @@ def simulate(
             :class:`Planner` (e.g. a baseline of :mod:`swmr_cli.baselines` with the same
             ``step``, ``nu0`` and ``angles``).
     """
-    T = samples.shape[0] - 1
-    pose, nu0, angles0 = start_state(model, samples, start)
-    planner = (make_planner or Planner)(model, nu0, angles0)
-    poses = [pose]
-    nus = [planner.nu0.copy()]
-    angles = [planner.angles.copy()]
-    results: list[StepResult] = []
-    for k in range(T):
-        res = planner.step(pose, window(samples, k, model.K), trace)
-        pose = integrate(pose, nus[-1], model.tau)
-        results.append(res)
-        poses.append(pose)
-        nus.append(res.nu[1].copy())
-        angles.append(res.angles.copy())
-        if progress is not None:
-            progress(k + 1, T)
-    nu = np.array(nus)
-    ang = np.array(angles)
-    z = wheel_velocities(nu, model.positions)
-    rates = np.vstack([np.zeros((1, model.N)), np.diff(ang, axis=0) / model.tau])
+    rows = list(closed_loop(model, samples, start, progress, trace, make_planner))
+    b = Rows.stack(rows, rows[0].nu, model.K)
     return Simulation(
-        t=samples[:, 0].copy(),
-        poses=np.array(poses),
-        nu=nu,
-        angles=ang,
-        speeds=signed_speeds(z, ang),
-        rates=rates,
-        reference=samples[:, 1:4].copy(),
-        iterations=np.array([0] + [r.iterations for r in results]),
-        solve_ms=np.array([0.0] + [r.solve_ms for r in results]),
-        solver_ms=np.array([0.0] + [r.solver_ms for r in results]),
-        solver_iterations=np.array([0] + [r.solver_iterations for r in results]),
-        cost=np.array([0.0] + [r.cost for r in results]),
-        status=["start"] + [r.status for r in results],
-        predictions=np.array([r.nu[1:] for r in results]).reshape(T, model.K, 3),
+        t=b.t,
+        poses=b.poses,
+        nu=b.nu,
+        angles=b.angles,
+        speeds=b.speeds,
+        rates=b.rates,
+        reference=b.reference,
+        iterations=b.iterations,
+        solve_ms=b.solve_ms,
+        solver_ms=b.solver_ms,
+        solver_iterations=b.solver_iterations,
+        cost=b.cost,
+        status=b.status,
+        predictions=b.predictions[1:],
     )
