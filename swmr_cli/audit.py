@@ -37,6 +37,9 @@ RATE_RTOL = 1e-9
 #: Pose tolerance per Euler step [m] for x, y and [rad] for psi.
 POSE_ATOL = 1e-9
 
+#: Checks of the plan's columns against each other (not of a limit): an absolute error.
+CONSISTENCY: frozenset[str] = frozenset({"alignment", "rate_column", "pose"})
+
 #: Header of :meth:`Report.rows`.
 TABLE_COLUMNS: tuple[str, ...] = (
     "check",
@@ -44,8 +47,9 @@ TABLE_COLUMNS: tuple[str, ...] = (
     "rows",
     "violations",
     "worst",
-    "limit",
-    "worst % of limit",
+    "bound",
+    "use / margin",
+    "worst at k",
     "first violation (k)",
 )
 
@@ -315,10 +319,13 @@ class CheckResult:
             checked or the limit is not positive.
         first_violation: The plan's ``k`` of the first violating row, or None.
         worst: The largest value, in ``unit``; None when nothing was checked.
-        limit: The limit at the worst row, in ``unit`` (tolerance not included).
+        limit: The limit at the worst row, in ``unit`` (tolerance not included); for a
+            consistency check (see :attr:`kind`) the tolerance of the comparison.
         unit: Unit of ``worst`` and ``limit``.
         derived: True when wheel angles or speeds the check needs were not columns of the plan
             and were derived from the chassis velocity instead.
+        worst_k: The plan's ``k`` of the worst row, or None.
+        violating_k: The plan's ``k`` of every violating row.
     """
 
     check: str
@@ -331,11 +338,31 @@ class CheckResult:
     limit: float | None = None
     unit: str = ""
     derived: bool = False
+    worst_k: int | None = None
+    violating_k: tuple[int, ...] = ()
 
     @property
     def ok(self) -> bool:
         """No violation."""
         return self.violations == 0
+
+    @property
+    def kind(self) -> str:
+        """``consistency`` (columns agreeing with each other: ``worst`` is an absolute error),
+        ``margin`` (a bound that is not positive, such as a half-plane's 0: reported as
+        ``limit - worst``) or ``limit`` (a positive bound: reported as a use in %)."""
+        if self.check in CONSISTENCY:
+            return "consistency"
+        if self.limit is not None and self.limit <= 0:
+            return "margin"
+        return "limit"
+
+    @property
+    def margin(self) -> float | None:
+        """limit - worst, in ``unit`` (negative when broken); None when nothing was checked."""
+        if self.worst is None or self.limit is None:
+            return None
+        return self.limit - self.worst
 
     def to_dict(self) -> dict[str, object]:
         """Plain-JSON form (str, int, float, bool, None only)."""
@@ -343,29 +370,91 @@ class CheckResult:
             "check": self.check,
             "wheel": self.wheel,
             "ok": self.ok,
+            "kind": self.kind,
             "rows": self.rows,
             "violations": self.violations,
             "worst_percent": self.worst_percent,
             "first_violation": self.first_violation,
             "worst": self.worst,
             "limit": self.limit,
+            "margin": self.margin,
             "unit": self.unit,
             "derived": self.derived,
+            "worst_k": self.worst_k,
+            "violating_k": list(self.violating_k),
         }
 
-    def row(self) -> tuple[str, ...]:
-        """Table cells in the order of :data:`TABLE_COLUMNS`."""
+    def row(self, full: bool = False) -> tuple[str, ...]:
+        """Table cells in the order of :data:`TABLE_COLUMNS`.
+
+        Args:
+            full: Every number at full float64 precision (shortest round-trip form) instead of
+                6 significant digits.
+        """
         unit = f" {self.unit}" if self.unit else ""
+
+        def num(x: float | None) -> str:
+            return "-" if x is None else f"{_number_text(x, full)}{unit}"
+
+        if self.kind == "consistency":
+            worst, bound, use = f"error {num(self.worst)}", f"tolerance {num(self.limit)}", "-"
+        elif self.kind == "margin":
+            worst, bound, use = num(self.worst), num(self.limit), f"margin {num(self.margin)}"
+        else:
+            worst, bound = num(self.worst), num(self.limit)
+            use = "-" if self.worst_percent is None else _percent_text(self.worst_percent, full)
+        if self.worst is None:
+            worst = "-"
         return (
             f"{self.check} (derived)" if self.derived else self.check,
             self.wheel or "-",
             str(self.rows),
             str(self.violations),
-            "-" if self.worst is None else f"{self.worst:.6g}{unit}",
-            "-" if self.limit is None else f"{self.limit:.6g}{unit}",
-            "-" if self.worst_percent is None else f"{self.worst_percent:.4f} %",
+            worst,
+            bound,
+            use,
+            "-" if self.worst_k is None else str(self.worst_k),
             "-" if self.first_violation is None else str(self.first_violation),
         )
+
+    def describe(self) -> str:
+        """One phrase for the summary line, e.g. ``steering_rate worst 23.1 rad/s (limit 15.7)
+        at wheel fl, k = 35``."""
+        unit = f" {self.unit}" if self.unit else ""
+        where = f"wheel {self.wheel}, " if self.wheel else ""
+        if self.worst is None or self.limit is None:
+            k = self.first_violation
+            return f"{self.check} not finite at {where}k = {k}"
+        w, lim = _number_text(self.worst, False), _number_text(self.limit, False)
+        if self.kind == "consistency":
+            what = f"error {w}{unit} (tolerance {lim})"
+        elif self.kind == "margin":
+            m = self.margin
+            assert m is not None
+            what = f"margin {_number_text(m, False)}{unit}"
+        else:
+            what = f"worst {w}{unit} (limit {lim})"
+        return f"{self.check} {what} at {where}k = {self.worst_k}"
+
+
+def _number_text(x: float, full: bool) -> str:
+    """A number for a report: shortest round-trip form when ``full``, else 6 digits."""
+    return repr(float(x)) if full else f"{x:.6g}"
+
+
+def _percent_text(p: float, full: bool) -> str:
+    """A use in %, rounded down (99.99999 % never shows as 100.0000 %) unless ``full``."""
+    return f"{p!r} %" if full else f"{math.floor(p * 1e4) / 1e4:.4f} %"
+
+
+def _severity(c: CheckResult) -> float:
+    """How badly a check is broken, to pick the worst of several (larger is worse)."""
+    if c.worst is None:
+        return math.inf
+    if c.kind == "limit" and c.worst_percent is not None:
+        return c.worst_percent
+    m = c.margin
+    return c.worst if m is None else -m
 
 
 @dataclass(frozen=True)
@@ -394,19 +483,66 @@ class Report:
         """The checks with violations."""
         return [c for c in self.checks if not c.ok]
 
+    def flagged_k(self) -> list[int]:
+        """Every step ``k`` at which some check is violated, sorted."""
+        return sorted({k for c in self.checks for k in c.violating_k})
+
+    def summary(self) -> str:
+        """The one-line verdict ``swmr check`` prints first.
+
+        ``FAIL: 2 of 17 checks: <worst failing row of each failing check>; ...`` or
+        ``OK: 17 checks hold (worst use: wheel_speed 99.9999 %)``.
+        """
+        n = len(self.checks)
+        if not self.ok:
+            worst: dict[str, CheckResult] = {}
+            for c in self.failed:
+                old = worst.get(c.check)
+                if old is None or _severity(c) > _severity(old):
+                    worst[c.check] = c
+            parts = "; ".join(c.describe() for c in worst.values())
+            return f"FAIL: {len(self.failed)} of {n} checks: {parts}"
+        used = [c for c in self.checks if c.kind == "limit" and c.worst_percent is not None]
+        if not used:
+            return f"OK: {n} checks hold"
+        top = max(used, key=lambda c: c.worst_percent or 0.0)
+        assert top.worst_percent is not None
+        use = _percent_text(top.worst_percent, False)
+        return f"OK: {n} checks hold (worst use: {top.check} {use})"
+
     def to_dict(self) -> dict[str, object]:
         """Plain-JSON form for ``swmr check --json``."""
         return {
             "plan": self.plan,
             "ok": self.ok,
+            "summary": self.summary(),
             "tolerance": self.tolerance,
             "checks": [c.to_dict() for c in self.checks],
             "notes": list(self.notes),
         }
 
-    def rows(self) -> list[tuple[str, ...]]:
-        """Table rows (strings) under :data:`TABLE_COLUMNS`, one per check."""
-        return [c.row() for c in self.checks]
+    def rows(self, full: bool = False, every: bool = True) -> list[tuple[str, ...]]:
+        """Table rows (strings) under :data:`TABLE_COLUMNS`, one per check.
+
+        Args:
+            full: Numbers at full precision (see :meth:`CheckResult.row`).
+            every: Every check; False for the failing ones only.
+        """
+        return [c.row(full) for c in self.checks if every or not c.ok]
+
+    def plain(self, every: bool = False) -> str:
+        """The report as plain text: the summary line, an aligned table with full numbers
+        (failing checks only unless ``every``), then the notes."""
+        lines = [self.summary()]
+        rows = self.rows(full=True, every=every)
+        if rows:
+            table = [TABLE_COLUMNS, *rows]
+            widths = [max(len(r[j]) for r in table) for j in range(len(TABLE_COLUMNS))]
+            lines.append("")
+            for r in table:
+                lines.append("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+        lines += [f"note: {note}" for note in self.notes]
+        return "\n".join(lines) + "\n"
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -440,11 +576,14 @@ def _summarise(
     lim = np.broadcast_to(np.asarray(limit, dtype=float), value.shape)
     bad = ~(value <= bound)  # NaN counts as a violation
     violations = int(np.count_nonzero(bad))
-    first = int(k[int(np.argmax(bad))]) if violations else None
+    flagged = tuple(int(v) for v in k[bad])
+    first = flagged[0] if violations else None
     if n == 0:
         return CheckResult(check, wheel, 0, 0, None, None, None, None, unit, derived)
     if not np.all(np.isfinite(value)):
-        return CheckResult(check, wheel, n, violations, None, first, None, None, unit, derived)
+        return CheckResult(
+            check, wheel, n, violations, None, first, None, None, unit, derived, None, flagged
+        )
     if np.all(lim > 0):
         ratio = value / lim
         i = int(np.argmax(ratio))
@@ -453,7 +592,18 @@ def _summarise(
         i = int(np.argmax(value))
         percent = None
     return CheckResult(
-        check, wheel, n, violations, percent, first, float(value[i]), float(lim[i]), unit, derived
+        check,
+        wheel,
+        n,
+        violations,
+        percent,
+        first,
+        float(value[i]),
+        float(lim[i]),
+        unit,
+        derived,
+        int(k[i]),
+        flagged,
     )
 
 
@@ -523,6 +673,65 @@ def _split_name(name: str, wheels: Sequence[str]) -> tuple[str, str | None]:
     if m and m.group(2) in wheels:
         return m.group(1), m.group(2)
     return name, None
+
+
+def _wheels_text(name: str, wheels: Sequence[str]) -> str:
+    return f"{name} ({len(wheels)} wheels: {', '.join(wheels)})"
+
+
+def check_layout(model: Model, plan: PlanData) -> None:
+    """Refuse a layout that is not the plan's: ``swmr check`` would audit the wrong wheels.
+
+    A JSON plan's header names its robot and wheels (names and positions); a CSV plan's wheel
+    columns name its wheels. A plan with neither (only ``k,t,vx,vy,omega`` and poses) matches
+    any layout.
+
+    Raises:
+        PlanError: naming both robots and their wheels, and the way out (``--force``).
+    """
+    names = list(model.wheel_names)
+    fix = "give the plan's layout, or pass --force to audit it anyway"
+    robot = plan.header.get("robot")
+    if isinstance(robot, dict) and isinstance(robot.get("wheels"), list):
+        wheels = [w for w in robot["wheels"] if isinstance(w, dict)]
+        theirs = [str(w.get("name")) for w in wheels]
+        label = str(robot.get("name") or "?")
+        if theirs != names:
+            raise PlanError(
+                f"plan is for {_wheels_text(label, theirs)}, layout is "
+                f"{_wheels_text(model.name, names)}; {fix}",
+                source=plan.path,
+                field="header.robot",
+            )
+        d = np.asarray(model.positions, dtype=float)
+        for n, w in enumerate(wheels):
+            pos = w.get("position")
+            try:
+                given = np.asarray(pos, dtype=float).reshape(2)
+            except (TypeError, ValueError):
+                continue
+            if not np.allclose(given, d[n], rtol=0, atol=1e-9):
+                raise PlanError(
+                    f"plan is for {label} with wheel {names[n]} at ({given[0]:g}, {given[1]:g}) "
+                    f"m, layout {model.name} has it at ({d[n, 0]:g}, {d[n, 1]:g}) m; {fix}",
+                    source=plan.path,
+                    field="header.robot",
+                )
+        return
+    # Wheels named by any wheel column, and those with the full swmr triple (angle, speed,
+    # rate): another tool may give some columns of some wheels, a swmr plan gives all of each.
+    present = [*plan.columns, *plan.text]
+    named = [c[: -len(s)] for c in present for s in WHEEL_SUFFIXES if c.endswith(s)]
+    theirs = list(dict.fromkeys(named))
+    full = [w for w in theirs if all(f"{w}{s}" in present for s in WHEEL_SUFFIXES)]
+    strangers = [w for w in theirs if w not in names]
+    if strangers or (full and set(full) != set(names)):
+        raise PlanError(
+            f"plan's wheel columns name {len(theirs)} wheels ({', '.join(theirs)}), layout is "
+            f"{_wheels_text(model.name, names)}; {fix}",
+            source=plan.path,
+            field="columns",
+        )
 
 
 # --------------------------------------------------------------------------------------------
