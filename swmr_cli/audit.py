@@ -74,12 +74,17 @@ class PlanData:
             ``k, t, vx, vy, omega``; ``k`` counts up by 1 and ``t`` increases strictly [s].
         text: Columns that are not all numbers (e.g. ``status``), by name, as strings.
         header: The JSON file's ``header`` object (empty for CSV).
+        notes: Lines a reader of another tool's format adds to the report (e.g. ``.traj``).
+        pose_check: False when the poses come from another tool's motion model, so the Euler
+            pose check does not apply (the terms still see the poses).
     """
 
     path: str
     columns: dict[str, Array]
     text: dict[str, tuple[str, ...]] = field(default_factory=dict)
     header: dict[str, object] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    pose_check: bool = True
 
     @property
     def n_rows(self) -> int:
@@ -805,7 +810,7 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
     znorm = np.hypot(zx, zy)
     derived = derive_angles(zx, zy)
     limit_rate = float(model.steer_rate)
-    notes: list[str] = []
+    notes: list[str] = list(plan.notes)
 
     align: list[CheckResult] = []
     rate_col: list[CheckResult] = []
@@ -887,7 +892,7 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
             terms.append(_summarise(check, wheel, k, used, limit, bound, ev.unit))
 
     pose: list[CheckResult] = []
-    if has_pose:
+    if has_pose and plan.pose_check:
         x, y, psi = poses[:, 0], poses[:, 1], poses[:, 2]
         c, s = np.cos(psi[:-1]), np.sin(psi[:-1])
         ex = x[:-1] + dt * (c * vx[:-1] - s * vy[:-1]) - x[1:]

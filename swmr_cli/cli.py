@@ -54,6 +54,8 @@ class Format(StrEnum):
 
     csv = "csv"
     json = "json"
+    traj = "traj"
+    ros = "ros"
 
 
 def _fail(error: SwmrError) -> typer.Exit:
@@ -144,12 +146,21 @@ def _simulate(
 @app.command()
 def plan(
     layout: Annotated[Path, typer.Argument(help="Robot layout TOML file.")],
-    ref: Annotated[Path, typer.Option("--ref", help="Reference CSV with t,x,y,psi.")],
+    ref: Annotated[
+        Path, typer.Option("--ref", help="Reference CSV with t,x,y,psi, or a Choreo .traj.")
+    ],
     output: Annotated[
-        Path, typer.Option("-o", "--output", help="Plan file to write (.csv or .json).")
+        Path, typer.Option("-o", "--output", help="Plan file to write (.csv, .json, .traj).")
     ] = Path("plan.csv"),
     fmt: Annotated[
-        Format | None, typer.Option("--format", help="Plan format; default from the extension.")
+        Format | None,
+        typer.Option("--format", help="Plan format (ros writes .json); default: the extension."),
+    ] = None,
+    choreo_config: Annotated[
+        Path | None,
+        typer.Option(
+            "--choreo-config", help="A .traj or .chor whose robot config a .traj plan carries."
+        ),
     ] = None,
     start: Annotated[Start, typer.Option(help="Start at rest or on the reference.")] = Start.rest,
     iterations: Annotated[
@@ -171,7 +182,7 @@ def plan(
         if horizon is not None:
             model = model.with_settings(K=horizon)
         try:
-            samples = resample(read_reference(ref), model.tau)
+            samples = _reference(ref, model.tau)
         except ReferenceFileError as e:
             e.source = e.source or str(ref)
             raise
@@ -179,19 +190,8 @@ def plan(
             raise ReferenceFileError(
                 "shorter than one planner.tau; give a longer reference", source=str(ref)
             )
-        kind = fmt or (Format.json if output.suffix.lower() == ".json" else Format.csv)
-        if output.suffix.lower() in (".csv", ".json") and output.suffix.lower()[1:] != kind:
-            raise ConfigError(
-                f"--format {kind.value} disagrees with the extension; use -o NAME.{kind.value}",
-                source=str(output),
-                field="--format",
-            )
-        if output.suffix.lower() not in (".csv", ".json", ""):
-            raise ConfigError(
-                "unknown plan extension; use .csv or .json (or --format)",
-                source=str(output),
-                field="--output",
-            )
+        kind = _plan_format(fmt, output)
+        interop = _interop_inputs(kind, config, layout, choreo_config)
         if not output.parent.exists():
             raise ConfigError(
                 "folder does not exist; create it or choose another -o",
@@ -220,6 +220,11 @@ def plan(
         if kind is Format.json:
             header = _header(config, model, sim, start.value, ref)
             atomic_write(output, plan_json(sim, model.wheel_names, header, predictions))
+        elif kind in (Format.traj, Format.ros):
+            files = [(output, _interop_text(kind, config, model, sim, output, interop))]
+            if predictions:
+                files.append((predictions_path(output), predictions_csv(sim)))
+            atomic_write_all(files)
         else:
             files = [(output, plan_csv(sim, model.wheel_names))]
             if predictions:
@@ -246,26 +251,124 @@ def plan(
         raise typer.Exit(code=1)
 
 
+def _reference(ref: Path, tau: float) -> Any:
+    """A reference CSV resampled to tau, or a Choreo .traj sampled every tau."""
+    if ref.suffix.lower() == ".traj":
+        from .interop.choreo import reference_samples
+
+        return reference_samples(ref, tau)
+    return resample(read_reference(ref), tau)
+
+
+_EXTENSIONS = {".csv": Format.csv, ".json": Format.json, ".traj": Format.traj}
+
+
+def _plan_format(fmt: Format | None, output: Path) -> Format:
+    """The plan format from --format and the extension, which must agree (ros writes .json)."""
+    suffix = output.suffix.lower()
+    if suffix not in (*_EXTENSIONS, ""):
+        raise ConfigError(
+            "unknown plan extension; use .csv, .json or .traj (or --format)",
+            source=str(output),
+            field="--output",
+        )
+    kind = fmt or _EXTENSIONS.get(suffix, Format.csv)
+    wanted = ".json" if kind is Format.ros else f".{kind.value}"
+    if suffix and suffix != wanted:
+        raise ConfigError(
+            f"--format {kind.value} disagrees with the extension; use -o NAME{wanted}",
+            source=str(output),
+            field="--format",
+        )
+    return kind
+
+
+def _interop_inputs(
+    kind: Format, config: Config, layout: Path, choreo_config: Path | None
+) -> dict[str, Any] | None:
+    """What a .traj or ros plan needs besides the plan, checked before planning."""
+    if choreo_config is not None and kind is not Format.traj:
+        raise ConfigError("applies to .traj plans only; drop it", field="--choreo-config")
+    if kind is Format.ros and config.robot.wheel_radius is None:
+        raise ConfigError(
+            "--format ros needs the drive wheel radius: add wheel_radius = R (m) under [robot]",
+            source=str(layout),
+            field="robot.wheel_radius",
+        )
+    if kind is Format.traj and choreo_config is not None:
+        from .interop.choreo import read_robot
+
+        return read_robot(choreo_config).as_traj_config()
+    return None
+
+
+def _interop_text(
+    kind: Format,
+    config: Config,
+    model: Model,
+    sim: Simulation,
+    output: Path,
+    choreo_config: dict[str, Any] | None,
+) -> str:
+    """The plan as a Choreo .traj or as ROS 2 message-shaped JSON."""
+    if kind is Format.ros:
+        from .interop.ros import ros_text
+
+        radius = config.robot.wheel_radius
+        assert radius is not None  # checked by _interop_inputs before planning
+        return ros_text(sim.t, sim.poses, sim.angles, sim.speeds, model.wheel_names, radius)
+    from .interop.choreo import config_from_layout, traj_text
+
+    if choreo_config is None:
+        speed = [c.options.get("max") for c in config.constraints if c.type == "wheel_speed"]
+        top = min((float(v) for v in speed if isinstance(v, int | float)), default=None)
+        choreo_config = config_from_layout(model.positions, top, config.robot.wheel_radius)
+    return traj_text(output.stem, sim.t, sim.poses, sim.nu, choreo_config)
+
+
+def _load_plan(path: Path, model: Model, initial_angles: str | None) -> Any:
+    """A plan file for ``swmr check``; a Choreo .traj is read as the layout's robot runs it."""
+    from .audit import load_plan
+
+    if path.suffix.lower() != ".traj":
+        if initial_angles is not None:
+            raise ConfigError("applies to .traj plans only; drop it", field="--initial-angles")
+        return load_plan(path)
+    from .interop.choreo import load_traj_plan, parse_angles
+
+    angles = None if initial_angles is None else parse_angles(initial_angles, model.N)
+    return load_traj_plan(path, model, angles)
+
+
 @app.command()
 def check(
     layout: Annotated[Path, typer.Argument(help="Robot layout TOML file.")],
-    plan_file: Annotated[Path, typer.Argument(metavar="PLAN", help="Plan CSV or JSON.")],
+    plan_file: Annotated[
+        Path, typer.Argument(metavar="PLAN", help="Plan CSV or JSON, or a Choreo .traj.")
+    ],
     as_json: Annotated[bool, typer.Option("--json", help="Print a machine-readable report.")] = (
         False
     ),
     tolerance: Annotated[
         float, typer.Option(min=0.0, max=1.0, help="Relative slack on every limit (0 = exact).")
     ] = 0.0,
+    initial_angles: Annotated[
+        str | None,
+        typer.Option(
+            "--initial-angles",
+            help='.traj: wheel angles at t = 0, "a,b,..." \\[rad] in layout order.',
+        ),
+    ] = None,
 ) -> None:
     """Audit a plan against LAYOUT's limits, independently of the solver.
 
     Exit code 0 when every check holds, 1 when something is violated, 2 for unusable input.
     """
-    from .audit import TABLE_COLUMNS, audit, load_plan
+    from .audit import TABLE_COLUMNS, audit
 
     try:
         _, model = _load(layout)
-        plan = load_plan(plan_file)
+        plan = _load_plan(plan_file, model, initial_angles)
         try:
             report = audit(model, plan, tolerance)
         except PluginError as e:  # a term of the layout broke its contract on this plan
@@ -379,6 +482,21 @@ class LayoutKind(StrEnum):
     regular_polygon = "regular_polygon"
 
 
+def _layout_from_choreo(path: Path, source: Path | None, steer_rate: float | None) -> str:
+    """``swmr init --from-choreo``: the layout text for a Choreo robot config."""
+    from .interop.choreo import layout_from_robot, read_robot
+
+    if source is None:
+        raise ConfigError("needs --from-choreo PATH.traj|PATH.chor", field="--steer-rate")
+    if steer_rate is None or not steer_rate > 0:
+        raise ConfigError(
+            "required with --from-choreo (Choreo does not know it): a swerve module typically "
+            "turns at 10-30 rad/s",
+            field="--steer-rate",
+        )
+    return layout_from_robot(path.stem, read_robot(source), steer_rate)
+
+
 @app.command()
 def init(
     path: Annotated[Path, typer.Argument(help="Layout TOML file to create.")],
@@ -389,6 +507,16 @@ def init(
     radius: Annotated[float, typer.Option(min=0.0, help="regular_polygon: radius \\[m].")] = 0.3,
     phase: Annotated[float, typer.Option(help="regular_polygon: first wheel \\[rad].")] = 0.0,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
+    from_choreo: Annotated[
+        Path | None,
+        typer.Option("--from-choreo", help="Take the robot from a Choreo .traj or .chor file."),
+    ] = None,
+    steer_rate: Annotated[
+        float | None,
+        typer.Option(
+            "--steer-rate", min=0.0, help="--from-choreo: steering-rate limit \\[rad/s]."
+        ),
+    ] = None,
 ) -> None:
     """Write a commented starter layout TOML."""
     from .starter import starter_layout
@@ -400,6 +528,11 @@ def init(
             raise ConfigError("exists; choose another name or pass --force", source=str(path))
         if not path.parent.exists():
             raise ConfigError("folder does not exist; create it first", source=str(path.parent))
+        if from_choreo is not None or steer_rate is not None:
+            text = _layout_from_choreo(path, from_choreo, steer_rate)
+            atomic_write(path, text)
+            out.print(f"wrote {path}; try: swmr plan {path} --ref PATH.traj", highlight=False)
+            return
         try:
             text = starter_layout(
                 path.stem,

@@ -64,11 +64,16 @@ class Robot(Strict):
 
     Give either ``[[robot.wheels]]`` tables or a ``[robot.layout]`` table whose ``type`` names a
     ``swmr.layouts`` plugin (e.g. ``rectangle``, ``regular_polygon``).
+
+    Attributes:
+        wheel_radius: Drive wheel radius [m], optional; ``swmr plan --format ros`` needs it to
+            turn ground speeds into wheel angular speeds.
     """
 
     name: str = "robot"
     wheels: list[Wheel] | None = None
     layout: TermSpec | None = None
+    wheel_radius: Annotated[float, Field(gt=0.0, le=1e3, allow_inf_nan=False)] | None = None
 
     @model_validator(mode="after")
     def _wheels(self) -> Robot:
