@@ -16,11 +16,13 @@ from pathlib import Path
 import numpy as np
 
 import swmr_cli.planner as planner_mod
+from swmr_cli.backends import Backend
+from swmr_cli.compile import Structure
 from swmr_cli.config import load_config, parse_config
 from swmr_cli.model import Model, build_model
 from swmr_cli.reference import paper_bezier, resample
 from swmr_cli.simulate import Simulation, simulate
-from swmr_cli.solve import ConicSolver
+from swmr_cli.solve import SubproblemSolver
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -100,13 +102,17 @@ def measure(runs: dict[str, Callable[[], Simulation]], rounds: int) -> dict[str,
 
 
 def rebuilt(model: Model, samples: np.ndarray) -> Simulation:
-    """Baseline: the same subproblems with Clarabel rebuilt for every solve."""
-    original = planner_mod.ConicSolver  # type: ignore[attr-defined]
-    setattr(planner_mod, "ConicSolver", lambda s: ConicSolver(s, reuse=False))  # noqa: B010
+    """Baseline: the same subproblems with Clarabel set up again for every solve."""
+    original = planner_mod.SubproblemSolver
+
+    def fresh(s: Structure, backend: Backend) -> SubproblemSolver:
+        return SubproblemSolver(s, backend, reuse=False)
+
+    setattr(planner_mod, "SubproblemSolver", fresh)  # noqa: B010
     try:
         return simulate(model, samples, "reference")
     finally:
-        setattr(planner_mod, "ConicSolver", original)  # noqa: B010
+        setattr(planner_mod, "SubproblemSolver", original)  # noqa: B010
 
 
 def main() -> None:

@@ -1,9 +1,9 @@
-"""Pure compilation: model + state + reference window -> sparse conic data (P, q, A, b, cones).
+"""Pure compilation: model + state + reference window -> a backend-neutral conic program.
 
 The decision vector is x = (nu^1..nu^K, e^1..e^K) (stacked formulation): the dynamics of eq. (19)
 are equality rows, so every cone row stays short and the data grow linearly in K and N.
 
-Row blocks, in Clarabel's order:
+Row blocks, in the program's cone order:
   zero    the dynamics e^k = e^(k-1) + tau * Rot(psi_0) nu^(k-1) - (xi_r^k - xi_r^(k-1)), then
           plugin equalities;
   nonneg  the exact step-1 steering half-planes (eq. 12 about each wheel's held heading), then
@@ -16,14 +16,14 @@ The ball of eq. (15) for a' R b >= 0 (a = H_n nu^(k-1), b = H_n nu^k) around (a_
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import Any, TypeAlias
 
-import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from . import motion
+from .backends import ConeKind, ConeSpec, ConicProgram
 from .errors import PluginError
 from .expressions import Cone, Horizon, Square
 from .kinematics import steer_rotations
@@ -92,7 +92,7 @@ class Structure:
         A: Constraint matrix with the pattern and the constant values, CSC.
         perm: ``A.data == coo_vals[perm]``.
         coo_vals: Values of A in assembly order (constant entries filled).
-        cones: Clarabel cone list.
+        cones: The program's cones, in row order.
         b_const: Constant part of b.
         rot_idx: Positions in ``coo_vals`` of the rotation entries of the dynamics, (K-1, 4).
         step1_idx: Positions in ``coo_vals`` of the step-1 half-plane rows, (2N, 3).
@@ -126,7 +126,7 @@ class Structure:
     A: sp.csc_matrix
     perm: np.ndarray
     coo_vals: Array
-    cones: list[object]
+    cones: tuple[ConeSpec, ...]
     b_const: Array
     rot_idx: np.ndarray
     step1_idx: np.ndarray
@@ -163,7 +163,8 @@ class StepData:
         cost_c: Their constants, stacked.
         cost_w: Their weights, stacked: g(x) = sum cost_w * (cost_map x + cost_c)^2.
         horizon: The handles this step was built on.
-        move: tau * Rot(psi_0)' so that a row velocity times it is a pose step (eq. 19).
+        move: The motion model's step map, transposed, so that a row velocity times it is a
+            pose step (eq. 19).
         e_offset: xi(t_0) - xi_r^k for k = 1..K, shape (K, 3).
     """
 
@@ -350,10 +351,10 @@ def build_structure(model: Model, h: Horizon) -> Structure:
 
     # -- soc block: contracted balls (2N(K-1) cones of size 5), then plugins ------------
     ball_row0 = row
-    cones: list[object] = []
+    cones: list[ConeSpec] = []
     if m_zero:
-        cones.append(clarabel.ZeroConeT(m_zero))
-    cones.append(clarabel.NonnegativeConeT(m_nonneg))
+        cones.append(ConeSpec(ConeKind.ZERO, m_zero))
+    cones.append(ConeSpec(ConeKind.NONNEG, m_nonneg))
     if K > 1:
         # ball index (j, k, n) with k = 2..K; its rows: t, a(2), b(2)
         jj, kk, nn = np.meshgrid(np.arange(2), np.arange(2, K + 1), np.arange(N), indexing="ij")
@@ -366,7 +367,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         nballs = jj.size
         b_parts.append(np.zeros(5 * nballs))
         row += 5 * nballs
-        cones.extend(clarabel.SecondOrderConeT(5) for _ in range(nballs))
+        cones.extend([ConeSpec(ConeKind.SOC, 5)] * nballs)
     soc_start = row
     soc_dims: list[int] = []
     for t, blocks in enumerate(term_blocks):
@@ -380,7 +381,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
                 (j, row, start, blk.vals.size, blk.b.size, blk)
             )
             b_parts.append(blk.b)
-            cones.extend(clarabel.SecondOrderConeT(blk.dim) for _ in range(blk.b.size // blk.dim))
+            cones.extend([ConeSpec(ConeKind.SOC, blk.dim)] * (blk.b.size // blk.dim))
             row += blk.b.size
     m = row
 
@@ -436,7 +437,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         A=A,
         perm=perm,
         coo_vals=coo_vals,
-        cones=cones,
+        cones=tuple(cones),
         b_const=np.concatenate(b_parts) if b_parts else np.zeros(0),
         rot_idx=rot_idx,
         step1_idx=step1_idx,
@@ -509,17 +510,17 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
             signed by its roll direction), shape (N, 2).
     """
     K, tau = model.K, model.tau
-    c, si = math.cos(h.pose0[2]), math.sin(h.pose0[2])
+    psi0 = float(h.pose0[2])
+    move = motion.step_map(psi0, tau)  # nu^(k-1) moves the predicted pose by move @ nu^(k-1)
     A_data = s.A.data.copy()
     if K > 1:
-        A_data[s.rot_pos] = (-tau * c, tau * si, -tau * si, -tau * c)
+        A_data[s.rot_pos] = -move[:2, :2].ravel()
     A_data[s.step1_pos] = -step_directions_rows(model, s, directions)
     b = s.b_const.copy()
     ref = h.reference
     b[: 3 * K] = (ref[:-1] - ref[1:]).ravel()
-    vx, vy, om = h.nu0.tolist()  # Python floats: scalar arithmetic on numpy scalars is slow
     b[:3] = h.pose0 - ref[1]
-    b[:3] += (tau * (c * vx - si * vy), tau * (si * vx + c * vy), tau * om)
+    b[:3] += motion.displacement(psi0, h.nu0, tau)
     for t, metas in s.varying:
         blocks = _term_blocks_one(model, t, h)
         if len(blocks) != len(metas):
@@ -552,8 +553,9 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
     else:  # a cost term that builds new matrices every step: correct, only slower
         cost_map = sp.vstack([sq.expr.M for sq in squares], format="csr")
         q = 2.0 * (cost_map.T @ (s.cost_w * cost_c))
-    move = np.array([[tau * c, tau * si, 0.0], [-tau * si, tau * c, 0.0], [0.0, 0.0, tau]])
-    return StepData(A_data, b, q, cost_map, cost_c, s.cost_w, h, move, h.pose0 - h.reference[1:])
+    return StepData(
+        A_data, b, q, cost_map, cost_c, s.cost_w, h, move.T.copy(), h.pose0 - h.reference[1:]
+    )
 
 
 def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
@@ -629,3 +631,10 @@ def cost_value(step: StepData, x: Array) -> float:
     """g at a decision vector: sum of the cost terms' weighted squares."""
     r = step.cost_map @ x + step.cost_c
     return float(step.cost_w @ (r * r))
+
+
+def conic_program(s: Structure, A_data: Array, b: Array, q: Array) -> ConicProgram:
+    """The backend-neutral program of one subproblem (pattern and P from the structure)."""
+    A = s.A.copy()
+    A.data = A_data
+    return ConicProgram(s.P, q, A, b, s.cones)

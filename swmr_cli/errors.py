@@ -44,3 +44,7 @@ class OutputError(SwmrError):
 
 class StateError(SwmrError):
     """A state handed to the planner (pose, velocity, reference window) is unusable."""
+
+
+class SolverError(SwmrError):
+    """A solver backend failed (raised, panicked or could not set up); its error is wrapped."""

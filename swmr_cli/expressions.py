@@ -10,6 +10,8 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from . import motion
+
 Array = NDArray[np.float64]
 
 
@@ -226,21 +228,13 @@ class Horizon:
 
     def headings(self) -> Array:
         """psi-hat^l = psi_0 + tau * sum_{j<l} omega-hat^j for l = 0..K-1, shape (K,) [rad]."""
-        psi0 = float(self.pose0[2])
-        if self.turn_rates is None:
-            return np.full(self.K, psi0)
-        turned = np.cumsum(self.turn_rates[:-1]) * self.tau
-        return np.concatenate([[psi0], psi0 + turned])
+        return motion.scheduled_headings(float(self.pose0[2]), self.turn_rates, self.K, self.tau)
 
     def pose_steps(self) -> Array:
         """tau * Rot(psi-hat^l) for l = 0..K-1, shape (K, 3, 3) (see :meth:`poses`)."""
         cached: Array | None = self.__dict__.get("_pose_steps")
         if cached is None:
-            psi = self.headings()
-            c, s = np.cos(psi), np.sin(psi)
-            R = np.zeros((self.K, 3, 3))
-            R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
-            cached = self.tau * R
+            cached = motion.step_maps(self.headings(), self.tau)
             self.__dict__["_pose_steps"] = cached
         return cached
 

@@ -1,4 +1,4 @@
-"""Closed loop over a reference: one planner step per control period, poses by eq. (19)."""
+"""Closed loop over a reference: one planner step per control period, poses by the plant."""
 
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ import numpy as np
 from .errors import ConfigError
 from .kinematics import signed_speeds, wheel_velocities
 from .model import Model
+from .motion import integrate, to_body
+from .status import START
 from .planner import Planner
 from .reference import window
 from .terms import Array, Trajectory
@@ -78,12 +80,6 @@ class Simulation:
         return float(np.sum(e * e * q) + np.sum(u * u * r))
 
 
-def integrate(pose: Array, nu: Array, tau: float) -> Array:
-    """Pose after holding chassis velocity nu for tau (first order, as eq. 19)."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    return pose + tau * np.array([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2]])
-
-
 def start_state(model: Model, samples: Array, start: str) -> tuple[Array, Array, Array | None]:
     """Initial (pose, nu0, angles) for ``start`` = ``rest`` (config's [initial]) or ``reference``.
 
@@ -92,9 +88,7 @@ def start_state(model: Model, samples: Array, start: str) -> tuple[Array, Array,
     """
     pose = samples[0, 1:4].copy()
     if start == "reference":
-        d = (samples[1, 1:4] - samples[0, 1:4]) / model.tau
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        nu0 = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+        nu0 = to_body(pose[2], (samples[1, 1:4] - samples[0, 1:4]) / model.tau)
         _check_start(
             model,
             pose,
@@ -283,9 +277,9 @@ def _rows(
     nu = np.array(planner.nu0, dtype=float)
     angles = np.array(planner.angles, dtype=float)
     zeros = np.zeros(model.N)
-    yield _row(model, 0, samples[0], pose, nu, angles, zeros, None, "start")
+    yield _row(model, 0, samples[0], pose, nu, angles, zeros, None, START)
     for k in range(T):
-        res = planner.step(pose, window(samples, k, model.K), trace)
+        res = planner.step(pose, window(samples, k, model.K), trace=trace)  # type: ignore[arg-type]
         pose = integrate(pose, nu, model.tau)
         nu = np.array(res.nu[1], dtype=float)
         rates = (res.angles - angles) / model.tau

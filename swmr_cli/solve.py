@@ -1,4 +1,4 @@
-"""Algorithm 1: contract, solve with Clarabel, back off to strict feasibility, stop anytime."""
+"""Algorithm 1: contract, solve through a backend, back off to strict feasibility, stop anytime."""
 
 from __future__ import annotations
 
@@ -6,30 +6,44 @@ import math
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
 
-import clarabel
 import numpy as np
 
+from .backends import Backend, SolveResult, SolverOptions, SolverSession, SolveStatus
 from .compile import (
     StepData,
     Structure,
     complete,
+    conic_program,
     cost_value,
     iteration_data,
     predicted_poses,
 )
+from .errors import SolverError
 from .kinematics import steer_rotations
 from .model import Model
+from .status import Outcome
 from .terms import Array, ConstraintTerm, Trajectory
 
 #: Relative margin of the exact float64 check: a plan passes only if it satisfies every limit
 #: tightened by this much, so an independent audit (with its own rounding) sees no violation.
 CHECK_TIGHTEN = 1e-9
-#: Step lengths tried, in order, when a solver answer misses strict feasibility or descent.
-#: Clarabel's gap and feasibility tolerances (its defaults are 1e-8).
+#: The solver's gap and feasibility tolerances (Clarabel's defaults are 1e-8).
 SOLVER_TOLERANCE = 1e-6
+#: Step lengths tried, in order, when a solver answer misses strict feasibility or descent.
 BACKOFF = (1.0, 1.0 - 1e-6, 1.0 - 1e-4, 1.0 - 1e-2, 0.9, 0.5, 0.25, 0.1)
+#: Time kept back from a subproblem's time limit for what follows the solve in the same
+#: iteration (exact check, backoff, bookkeeping) [s].
+POST_SOLVE_RESERVE = 1e-4
+
+#: Settings of the planner's subproblems. Every answer is re-checked exactly in float64 and
+#: backed off if needed, so the KKT refinement need not go to 1e-13: 1e-8 keeps the same
+#: interior-point iterations and answer on the paper scenario and saves about a fifth of the
+#: solve time; a 1e-6 duality gap saves an iteration or two. No presolve: the pattern must
+#: stay fixed for ``update``.
+SUBPROBLEM_OPTIONS = SolverOptions(
+    tolerance=SOLVER_TOLERANCE, refinement_tolerance=1e-8, presolve=False
+)
 
 
 @dataclass
@@ -46,100 +60,77 @@ class IterationRecord:
 
 
 @dataclass
-class Outcome:
+class Solution:
     """Result of Algorithm 1 for one control period.
 
     Attributes:
         nu: Planned nu^1..nu^K, shape (K, 3).
         cost: g at ``nu``.
         iterations: Subproblems solved.
-        status: ``converged``, ``max_iterations``, ``time_budget``, ``backoff`` (the last
-            answer was shortened to stay strictly feasible) or ``kept:<why>`` (the last answer
-            was rejected and the previous iterate returned).
-        solver_ms: Wall time inside Clarabel (update and solve calls) [ms].
+        outcome: How the iterations ended (converged, max_iterations, time_budget, backoff,
+            kept, solver_failed).
+        detail: Why, for ``kept``, ``solver_failed`` and ``time_budget``; else None.
+        solver_ms: Wall time inside the backend (setup, update and solve calls) [ms].
         history: g of every accepted iterate, starting with the initial one.
-        solver_iterations: Clarabel's interior-point iterations, summed over the subproblems.
+        solver_iterations: The backend's iterations, summed over the subproblems.
     """
 
     nu: Array
     cost: float
     iterations: int
-    status: str
+    outcome: Outcome
+    detail: str | None
     solver_ms: float
     history: list[float] = field(default_factory=list)
     solver_iterations: int = 0
 
 
-class ConicSolver:
-    """A Clarabel solver kept across iterations and control periods (numbers refreshed only)."""
+class SubproblemSolver:
+    """The backend session of one structure, kept across iterations and control periods.
 
-    def __init__(self, structure: Structure, reuse: bool = True):
+    The session is set up at the first solve, with that subproblem's own numbers (a backend
+    may scale the problem by them), and refreshed with ``update`` afterwards.
+
+    Args:
+        structure: The compiled pattern.
+        backend: The solver backend.
+        reuse: False sets the backend up again for every solve (a benchmark baseline).
+    """
+
+    def __init__(self, structure: Structure, backend: Backend, reuse: bool = True):
         self.structure = structure
-        self.reuse = reuse  # False rebuilds Clarabel for every solve (a benchmark baseline)
-        self._solver: Any = None
+        self.backend = backend
+        self.reuse = reuse
+        self._session: SolverSession | None = None
         self._A_data: Array | None = None
-        self._settings: Any = None
-        self.last_iterations = 0  # Clarabel's interior-point iterations in the last solve
 
     def solve(
         self, A_data: Array | None, b: Array, q: Array, time_limit: float | None
-    ) -> tuple[Array | None, str, float]:
-        """Solve ``min 1/2 x'Px + q'x, Ax + s = b, s in K``.
+    ) -> SolveResult:
+        """Solve ``min 1/2 x'Px + q'x, Ax + s = b, s in K`` (``A_data`` None: unchanged).
 
         Returns:
-            (x or None when not solved, Clarabel status, wall time of Clarabel's setup or
-            update and solve [s]).
+            The backend's result, its ``solve_time`` covering setup too.
+
+        Raises:
+            SolverError: the backend failed; the session is dropped (set up again next time).
         """
         started = time.perf_counter()
-        s = self.structure
         if A_data is not None:
             self._A_data = A_data
-        if not self.reuse:
-            self._solver = None
-            A_data = self._A_data
-        if self._solver is None:
-            settings = clarabel.DefaultSettings()
-            settings.verbose = False
-            settings.presolve_enable = False
-            settings.input_sparse_dropzeros = False
-            # Every answer is re-checked exactly in float64 and backed off if needed, so the
-            # KKT refinement need not go to 1e-13: 1e-8 keeps the same IPM iterations and
-            # answer on the paper scenario and saves about a fifth of the solve time.
-            settings.iterative_refinement_reltol = 1e-8
-            settings.iterative_refinement_abstol = 1e-8
-            # Same reason: a 1e-6 duality gap saves an interior-point iteration or two; the
-            # answer is still verified exactly and the cost checked for descent.
-            for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
-                setattr(settings, name, SOLVER_TOLERANCE)
-            settings.tol_ktratio = 10 * SOLVER_TOLERANCE
-            A = s.A.copy()
-            if A_data is not None:
-                A.data = A_data
-            if time_limit is not None:
-                # One subproblem may use at most the whole budget of a period.
-                settings.time_limit = max(time_limit, 1e-4)
-            self._settings = settings
-            self._solver = clarabel.DefaultSolver(s.P, q, A, b, s.cones, settings)
-        else:
-            solver = self._solver
-            data: dict[str, Any] = {"b": b, "q": q}
-            if A_data is not None:
-                data["A"] = A_data
-            if time_limit is not None:  # the settings keep the first solve's limit otherwise
-                self._settings.time_limit = max(time_limit, 1e-4)
-                data["settings"] = self._settings
-            solver.update(**data)
-        sol = self._solver.solve()
+        try:
+            if self._session is None or not self.reuse:
+                assert self._A_data is not None, "the first solve needs the values of A"
+                program = conic_program(self.structure, self._A_data, b, q)
+                self._session = self.backend.setup(program, SUBPROBLEM_OPTIONS)
+            else:
+                self._session.update(A_data=A_data, b=b, q=q)
+            result = self._session.solve(time_limit)
+        except SolverError:
+            self._session = None
+            raise
         elapsed = time.perf_counter() - started
-        status = str(sol.status)
-        self.last_iterations = int(sol.iterations)
-        # Any finite answer is worth trying (e.g. one cut short by the time limit): it is
-        # checked exactly and for descent before it is used.
-        x = np.asarray(sol.x, dtype=float)
-        # the sum is finite only if every entry is
-        if "Infeasible" in status or x.shape != (s.n,) or not math.isfinite(x.sum()):
-            return None, status, elapsed
-        return x, status, elapsed
+        return SolveResult(result.status, result.x, result.z, result.iterations, elapsed)
 
 
 @lru_cache(maxsize=32)
@@ -201,55 +192,64 @@ def algorithm1(
     model: Model,
     structure: Structure,
     step: StepData,
-    solver: ConicSolver,
+    solver: SubproblemSolver,
     nu_init: Array,
     directions: Array,
     deadline: float | None = None,
     trace: list[IterationRecord] | None = None,
     x_init: Array | None = None,
-) -> Outcome:
+) -> Solution:
     """Iterate u_(m+1) = S(u_(m)) from a strictly feasible ``nu_init`` (Algorithm 1).
 
     Every returned iterate satisfies P^K exactly (checked by :func:`is_feasible`) and g never
     increases (Theorem 2.2): a solver answer that misses either is shortened along the segment
-    from the previous iterate (the contracted set is convex and contains it) or rejected.
+    from the previous iterate (the contracted set is convex and contains it) or rejected. A
+    solver that raises or answers nothing usable ends the iterations; the last accepted
+    iterate stands (``solver_failed``).
 
     Args:
         nu_init: Strictly feasible first iterate nu^1..nu^K, shape (K, 3).
         directions: Step-1 wheel headings, shape (N, 2).
-        deadline: ``time.perf_counter()`` value after which no new iteration starts.
+        deadline: ``time.perf_counter()`` value by which the step should end: no subproblem
+            starts after it, and each gets the time left less :data:`POST_SOLVE_RESERVE`.
         trace: If given, one :class:`IterationRecord` is appended per iteration.
         x_init: ``complete(model, step, nu_init)`` if the caller has it already.
     """
     K = model.K
-    nu_hat = np.array(nu_init, dtype=float)  # a copy: the outcome never aliases the input
+    nu_hat = np.array(nu_init, dtype=float)  # a copy: the result never aliases the input
     g_hat = cost_value(step, complete(model, step, nu_hat) if x_init is None else x_init)
     history = [g_hat]
-    status = "max_iterations"
+    outcome, detail = Outcome.MAX_ITERATIONS, None
     solver_s = 0.0
     iterations = 0
     ipm = 0
     A_pending: Array | None = step.A_data
     for _ in range(model.max_iterations):
-        remaining = None
+        limit = None
         if deadline is not None:
-            remaining = deadline - time.perf_counter()
-            if remaining <= 0:
-                status = "time_budget"
+            limit = deadline - time.perf_counter() - POST_SOLVE_RESERVE
+            if limit <= 0.0:
+                outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
                 break
         b, q = iteration_data(model, structure, step, nu_hat)
-        x, solver_status, t = solver.solve(A_pending, b, q, remaining)
+        try:
+            result = solver.solve(A_pending, b, q, limit)
+        except SolverError:
+            outcome, detail = Outcome.SOLVER_FAILED, "raised"
+            iterations += 1
+            break
         A_pending = None
-        solver_s += t
-        ipm += solver.last_iterations
+        solver_s += result.solve_time
+        ipm += result.iterations
         iterations += 1
-        if x is None:
-            status = f"kept:{solver_status}"
+        if not result.usable:
+            outcome, detail = Outcome.SOLVER_FAILED, result.status.value
             if trace is not None:
                 kept = nu_hat.copy()
                 trace.append(IterationRecord(kept, None, kept, g_hat, None, g_hat, 0.0))
             break
-        nu_new = x[: 3 * K].reshape(K, 3)
+        assert result.x is not None
+        nu_new = result.x[: 3 * K].reshape(K, 3)
         g_new = float("nan")
         accepted = None
         descent_seen = False
@@ -266,7 +266,7 @@ def algorithm1(
                     break
         if accepted is None:
             # no-descent: every step length raised g (the answer is at solver noise)
-            status = "kept:infeasible" if descent_seen else "kept:no-descent"
+            outcome, detail = Outcome.KEPT, "infeasible" if descent_seen else "no_descent"
             if trace is not None:
                 kept = nu_hat.copy()
                 trace.append(IterationRecord(kept, nu_new.copy(), kept, g_hat, g_new, g_hat, 0.0))
@@ -285,10 +285,13 @@ def algorithm1(
         nu_hat, g_hat = cand, g_c
         history.append(g_hat)
         if t_len < 1.0:
-            status = "backoff"
+            outcome, detail = Outcome.BACKOFF, None
         if size <= model.tolerance:
-            status = "converged"
+            outcome, detail = Outcome.CONVERGED, None
             break
         if t_len == 1.0:
-            status = "max_iterations"
-    return Outcome(nu_hat, g_hat, iterations, status, 1e3 * solver_s, history, ipm)
+            outcome, detail = Outcome.MAX_ITERATIONS, None
+        if result.status is SolveStatus.MAX_TIME:
+            outcome, detail = Outcome.TIME_BUDGET, "solver_cut"
+            break
+    return Solution(nu_hat, g_hat, iterations, outcome, detail, 1e3 * solver_s, history, ipm)

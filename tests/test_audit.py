@@ -123,7 +123,7 @@ def test_planner_plan_passes(imoro: Model, planned: PlanData) -> None:
     # the planner does use the limits (the checks are not vacuous)
     assert find(report, "steering_rate", "fr").worst_percent == pytest.approx(100, abs=0.01)
     assert find(report, "wheel_speed", "fl").worst_percent == pytest.approx(100, abs=0.01)
-    assert planned.text["status"][0] == "start"
+    assert planned.text["status"][0] == "start:given"
 
 
 def test_report_forms(imoro: Model, planned: PlanData) -> None:

@@ -47,7 +47,7 @@ def test_wheels_parked_in_x_turn_in_place_then_track(imoro: Model) -> None:
     model = imoro.with_settings(initial_angles=angles)
     sim = simulate(model, resample(_line(1.0, 1.0, np.pi / 2), model.tau), "rest")
     _no_violation(sim, model)
-    turning = [s == "turn" for s in sim.status]
+    turning = [s == "turn:turning" for s in sim.status]
     assert turning[1]  # first it turns in place
     first_drive = turning.index(False, 1)
     assert np.all(sim.nu[:first_drive] == 0.0)
@@ -60,7 +60,7 @@ def test_stopped_wheel_keeps_angle(imoro: Model) -> None:
     planner = Planner(imoro, np.zeros(3), np.full(imoro.N, 0.3))
     ref = np.zeros((imoro.K + 1, 3))  # stay where you are
     res = planner.step(np.zeros(3), ref)
-    assert res.status == "rest"
+    assert res.status == "rest:idle"
     assert np.all(res.angles == 0.3)
     assert np.all(res.nu == 0.0)
 
@@ -213,7 +213,7 @@ def test_start_from_rest_respects_constraint_terms(tmp_path: Path) -> None:
     ref = np.column_stack([t, -0.5 * t, np.zeros_like(t), np.zeros_like(t)])
     sim = simulate(model, ref, "rest")
     _no_violation(sim, model)
-    turning = [k for k, st in enumerate(sim.status) if st == "turn"]
+    turning = [k for k, st in enumerate(sim.status) if st.startswith("turn:")]
     # no idle turns: every turning period steers some wheel at a real fraction of the limit
     assert all(np.abs(sim.rates[k]).max() > 1e-3 * model.steer_rate for k in turning)
     assert len(turning) < 30
@@ -281,7 +281,7 @@ def test_results_and_traces_do_not_alias_the_planner_state(imoro: Model) -> None
     planner = Planner(imoro, np.array([0.5, 0.0, 0.0]))
     ref = resample(paper_bezier(), imoro.tau)
     trace: list = []
-    res = planner.step(ref[0, 1:4], window(ref, 0, imoro.K), trace)
+    res = planner.step(ref[0, 1:4], window(ref, 0, imoro.K), trace=trace)
     nu0 = planner.nu0.copy()
     trace[-1].nu_next[:] += 1.0  # a caller scribbling on the trace
     trace[-1].nu_hat[:] += 1.0
@@ -295,16 +295,16 @@ def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
     """The small problems' plans x0 + T theta equal the exact completion of sum theta_j B_j."""
     from swmr_cli.compile import build_step, complete, horizon_for
     from swmr_cli.reference import window
+    from swmr_cli.strategies import hold_basis, plan_map
 
     ref = resample(paper_bezier(), imoro.tau)
     planner = Planner(imoro, np.array([0.7, -0.2, 1.1]))
     planner.step(ref[0, 1:4], window(ref, 0, imoro.K))
-    assert planner._structure is not None
     h = horizon_for(imoro, planner.nu0, np.array([0.1, 0.2, 0.7]), window(ref, 3, imoro.K))
-    step = build_step(imoro, planner._structure, h, planner._directions(None))
+    step = build_step(imoro, planner._structure, h, planner._state.directions(None))
     rng = np.random.default_rng(1)
-    for basis in (planner._hold_basis(), rng.normal(size=(4, imoro.K, 3))):
-        x0, T = planner._plan_map(step, basis)
+    for basis in (hold_basis(imoro.K), rng.normal(size=(4, imoro.K, 3))):
+        x0, T = plan_map(imoro, step, basis)
         theta = rng.normal(size=basis.shape[0])
         exact = complete(imoro, step, np.tensordot(theta, basis, 1))
         assert np.allclose(x0 + T @ theta, exact, rtol=0.0, atol=1e-12)

@@ -197,7 +197,7 @@ def planner_run(seed: int, tight: bool, max_iterations: int, rho: float, toleran
     pos, nu0, pose0, ref, vmax = make_case(seed, tight)
     m = make_model(pos, vmax, max_iterations=max_iterations, rho=rho, tolerance=tolerance)
     trace: list = []
-    res = Planner(m, nu0).step(pose0, ref, trace)
+    res = Planner(m, nu0).step(pose0, ref, trace=trace)
     return m, res, trace
 
 
@@ -302,7 +302,7 @@ def test_backward_rolling_start_gives_same_feasible_plans(seed, tight):
     angles0 = aligned + np.where(flip, np.pi, 0.0)
     planner = Planner(m, nu0, angles0)
     trace: list = []
-    res = planner.step(pose0, ref, trace)
+    res = planner.step(pose0, ref, trace=trace)
     assert trace, res.status
     for i, rec in enumerate(trace):
         assert check_pk(nu0, rec.nu_next, pos, vmax) == [], f"iteration {i}"
@@ -557,21 +557,21 @@ def test_start_from_rest_moves_within_limits(seed, kind, vmax):
 
 def test_reused_solver_takes_each_solves_time_limit() -> None:
     """Clarabel keeps its settings across ``update``: a later, shorter budget must reach it."""
+    from swmr_cli.backends import SolveStatus, default_backend
     from swmr_cli.compile import iteration_data
-    from swmr_cli.solve import ConicSolver
+    from swmr_cli.solve import SubproblemSolver
 
     pos, nu0, pose0, ref, vmax = make_case(0, False)
     m = make_model(pos, vmax)
     h = horizon_for(m, nu0, pose0, ref)
     s = build_structure(m, h)
-    dirs = Planner(m, nu0)._directions(None)
+    dirs = Planner(m, nu0)._state.directions(None)
     step = build_step(m, s, h, dirs)
     b, q = iteration_data(m, s, step, np.tile(nu0, (m.K, 1)))
-    solver = ConicSolver(s)
-    _, status, _ = solver.solve(step.A_data, b, q, None)
-    assert status == "Solved"
-    _, status, _ = solver.solve(None, b, q, 1e-4)  # 0.1 ms, a fraction of one solve
-    assert status == "MaxTime"
+    solver = SubproblemSolver(s, default_backend())
+    assert solver.solve(step.A_data, b, q, None).status is SolveStatus.SOLVED
+    # 0.1 ms, a fraction of one solve
+    assert solver.solve(None, b, q, 1e-4).status is SolveStatus.MAX_TIME
 
 
 def test_ball_map_gives_every_balls_centre() -> None:

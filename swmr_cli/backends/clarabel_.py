@@ -1,0 +1,119 @@
+"""The Clarabel backend: the only module that imports clarabel."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import clarabel
+
+from ..errors import SolverError
+from .base import Array, ConeKind, ConicProgram, SolveResult, SolverOptions, SolveStatus
+
+_STATUS = {
+    "Solved": SolveStatus.SOLVED,
+    "AlmostSolved": SolveStatus.ALMOST_SOLVED,
+    "MaxIterations": SolveStatus.MAX_ITERATIONS,
+    "MaxTime": SolveStatus.MAX_TIME,
+    "PrimalInfeasible": SolveStatus.PRIMAL_INFEASIBLE,
+    "AlmostPrimalInfeasible": SolveStatus.PRIMAL_INFEASIBLE,
+    "DualInfeasible": SolveStatus.DUAL_INFEASIBLE,
+    "AlmostDualInfeasible": SolveStatus.DUAL_INFEASIBLE,
+    "NumericalError": SolveStatus.NUMERICAL_ERROR,
+    "InsufficientProgress": SolveStatus.INSUFFICIENT_PROGRESS,
+}
+
+
+def _wrap(what: str, err: BaseException) -> SolverError:
+    return SolverError(f"Clarabel failed in {what}: {type(err).__name__}: {err}")
+
+
+def _cone(kind: ConeKind, dim: int) -> Any:
+    if kind is ConeKind.ZERO:
+        return clarabel.ZeroConeT(dim)
+    if kind is ConeKind.NONNEG:
+        return clarabel.NonnegativeConeT(dim)
+    return clarabel.SecondOrderConeT(dim)
+
+
+def _settings(options: SolverOptions) -> Any:
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    if options.presolve is not None:
+        settings.presolve_enable = options.presolve
+    if options.tolerance is not None:
+        for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+            setattr(settings, name, options.tolerance)
+        settings.tol_ktratio = 10 * options.tolerance
+    if options.refinement_tolerance is not None:
+        settings.iterative_refinement_reltol = options.refinement_tolerance
+        settings.iterative_refinement_abstol = options.refinement_tolerance
+    return settings
+
+
+class ClarabelSession:
+    """A Clarabel solver kept across solves; ``update`` refreshes numbers in place."""
+
+    def __init__(self, program: ConicProgram, options: SolverOptions):
+        self._n, self._m = program.n, program.m
+        self._settings = _settings(options)
+        self._settings.input_sparse_dropzeros = False  # the pattern must survive for update()
+        self._limit = math.inf
+        cones: list[Any] = []
+        # consecutive second-order cones of one size are the common case: build them in a run
+        for spec in program.cones:
+            cones.append(_cone(spec.kind, spec.dim))
+        try:
+            self._solver = clarabel.DefaultSolver(
+                program.P, program.q, program.A, program.b, cones, self._settings
+            )
+        except BaseException as err:
+            if isinstance(err, KeyboardInterrupt | SystemExit):
+                raise
+            raise _wrap("setup", err) from None
+        self._pending: dict[str, Any] = {}
+
+    def update(
+        self, *, A_data: Array | None = None, b: Array | None = None, q: Array | None = None
+    ) -> None:
+        """Queue new numbers; they reach Clarabel with the next solve (one update call)."""
+        if A_data is not None:
+            self._pending["A"] = A_data
+        if b is not None:
+            self._pending["b"] = b
+        if q is not None:
+            self._pending["q"] = q
+
+    def solve(self, time_limit: float | None = None) -> SolveResult:
+        """Solve with the current numbers; any Clarabel failure becomes a SolverError."""
+        started = time.perf_counter()
+        limit = math.inf if time_limit is None else time_limit
+        data = self._pending
+        if limit != self._limit:  # the settings keep the last limit otherwise
+            self._settings.time_limit = limit
+            self._limit = limit
+            data["settings"] = self._settings
+        try:
+            if data:
+                self._solver.update(**data)
+            sol = self._solver.solve()
+        except BaseException as err:
+            if isinstance(err, KeyboardInterrupt | SystemExit):
+                raise
+            raise _wrap("solve", err) from None
+        finally:
+            self._pending = {}
+        elapsed = time.perf_counter() - started
+        status = _STATUS.get(str(sol.status), SolveStatus.UNSOLVED)
+        return SolveResult.checked(status, sol.x, sol.z, self._n, self._m, sol.iterations, elapsed)
+
+
+class ClarabelBackend:
+    """Clarabel (interior point, native second-order cones)."""
+
+    name = "clarabel"
+
+    def setup(self, program: ConicProgram, options: SolverOptions) -> ClarabelSession:
+        """Set Clarabel up for ``program`` (KKT pattern and symbolic factorisation)."""
+        return ClarabelSession(program, options)

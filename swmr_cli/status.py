@@ -1,0 +1,84 @@
+"""The status grammar of a planned period: ``<first iterate>:<outcome>[:<detail>]``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+
+class First(StrEnum):
+    """Where a period's plan started (its first iterate), or what stood in for one."""
+
+    START = "start"  # row 0 of a plan: the given start state, nothing planned
+    WARM = "warm"  # the previous plan shifted by one period
+    HOLD = "hold"  # the current velocity held over the horizon
+    REST = "rest"  # at rest: a drive-off along the best motion the held angles allow
+    TURN = "turn"  # at rest: the wheels turn in place toward the motion wanted
+    BRAKE = "brake"  # a slow-down along the current velocity
+    STEER = "steer"  # the held velocity nearest the current one within a small steer
+    INFEASIBLE = "infeasible"  # no feasible command existed: a stop was commanded
+
+
+class Outcome(StrEnum):
+    """How a period ended."""
+
+    CONVERGED = "converged"  # Algorithm 1's step fell below the tolerance
+    MAX_ITERATIONS = "max_iterations"  # the iteration cap was reached
+    TIME_BUDGET = "time_budget"  # the time budget ended the iterations (detail: how)
+    BACKOFF = "backoff"  # the last answer was shortened to stay strictly feasible
+    KEPT = "kept"  # the last answer was rejected (detail: why); the previous iterate stands
+    SOLVER_FAILED = "solver_failed"  # the solver raised or gave no usable answer (detail)
+    STOP = "stop"  # standing still cost less than the plan, or nothing else was feasible
+    IDLE = "idle"  # at rest with nothing to gain by moving
+    TURNING = "turning"  # wheels turning in place, the chassis at rest
+    GIVEN = "given"  # row 0: the start state
+
+
+@dataclass(frozen=True)
+class Status:
+    """A parsed status.
+
+    Attributes:
+        first: Where the plan started.
+        outcome: How the period ended.
+        detail: More about the outcome (a reason, a solver status, a term), or None.
+    """
+
+    first: First
+    outcome: Outcome
+    detail: str | None = None
+
+    def __str__(self) -> str:
+        tail = "" if self.detail is None else f":{self.detail}"
+        return f"{self.first.value}:{self.outcome.value}{tail}"
+
+    @staticmethod
+    def parse(text: str) -> Status:
+        """Read a status string back.
+
+        Raises:
+            ValueError: ``text`` does not follow the grammar.
+        """
+        parts = text.split(":", 2)
+        if len(parts) < 2:
+            raise ValueError(f"status {text!r} is not <first iterate>:<outcome>[:<detail>]")
+        detail = parts[2] if len(parts) == 3 and parts[2] else None
+        return Status(First(parts[0]), Outcome(parts[1]), detail)
+
+    @property
+    def failed(self) -> bool:
+        """No feasible command existed, or the solver failed in the period."""
+        return self.first is First.INFEASIBLE or self.outcome is Outcome.SOLVER_FAILED
+
+    @property
+    def feasible_command(self) -> bool:
+        """The commanded velocity was found feasible (every status but ``infeasible``)."""
+        return self.first is not First.INFEASIBLE
+
+
+def status(first: First, outcome: Outcome, detail: str | None = None) -> str:
+    """The string form of a status (what plan files hold)."""
+    return str(Status(first, outcome, detail))
+
+
+START = status(First.START, Outcome.GIVEN)

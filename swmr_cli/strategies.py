@@ -1,0 +1,504 @@
+"""First iterates of a period (warm, hold, brake, steer, start from rest, turn) and stop pricing."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import motion
+from .backends import Backend, ConeKind, ConeSpec, ConicProgram, SolverOptions, SolveStatus
+from .backends import solve_once as backend_solve_once
+from .compile import StepData, Structure, build_step, complete, cost_value, redirect
+from .errors import SolverError
+from .expressions import Horizon
+from .kinematics import STOP_SPEED, steer_rotations, wrap_half_pi
+from .model import Model
+from .solve import CHECK_TIGHTEN, SOLVER_TOLERANCE, Solution, is_feasible
+from .status import First, Outcome
+from .terms import Array
+
+#: At rest, drive off along the best motion the held angles allow when it gains at least this
+#: fraction of the cost reduction the best unconstrained-angle motion gains; otherwise turn the
+#: wheels in place toward that motion first.
+DRIVE_FIT = 0.5
+#: Margin by which the small problems keep strictly inside every constraint term, so that the
+#: exact check (1e-9 relative) passes.
+SMALL_MARGIN = 1e-7
+#: Statuses of a small problem whose answer is worth checking.
+_ANSWERED = (SolveStatus.SOLVED, SolveStatus.ALMOST_SOLVED, SolveStatus.MAX_TIME)
+
+
+@dataclass
+class WheelState:
+    """The actuator state a real robot has: velocity, wheel angles and roll directions.
+
+    Attributes:
+        model: The planner model.
+        nu0: Current chassis velocity nu^0 [m/s, m/s, rad/s].
+        angles: Steering angle of every wheel [rad] (read-only array, replaced, never written).
+        signs: Roll direction of every wheel along its angle (+1 forward, -1 backward).
+        previous: The last plan nu^1..nu^K, or None.
+    """
+
+    model: Model
+    nu0: Array
+    angles: Array
+    signs: Array
+    previous: Array | None = None
+    moving: np.ndarray = field(init=False)  # bool, per wheel
+    all_moving: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.set_velocity(self.nu0)
+
+    def set_velocity(self, nu0: Array) -> None:
+        """Make ``nu0`` the current velocity and refresh which wheels move."""
+        self.nu0 = nu0
+        z0 = self.wheels(nu0)
+        self.moving = np.hypot(z0[:, 0], z0[:, 1]) > STOP_SPEED
+        self.all_moving = bool(self.moving.all())
+
+    def wheels(self, nu: Array) -> Array:
+        """z_n = H_n nu for one velocity (3,) or a sequence (..., 3), shape (..., N, 2)."""
+        z = np.asarray(nu) @ self.model.wheel_map
+        return np.asarray(z.reshape(*z.shape[:-1], self.model.N, 2))
+
+    def directions(self, z1: Array | None) -> Array:
+        """Step-1 headings: held angle, signed by roll direction (chosen by z1 when stopped;
+        z1 may be None when every wheel moves)."""
+        e = np.empty((self.model.N, 2))
+        np.cos(self.angles, out=e[:, 0])
+        np.sin(self.angles, out=e[:, 1])
+        if self.all_moving or z1 is None:
+            return np.asarray(self.signs[:, None] * e)
+        along = (e * z1).sum(axis=1)
+        signs = np.where(self.moving, self.signs, np.where(along < 0, -1.0, 1.0))
+        return np.asarray(signs[:, None] * e)
+
+    def turn_rates(self) -> Array:
+        """omega-hat^0..omega-hat^(K-1) for the pose handles' headings: omega^0 is known, the
+        rest come from the shifted previous plan (nu-hat^l = previous^(l+1))."""
+        if self.previous is None:
+            return np.full(self.model.K, self.nu0[2])
+        return np.concatenate([self.nu0[2:], self.previous[1:, 2]])
+
+
+@dataclass
+class Period:
+    """What the strategies see of one control period.
+
+    Attributes:
+        model: The planner model.
+        structure: The compiled pattern.
+        horizon: This period's handles (state, pose, reference window).
+        state: The wheel state at the start of the period.
+        pose: World pose [m, m, rad].
+        reference: Reference poses at t_0..t_K, shape (K+1, 3).
+        deadline: ``time.perf_counter()`` value the step should end by, or None.
+        backend: The solver backend (for the small problems).
+    """
+
+    model: Model
+    structure: Structure
+    horizon: Horizon
+    state: WheelState
+    pose: Array
+    reference: Array
+    deadline: float | None
+    backend: Backend
+    _step: StepData | None = None
+    _dirs: Array | None = None
+
+    def step_for(self, directions: Array) -> StepData:
+        """The period's step data with these step-1 headings (built once, then redirected)."""
+        if self._step is None:
+            self._step = build_step(self.model, self.structure, self.horizon, directions)
+        elif self._dirs is None or not np.array_equal(directions, self._dirs):
+            self._step = redirect(self.model, self.structure, self._step, directions)
+        self._dirs = directions
+        return self._step
+
+    def remaining(self) -> float | None:
+        """Seconds left before the deadline (None without one)."""
+        return None if self.deadline is None else self.deadline - time.perf_counter()
+
+    def expired(self) -> bool:
+        """The deadline has passed."""
+        return self.deadline is not None and time.perf_counter() >= self.deadline
+
+
+@dataclass(frozen=True)
+class Start:
+    """A period's first iterate, or the final plan when no optimisation is to run.
+
+    Attributes:
+        first: Which strategy produced it.
+        plan: nu^1..nu^K, shape (K, 3).
+        step: The step data its feasibility was checked on (None when final without one).
+        directions: The step-1 headings of that check.
+        final: When set, the plan is the command and Algorithm 1 does not run; the outcome.
+        detail: More about ``final``, or None.
+        angles: Wheel angles to take (turning in place), or None (from the command).
+    """
+
+    first: First
+    plan: Array
+    step: StepData | None
+    directions: Array | None
+    final: Outcome | None = None
+    detail: str | None = None
+    angles: Array | None = None
+
+
+#: A strategy proposes a first iterate for a period, or None when it has none.
+Strategy = Callable[[Period], Start | None]
+
+
+def first_iterate(p: Period) -> Start:
+    """The first strategy that has a feasible first iterate, in the documented order.
+
+    Moving: warm, hold, brake, steer; otherwise a stop (``infeasible``). At rest:
+    :func:`from_rest`.
+    """
+    if not np.count_nonzero(p.state.moving):
+        return from_rest(p)
+    for strategy in MOVING:
+        start = strategy(p)
+        if start is not None:
+            return start
+    # Nothing feasible (e.g. a keep-out the last prediction missed): command a stop, as an
+    # emergency stop would, and flag the row.
+    return Start(First.INFEASIBLE, np.zeros((p.model.K, 3)), None, None, Outcome.STOP)
+
+
+def _candidate_start(p: Period, first: First, cand: Array) -> Start | None:
+    s = p.state
+    # headings depend on the candidate only through stopped wheels
+    if p._step is None or p._dirs is None or not s.all_moving:
+        p.step_for(s.directions(None if s.all_moving else s.wheels(cand[0])))
+    step, dirs = p._step, p._dirs
+    assert step is not None and dirs is not None
+    return Start(first, cand, step, dirs) if is_feasible(p.model, step, dirs, cand) else None
+
+
+def warm(p: Period) -> Start | None:
+    """The previous plan shifted by one period, its last velocity repeated."""
+    prev = p.state.previous
+    if prev is None:
+        return None
+    return _candidate_start(p, First.WARM, np.concatenate([prev[1:], prev[-1:]]))
+
+
+def hold(p: Period) -> Start | None:
+    """The current velocity held over the horizon (feasible whenever nu^0 meets the terms)."""
+    return _candidate_start(p, First.HOLD, np.repeat(p.state.nu0[None], p.model.K, axis=0))
+
+
+def brake(p: Period) -> Start | None:
+    """nu^0 itself breaks a limit: slow down along it (keeps every wheel's heading)."""
+    s = p.state
+    directions = s.directions(s.wheels(s.nu0))
+    step = p.step_for(directions)
+    init = scaled_hold(p, s.nu0, step, directions)
+    if init is None:
+        init = brake_profile(p, step, directions)
+    return None if init is None else Start(First.BRAKE, init, step, directions)
+
+
+def steer(p: Period) -> Start | None:
+    """Slowing down along nu^0 is not enough (e.g. drifting into a keep-out under an
+    acceleration limit): the nearest velocity, held, that steers the wheels by at most
+    delta/2 and meets every term."""
+    s = p.state
+    directions = s.directions(s.wheels(s.nu0))
+    step = p.step_for(directions)
+    init = nearest_hold(p, step, directions)
+    return None if init is None else Start(First.STEER, init, step, directions)
+
+
+#: The strategies tried, in order, when the robot moves.
+MOVING: tuple[Strategy, ...] = (warm, hold, brake, steer)
+
+
+def desired_velocity(p: Period) -> Array:
+    """Mean chassis velocity that reaches the horizon's last reference pose."""
+    span = p.model.K * p.model.tau
+    return motion.to_body(p.pose[2], (p.reference[-1] - p.pose) / span)
+
+
+def from_rest(p: Period) -> Start:
+    """Start from rest (the contraction collapses at nu^0 = 0, so Algorithm 1 cannot start).
+
+    Two small convex problems over a velocity held for the whole horizon: the one with the
+    least cost g that every constraint term allows (the target), and the same with every
+    wheel also within delta/2 of its held angle. When the second gains at least
+    :data:`DRIVE_FIT` of the target's cost reduction the robot drives off along it;
+    otherwise it turns the wheels in place toward the target.
+    """
+    m, s = p.model, p.state
+    K = m.K
+    stop = np.zeros((K, 3))
+    # the desired velocity only picks the roll signs of the first small problem
+    directions = s.directions(s.wheels(desired_velocity(p)))
+    step = p.step_for(directions)
+    g_rest = cost_value(step, complete(m, step, stop))
+    if not g_rest > 0.0:
+        return Start(First.REST, stop, step, directions, Outcome.IDLE)
+    # the constant motion the cost likes best among those every constraint term allows
+    target, why = held_motion(p, step, None, g_rest)
+    if target is None:
+        return Start(First.REST, stop, step, directions, Outcome.SOLVER_FAILED, why)
+    gain = g_rest - held_cost(m, step, target)
+    if gain <= 1e-9 * g_rest:  # no allowed motion lowers the cost
+        return Start(First.REST, stop, step, directions, Outcome.IDLE)
+    z_t = s.wheels(target)
+    directions = s.directions(z_t)
+    step = p.step_for(directions)
+    # ... and the best one the held wheel angles allow: drive off if it gains at least
+    # DRIVE_FIT of what the target gains, else turn the wheels toward the target first
+    G = wedge(m, directions)
+    if np.all(G @ target >= 0.0):
+        drive: Array | None = target
+    else:
+        drive, _ = held_motion(p, step, G, g_rest)
+    fit = 0.0 if drive is None else (g_rest - held_cost(m, step, drive)) / gain
+    init = None if drive is None or fit < DRIVE_FIT else scaled_hold(p, drive, step, directions)
+    if init is None:
+        return turn_in_place(p, z_t)
+    return Start(First.REST, init, step, directions)
+
+
+def turn_in_place(p: Period, z_target: Array) -> Start:
+    """Rotate each stopped wheel toward its target heading at up to omega_max."""
+    m, s = p.model, p.state
+    limit = m.delta * (1.0 - CHECK_TIGHTEN)
+    moving = np.hypot(z_target[:, 0], z_target[:, 1]) > STOP_SPEED
+    target = np.arctan2(z_target[:, 1], z_target[:, 0])
+    turn = np.clip(wrap_half_pi(target - s.angles), -limit, limit)
+    angles = s.angles + np.where(moving, turn, 0.0)
+    return Start(First.TURN, np.zeros((m.K, 3)), None, None, Outcome.TURNING, None, angles)
+
+
+def price_stop(p: Period, start: Start, solution: Solution) -> Solution | None:
+    """Standing still, when it beats the best motion the contraction reached.
+
+    The iterates would only creep toward a stop (a wheel reverses only through zero speed,
+    and the contracted cones never contain it). Stopped, the wheels may roll either way next
+    period, keeping their angles. A gain within the solver's own tolerance is noise.
+
+    Returns:
+        The stop as a solution (its g ends the history), or None to keep ``solution``.
+    """
+    if start.first is First.REST:
+        return None
+    assert start.step is not None and start.directions is not None
+    m = p.model
+    stop = np.zeros((m.K, 3))
+    g_stop = cost_value(start.step, complete(m, start.step, stop))
+    if g_stop < solution.cost - SOLVER_TOLERANCE * max(1.0, g_stop) and is_feasible(
+        m, start.step, start.directions, stop
+    ):
+        return replace(
+            solution,
+            nu=stop,
+            cost=g_stop,
+            outcome=Outcome.STOP,
+            detail=None,
+            history=[*solution.history, g_stop],
+        )
+    return None
+
+
+# -- the small problems ---------------------------------------------------------------------
+def hold_basis(K: int) -> Array:
+    """Plans holding e_x, e_y, e_omega over the horizon, shape (3, K, 3)."""
+    return np.repeat(np.eye(3)[:, None, :], K, axis=1)
+
+
+def plan_map(model: Model, step: StepData, basis: Array) -> tuple[Array, Array]:
+    """x0, T with ``complete(sum_j theta_j basis_j) = x0 + T theta`` (complete is affine).
+
+    Args:
+        basis: Velocity plans nu^1..nu^K, shape (J, K, 3).
+
+    Returns:
+        x0, shape (6K,), and T, shape (6K, J).
+    """
+    J = basis.shape[0]
+    x0 = complete(model, step, np.zeros(basis.shape[1:]))
+    # the errors' linear part: e^k gains (nu^(k-1) moved by the model's step map) for k > 1
+    before = np.concatenate([np.zeros((J, 1, 3)), basis[:, :-1]], axis=1)
+    e = np.cumsum(before @ step.move, axis=1)
+    T = np.concatenate([basis.reshape(J, -1), e.reshape(J, -1)], axis=1).T
+    return x0, T
+
+
+def held_cost(model: Model, step: StepData, nu: Array) -> float:
+    """g of holding ``nu`` over the whole horizon."""
+    return cost_value(step, complete(model, step, np.tile(nu, (model.K, 1))))
+
+
+def wedge(model: Model, directions: Array) -> Array:
+    """Rows G with G nu >= 0 iff every wheel's velocity lies within delta/2 of its heading."""
+    R1, R2 = steer_rotations(0.5 * model.delta)
+    return np.concatenate(
+        [
+            np.einsum("ni,nij->nj", directions @ R1.T, model.H),
+            np.einsum("ni,nij->nj", directions @ R2.T, model.H),
+        ]
+    )
+
+
+def held_motion(
+    p: Period, step: StepData, wedge_rows: Array | None, scale: float
+) -> tuple[Array | None, str | None]:
+    """The velocity whose hold over the whole horizon has the least cost g among those that
+    meet every constraint term (strictly, by a small margin) and, when ``wedge_rows`` are
+    given, satisfy ``wedge_rows @ nu >= 0``.
+
+    Args:
+        scale: A typical value of g (the cost of standing still), which the objective is
+            divided by so that the solver's tolerances are relative to it.
+
+    Returns:
+        (the velocity, None), or (None, why it was not solved).
+    """
+    m = p.model
+    x0, T = plan_map(m, step, hold_basis(m.K))
+    # g(x0 + T nu) = sum w (F nu + f)^2 with F = M T, f = M x0 + c
+    F = np.asarray(step.cost_map @ T)
+    f = step.cost_map @ x0 + step.cost_c
+    WF = step.cost_w[:, None] * F
+    # scaled to O(1); the tiny ridge picks the slowest of equally good motions (a cost
+    # blind to one velocity component would otherwise leave it to solver noise)
+    P = 2.0 * (F.T @ WF) / scale + 1e-6 * np.eye(3)
+    q = 2.0 * (WF.T @ f) / scale
+    extra = [] if wedge_rows is None else [(-wedge_rows, np.zeros(wedge_rows.shape[0]))]
+    return small_program(p, step, x0, T, P, q, extra, p.deadline)
+
+
+def nearest_hold(p: Period, step: StepData, directions: Array) -> Array | None:
+    """The plan holding the velocity nearest nu^0 that keeps every wheel within delta/2 of
+    its heading and meets every constraint term, if it passes the exact check."""
+    m = p.model
+    x0, T = plan_map(m, step, hold_basis(m.K))
+    G = wedge(m, directions)
+    extra = [(-G, np.zeros(G.shape[0]))]
+    sol, _ = small_program(p, step, x0, T, np.eye(3), -p.state.nu0, extra, p.deadline)
+    if sol is None:
+        return None
+    cand = np.tile(sol, (m.K, 1))
+    return cand if is_feasible(m, step, directions, cand) else None
+
+
+def brake_profile(p: Period, step: StepData, directions: Array) -> Array | None:
+    """Phase 1 along nu^0: the profile nu^k = alpha_k nu^0, 0 <= alpha <= 1, closest to
+    alpha = 1 that meets every constraint term (a small convex problem).
+
+    Every such profile keeps each wheel's direction, so the steering cones hold; only the
+    convex terms (speed, acceleration, keep-outs, ...) decide, and they are convex in alpha.
+    """
+    m = p.model
+    K = m.K
+    nu0 = p.state.nu0
+    x0, T = plan_map(m, step, np.eye(K)[:, :, None] * nu0)  # theta = alpha
+    bounds = [(-np.eye(K), np.zeros(K)), (np.eye(K), np.ones(K))]  # 0 <= alpha <= 1
+    sol, _ = small_program(p, step, x0, T, np.eye(K), -np.ones(K), bounds, None)
+    if sol is None:
+        return None
+    cand = np.clip(sol, 0.0, 1.0)[:, None] * nu0
+    return cand if is_feasible(m, step, directions, cand) else None
+
+
+def small_program(
+    p: Period,
+    step: StepData,
+    x0: Array,
+    T: Array,
+    P: Array,
+    q: Array,
+    extra: list[tuple[Array, Array]],
+    deadline: float | None,
+) -> tuple[Array | None, str | None]:
+    """min 1/2 theta' P theta + q' theta over plans x = x0 + T theta that meet every
+    constraint term strictly (inequalities and cone radii tightened by a small margin, so
+    the exact check passes), and the extra rows ``G theta <= h`` given as (G, h).
+
+    An answer cut short by the deadline is returned too: callers check what they use.
+
+    Returns:
+        (theta, None), or (None, why not: the solver's status or ``raised``).
+    """
+    s = p.structure
+    A = s.A.copy()
+    A.data = step.A_data
+    A = sp.csr_matrix(A)
+    margin = SMALL_MARGIN
+    (z0, z1), (n0, n1), (c0, c1) = s.plugin_rows
+    parts_A, parts_b, cones = [], [], []
+    if z1 > z0:
+        parts_A.append(A[z0:z1] @ T)
+        parts_b.append(step.b[z0:z1] - A[z0:z1] @ x0)
+        cones.append(ConeSpec(ConeKind.ZERO, z1 - z0))
+    # only rows that theta moves get the margin: a row fixed by the state (e.g. one on
+    # xi^1, already decided by nu^0) holds or not whatever theta is
+    AT_nn = A[n0:n1] @ T
+    moved = np.abs(AT_nn).sum(axis=1) > 0.0
+    rows_nn = [AT_nn, *(G for G, _ in extra)]
+    b_nn = [step.b[n0:n1] - A[n0:n1] @ x0 - margin * moved, *(h for _, h in extra)]
+    parts_A.append(np.vstack(rows_nn))
+    parts_b.append(np.concatenate(b_nn))
+    cones.append(ConeSpec(ConeKind.NONNEG, parts_b[-1].size))
+    if c1 > c0:
+        b_soc = step.b[c0:c1] - A[c0:c1] @ x0
+        AT_soc = A[c0:c1] @ T
+        row = 0
+        for dim in s.plugin_soc_dims:  # tighten the radius of every cone theta moves
+            if np.any(AT_soc[row : row + dim]):
+                b_soc[row] -= margin
+            row += dim
+        parts_A.append(AT_soc)
+        parts_b.append(b_soc)
+        cones.extend(ConeSpec(ConeKind.SOC, d) for d in s.plugin_soc_dims)
+    limit = None if deadline is None else max(deadline - time.perf_counter(), 1e-4)
+    program = ConicProgram(
+        sp.csc_matrix(P),
+        q,
+        sp.csc_matrix(np.vstack(parts_A)),
+        np.concatenate(parts_b),
+        tuple(cones),
+    )
+    try:
+        result = backend_solve_once(p.backend, program, SolverOptions(), limit)
+    except SolverError:
+        return None, "raised"
+    if result.status not in _ANSWERED or result.x is None:
+        return None, result.status.value
+    return result.x, None
+
+
+def scaled_hold(p: Period, nu: Array, step: StepData, directions: Array) -> Array | None:
+    """A first iterate along ``nu``: held, scaled down or ramped until every limit holds.
+
+    Every candidate is a positive multiple of ``nu`` at every step, so each wheel keeps its
+    direction and the steering cones between steps hold strictly. Ramps (from the current
+    velocity toward ``nu``) serve acceleration-like limits.
+    """
+    m = p.model
+    k = np.arange(1, m.K + 1)[:, None].astype(float)
+    current = p.state.nu0
+    scales: tuple[float, ...] = (1.0, 0.9, 0.75, 0.5, 0.25, 0.1, 0.03, 0.01, 0.001)
+    if np.any(current != 0.0):
+        scales += (0.0,)  # brake to a stop (a gradual one, with the slower ramps)
+    for scale in scales:
+        target = scale * nu
+        # from a jump to the target, to ramps covering 1/200 of the way per period
+        for slope in (1.0, 0.5, 0.25, 0.1, 0.05, 0.02, 0.01, 0.005):
+            cand = current + np.minimum(1.0, slope * k) * (target - current)
+            if is_feasible(m, step, directions, cand):
+                return np.asarray(cand)
+    return None
