@@ -58,6 +58,13 @@ class Format(StrEnum):
     ros = "ros"
 
 
+class Method(StrEnum):
+    """Planner of ``swmr plan --method``."""
+
+    proposed = "proposed"
+    elmpc = "elmpc"
+
+
 def _fail(error: SwmrError) -> typer.Exit:
     err.print(f"[bold red]error:[/] {escape(error.one_line())}", highlight=False, soft_wrap=True)
     return typer.Exit(code=2)
@@ -133,11 +140,16 @@ def _header(config: Config, model: Model, sim: Simulation, start: str, ref: Path
 
 
 def _simulate(
-    model: Model, samples: np.ndarray, start: str, sources: tuple[str, str], progress: Any = None
+    model: Model,
+    samples: np.ndarray,
+    start: str,
+    sources: tuple[str, str],
+    progress: Any = None,
+    make_planner: Any = None,
 ) -> Simulation:
     """simulate(), naming the file an error is about: (layout, reference)."""
     try:
-        return simulate(model, samples, start, progress)
+        return simulate(model, samples, start, progress, make_planner=make_planner)
     except SwmrError as e:
         e.source = e.source or (sources[1] if e.field == "--start" else sources[0])
         raise
@@ -169,6 +181,13 @@ def plan(
     horizon: Annotated[
         int | None, typer.Option(min=2, max=500, help="Override planner.horizon.")
     ] = None,
+    method: Annotated[
+        Method,
+        typer.Option(
+            help="proposed (this planner) or elmpc (the paper's e-LMPC baseline; "
+            "--iterations = SQP steps, default 1)."
+        ),
+    ] = Method.proposed,
     predictions: Annotated[
         bool, typer.Option("--predictions", help="Also write every step's planned horizon.")
     ] = False,
@@ -181,6 +200,7 @@ def plan(
             model = model.with_settings(max_iterations=iterations)
         if horizon is not None:
             model = model.with_settings(K=horizon)
+        make_planner = _method_planner(method.value, model, iterations, layout)
         try:
             samples = _reference(ref, model.tau)
         except ReferenceFileError as e:
@@ -199,7 +219,9 @@ def plan(
                 field="--output",
             )
         if quiet:
-            sim = _simulate(model, samples, start.value, (str(layout), str(ref)))
+            sim = _simulate(
+                model, samples, start.value, (str(layout), str(ref)), None, make_planner
+            )
         else:
             with Progress(
                 TextColumn("planning"),
@@ -216,6 +238,7 @@ def plan(
                     start.value,
                     (str(layout), str(ref)),
                     progress=lambda done, _t: bar.update(task, completed=done),
+                    make_planner=make_planner,
                 )
         if kind is Format.json:
             header = _header(config, model, sim, start.value, ref)
@@ -551,6 +574,214 @@ def init(
     except SwmrError as e:
         raise _fail(e) from None
     out.print(f"wrote {path}; try: swmr plan {path} --ref REF.csv", highlight=False)
+
+
+def _method_planner(method: str, model: Model, iterations: int | None, layout: Path) -> Any:
+    """``make_planner`` for ``swmr plan --method`` (None for the proposed planner)."""
+    if method == "proposed":
+        return None
+    from .baselines import supported
+    from .bench import planner_factory
+
+    try:
+        supported(model, method)
+    except ConfigError as e:
+        e.source = e.source or str(layout)
+        raise
+    return planner_factory(method, iterations)
+
+
+def _int_list(text: str, field: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        values = []
+    if not values or min(values) < 1:
+        raise ConfigError(f"{text!r} is not a list like 1,3 of counts >= 1", field=field)
+    return sorted(set(values))
+
+
+@app.command("bench")
+def bench_cmd(
+    layout: Annotated[Path, typer.Argument(help="Robot layout TOML file.")],
+    ref: Annotated[Path, typer.Option("--ref", help="Reference CSV with t,x,y,psi.")],
+    start: Annotated[
+        Start, typer.Option(help="Start on the reference (the paper's setting) or at rest.")
+    ] = Start.reference,
+    methods: Annotated[
+        str | None,
+        typer.Option(
+            help="Comma-separated: proposed, cvxpy, elmpc, elmpc2, ipopt, slsqp (default: all)."
+        ),
+    ] = None,
+    iterations: Annotated[
+        str, typer.Option(help="Iteration counts of proposed and cvxpy, e.g. 1,3.")
+    ] = "1,3",
+    repeat: Annotated[int, typer.Option(min=1, help="Timed rounds per method.")] = 3,
+    output: Annotated[
+        Path | None, typer.Option("-o", "--output", help="Bench JSON file to write.")
+    ] = None,
+    markdown_path: Annotated[
+        Path | None, typer.Option("--markdown", help="Markdown report to write.")
+    ] = None,
+    scaling: Annotated[
+        bool, typer.Option("--scaling", help="Also time proposed over K and N; fit the growth.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or table.")] = False,
+) -> None:
+    """Run the planner and the paper's baselines on one closed loop, timed side by side.
+
+    Every method starts from the same state on the same reference; rounds are interleaved in a
+    shuffled order. Executed violations come from the audit of swmr check. Exit code 0, or 2
+    for unusable input.
+    """
+    from . import bench
+
+    try:
+        config, model = _load(layout)
+        counts = _int_list(iterations, "--iterations")
+        chosen = None if methods is None else [m.strip() for m in methods.split(",") if m.strip()]
+        try:
+            run, notes = bench.select_methods(model, chosen)
+        except ConfigError as e:
+            if e.field != "--methods":
+                e.source = e.source or str(layout)
+            raise
+        try:
+            samples = resample(read_reference(ref), model.tau)
+        except ReferenceFileError as e:
+            e.source = e.source or str(ref)
+            raise
+        if samples.shape[0] < 3:
+            raise ReferenceFileError(
+                "shorter than two planner.tau; give a longer reference", source=str(ref)
+            )
+        for path, field in ((output, "--output"), (markdown_path, "--markdown")):
+            if path is not None and not path.parent.exists():
+                raise ConfigError(
+                    "folder does not exist; create it or choose another path",
+                    source=str(path.parent),
+                    field=field,
+                )
+        for note in notes:
+            err.print(f"note: {escape(note)}", highlight=False, soft_wrap=True)
+        with Progress(
+            TextColumn("{task.description}"),
+            TimeElapsedColumn(),
+            console=err,
+            transient=True,
+            disable=quiet,
+        ) as bar:
+            task = bar.add_task("bench", total=None)
+
+            def tick(what: str) -> None:
+                bar.update(task, description=what)
+
+            try:
+                outcomes = bench.run_bench(model, samples, start.value, run, counts, repeat, tick)
+                grown = (
+                    bench.run_scaling(model, samples, start.value, counts[0], repeat, tick)
+                    if scaling
+                    else None
+                )
+            except SwmrError as e:
+                e.source = e.source or (str(ref) if e.field == "--start" else str(layout))
+                raise
+        scenario = {
+            "layout": str(layout),
+            "robot": model.name,
+            "wheels": list(model.wheel_names),
+            "reference": str(ref),
+            "steps": int(samples.shape[0] - 1),
+            "start": start.value,
+            "tau": model.tau,
+            "horizon": model.K,
+            "rho": model.rho,
+            "steer_rate": model.steer_rate,
+            "cost": [
+                c.model_dump()
+                for c in (config.cost if isinstance(config.cost, list) else [config.cost])
+            ],
+            "constraints": [c.model_dump() for c in config.constraints],
+            "iterations": counts,
+            "methods": run,
+            "repeat": repeat,
+            "timed_steps": "every period but the first (which builds the solver), every round",
+        }
+        doc = bench.report(outcomes, scenario, notes, grown)
+        files = []
+        if output is not None:
+            files.append((output, json.dumps(doc, indent=1) + "\n"))
+        if markdown_path is not None:
+            files.append((markdown_path, bench.markdown(doc, outcomes)))
+        atomic_write_all(files)
+    except SwmrError as e:
+        raise _fail(e) from None
+    if not quiet and out.is_terminal:
+        table = Table(title=f"swmr bench: {model.name} on {ref}")
+        for col in bench.COLUMNS:
+            table.add_column(col, justify="left" if col == "method" else "right", overflow="fold")
+        for row in bench.table_rows(outcomes):
+            table.add_row(*row)
+        out.print(table)
+    elif not quiet:
+        out.print(bench.plain_table(outcomes), highlight=False, soft_wrap=True, markup=False)
+        for o in outcomes:
+            if o.failed_checks:
+                out.print(
+                    f"{o.config.label} breaks: {', '.join(o.failed_checks)}",
+                    highlight=False,
+                    soft_wrap=True,
+                )
+        if grown is not None:
+            for axis in ("K", "N"):
+                s = grown[axis]
+                pts = ", ".join(
+                    f"{axis}={n}: {v:.3f} ms"
+                    for n, v in zip(s["sizes"], s["median_ms"], strict=True)
+                )
+                out.print(
+                    f"growth in {axis} ({s['fixed']}): {pts}; time ~ {axis}^{s['exponent']:.2f}",
+                    highlight=False,
+                    soft_wrap=True,
+                )
+
+
+@app.command("serve")
+def serve_cmd(
+    layout: Annotated[Path, typer.Argument(help="Robot layout TOML file.")],
+    ref: Annotated[
+        Path | None,
+        typer.Option("--ref", help="Reference CSV (t,x,y,psi); a request's t picks its window."),
+    ] = None,
+) -> None:
+    """Run the planner as a process: JSON requests on stdin, one JSON answer per line on stdout.
+
+    Each request line gets one answer line, flushed at once; a malformed request gets
+    {"error": ...} and the process keeps serving; end of input ends it with exit code 0.
+    """
+    import os
+
+    from .serve import serve
+
+    try:
+        _, model = _load(layout)
+        samples = None
+        if ref is not None:
+            try:
+                samples = resample(read_reference(ref), model.tau)
+            except ReferenceFileError as e:
+                e.source = e.source or str(ref)
+                raise
+    except SwmrError as e:
+        raise _fail(e) from None
+    try:
+        serve(model, samples, sys.stdin, sys.stdout)
+    except BrokenPipeError:  # the client closed our stdout: it is gone, as at end of input
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes at exit
+    except KeyboardInterrupt:
+        raise typer.Exit(code=130) from None
 
 
 @app.command()
