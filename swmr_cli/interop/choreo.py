@@ -500,6 +500,12 @@ def read_robot(path: str | Path) -> ChoreoRobot:
     else:
         _check_version(doc, src, ConfigError)
         traj = doc.get("trajectory")
+        if isinstance(traj, dict) and traj.get("sampleType") == "Differential":
+            raise ConfigError(
+                "a Differential (tank drive) trajectory; swmr needs a Swerve robot",
+                source=src,
+                field="trajectory.sampleType",
+            )
         config = traj.get("config") if isinstance(traj, dict) else None
         where = "trajectory.config"
     if not isinstance(config, dict):
