@@ -1,10 +1,85 @@
-"""swmr: real-time, provably feasible motion planning for steerable-wheeled mobile robots."""
+"""swmr: real-time, provably feasible motion planning for steerable-wheeled mobile robots.
+
+The public API, for a control loop of your own::
+
+    import swmr_cli as swmr
+
+    model = swmr.load_layout("layouts/imoro.toml")
+    planner = swmr.Planner(model)
+    result = planner.step(pose, reference_window, swmr.Measured(velocity=v, angles=a))
+    result.command, result.modules  # chassis velocity; per-wheel angle, speed, rate
+
+See the README's "Use from Python" for a complete 100 Hz loop.
+"""
 
 from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+from .backends import Backend, SolveStatus
+from .errors import (
+    ConfigError,
+    OutputError,
+    PlanError,
+    PluginError,
+    ReferenceFileError,
+    SolverError,
+    StateError,
+    SwmrError,
+)
+from .model import Model, build_model
+from .motion import integrate
+from .planner import Measured, ModuleState, Planner, StepResult
+from .reference import read_reference, resample, window
+from .simulate import Simulation, simulate
+from .status import First, Outcome, Status
 
 try:
     __version__ = version("swmr")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0"
 
-__all__ = ["__version__"]
+
+def load_layout(path: str | Path) -> Model:
+    """Read, validate and compile a layout TOML file into the planner's model.
+
+    Args:
+        path: The layout file.
+
+    Raises:
+        ConfigError: the file is missing, malformed or inconsistent (the message names the
+            file, the field and the fix).
+        PluginError: a plugin it names is unknown or broken.
+    """
+    from .config import load_config
+
+    return build_model(load_config(path), str(path))
+
+
+__all__ = [
+    "Backend",
+    "ConfigError",
+    "First",
+    "Measured",
+    "Model",
+    "ModuleState",
+    "OutputError",
+    "Outcome",
+    "PlanError",
+    "Planner",
+    "PluginError",
+    "ReferenceFileError",
+    "Simulation",
+    "SolveStatus",
+    "SolverError",
+    "StateError",
+    "Status",
+    "StepResult",
+    "SwmrError",
+    "__version__",
+    "integrate",
+    "load_layout",
+    "read_reference",
+    "resample",
+    "simulate",
+    "window",
+]

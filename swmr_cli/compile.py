@@ -638,3 +638,56 @@ def conic_program(s: Structure, A_data: Array, b: Array, q: Array) -> ConicProgr
     A = s.A.copy()
     A.data = A_data
     return ConicProgram(s.P, q, A, b, s.cones)
+
+
+def small_program_data(
+    s: Structure,
+    step: StepData,
+    x0: Array,
+    T: Array,
+    P: Array,
+    q: Array,
+    extra: list[tuple[Array, Array]],
+    margin: float,
+) -> ConicProgram:
+    """A small problem over theta: min 1/2 theta' P theta + q' theta for plans x = x0 + T theta
+    that meet every constraint term strictly, and extra rows ``G theta <= h`` given as (G, h).
+
+    Inequalities and cone radii that theta moves are tightened by ``margin``; a row fixed by
+    the state (e.g. one on xi^1, already decided by nu^0) holds or not whatever theta is.
+    The steering cones are not included: the caller's plans keep them by construction.
+    """
+    A = s.A.copy()
+    A.data = step.A_data
+    A = sp.csr_matrix(A)
+    (z0, z1), (n0, n1), (c0, c1) = s.plugin_rows
+    parts_A, parts_b, cones = [], [], []
+    if z1 > z0:
+        parts_A.append(A[z0:z1] @ T)
+        parts_b.append(step.b[z0:z1] - A[z0:z1] @ x0)
+        cones.append(ConeSpec(ConeKind.ZERO, z1 - z0))
+    AT_nn = A[n0:n1] @ T
+    moved = np.abs(AT_nn).sum(axis=1) > 0.0
+    rows_nn = [AT_nn, *(G for G, _ in extra)]
+    b_nn = [step.b[n0:n1] - A[n0:n1] @ x0 - margin * moved, *(h for _, h in extra)]
+    parts_A.append(np.vstack(rows_nn))
+    parts_b.append(np.concatenate(b_nn))
+    cones.append(ConeSpec(ConeKind.NONNEG, parts_b[-1].size))
+    if c1 > c0:
+        b_soc = step.b[c0:c1] - A[c0:c1] @ x0
+        AT_soc = A[c0:c1] @ T
+        row = 0
+        for dim in s.plugin_soc_dims:  # tighten the radius of every cone theta moves
+            if np.any(AT_soc[row : row + dim]):
+                b_soc[row] -= margin
+            row += dim
+        parts_A.append(AT_soc)
+        parts_b.append(b_soc)
+        cones.extend(ConeSpec(ConeKind.SOC, d) for d in s.plugin_soc_dims)
+    return ConicProgram(
+        sp.csc_matrix(P),
+        q,
+        sp.csc_matrix(np.vstack(parts_A)),
+        np.concatenate(parts_b),
+        tuple(cones),
+    )

@@ -159,6 +159,8 @@ class Planner:
         a.flags.writeable = False
         self._state = WheelState(m, v.copy(), a, np.where(signed_speeds(z0, a) < 0, -1.0, 1.0))
         self._psi: float | None = None  # the last pose's yaw, to unwrap the next one
+        if hasattr(self, "_structure"):  # a new solver session: a reset replays a fresh start
+            self._solver = SubproblemSolver(self._structure, self.backend)
 
     @property
     def nu0(self) -> Array:

@@ -7,12 +7,19 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.sparse as sp
 
 from . import motion
-from .backends import Backend, ConeKind, ConeSpec, ConicProgram, SolverOptions, SolveStatus
+from .backends import Backend, SolverOptions, SolveStatus
 from .backends import solve_once as backend_solve_once
-from .compile import StepData, Structure, build_step, complete, cost_value, redirect
+from .compile import (
+    StepData,
+    Structure,
+    build_step,
+    complete,
+    cost_value,
+    redirect,
+    small_program_data,
+)
 from .errors import SolverError
 from .expressions import Horizon
 from .kinematics import STOP_SPEED, steer_rotations, wrap_half_pi
@@ -433,45 +440,8 @@ def small_program(
     Returns:
         (theta, None), or (None, why not: the solver's status or ``raised``).
     """
-    s = p.structure
-    A = s.A.copy()
-    A.data = step.A_data
-    A = sp.csr_matrix(A)
-    margin = SMALL_MARGIN
-    (z0, z1), (n0, n1), (c0, c1) = s.plugin_rows
-    parts_A, parts_b, cones = [], [], []
-    if z1 > z0:
-        parts_A.append(A[z0:z1] @ T)
-        parts_b.append(step.b[z0:z1] - A[z0:z1] @ x0)
-        cones.append(ConeSpec(ConeKind.ZERO, z1 - z0))
-    # only rows that theta moves get the margin: a row fixed by the state (e.g. one on
-    # xi^1, already decided by nu^0) holds or not whatever theta is
-    AT_nn = A[n0:n1] @ T
-    moved = np.abs(AT_nn).sum(axis=1) > 0.0
-    rows_nn = [AT_nn, *(G for G, _ in extra)]
-    b_nn = [step.b[n0:n1] - A[n0:n1] @ x0 - margin * moved, *(h for _, h in extra)]
-    parts_A.append(np.vstack(rows_nn))
-    parts_b.append(np.concatenate(b_nn))
-    cones.append(ConeSpec(ConeKind.NONNEG, parts_b[-1].size))
-    if c1 > c0:
-        b_soc = step.b[c0:c1] - A[c0:c1] @ x0
-        AT_soc = A[c0:c1] @ T
-        row = 0
-        for dim in s.plugin_soc_dims:  # tighten the radius of every cone theta moves
-            if np.any(AT_soc[row : row + dim]):
-                b_soc[row] -= margin
-            row += dim
-        parts_A.append(AT_soc)
-        parts_b.append(b_soc)
-        cones.extend(ConeSpec(ConeKind.SOC, d) for d in s.plugin_soc_dims)
+    program = small_program_data(p.structure, step, x0, T, P, q, extra, SMALL_MARGIN)
     limit = None if deadline is None else max(deadline - time.perf_counter(), 1e-4)
-    program = ConicProgram(
-        sp.csc_matrix(P),
-        q,
-        sp.csc_matrix(np.vstack(parts_A)),
-        np.concatenate(parts_b),
-        tuple(cones),
-    )
     try:
         result = backend_solve_once(p.backend, program, SolverOptions(), limit)
     except SolverError:

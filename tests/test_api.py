@@ -1,0 +1,271 @@
+"""The public Python API: the README's loop, measured feedback, wrapped yaw, module states."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import swmr_cli as swmr
+from swmr_cli.audit import PlanData, audit
+from swmr_cli.backends import ConicProgram, SolverOptions, SolveResult, SolveStatus
+from swmr_cli.errors import SolverError
+from swmr_cli.model import Model
+from swmr_cli.reference import paper_bezier
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_public_names_resolve() -> None:
+    for name in swmr.__all__:
+        assert getattr(swmr, name) is not None, name
+    assert issubclass(swmr.SolverError, swmr.SwmrError)
+
+
+def test_readme_loop_runs_as_written(monkeypatch: pytest.MonkeyPatch) -> None:
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("## Use from Python") :]
+    code = re.search(r"```python\n(.*?)```", section, re.S)
+    assert code is not None
+    monkeypatch.chdir(ROOT)
+    namespace: dict[str, object] = {}
+    exec(compile(code.group(1), "README.md", "exec"), namespace)  # noqa: S102
+    assert namespace["k"] == 99
+    # from rest, with 2 % slip, it still follows the paper's reference closely
+    assert float(namespace["worst"]) < 0.2  # type: ignore[arg-type]
+
+
+def _command_rows(
+    model: Model, measured_nu: np.ndarray, measured_angles: np.ndarray, res: swmr.StepResult
+) -> PlanData:
+    """A two-row plan (measured state, then the command) for the audit's own formulas."""
+    cols: dict[str, np.ndarray] = {
+        "k": np.array([0.0, 1.0]),
+        "t": np.array([0.0, model.tau]),
+        "vx": np.array([measured_nu[0], res.command[0]]),
+        "vy": np.array([measured_nu[1], res.command[1]]),
+        "omega": np.array([measured_nu[2], res.command[2]]),
+    }
+    for n, name in enumerate(model.wheel_names):
+        cols[f"{name}_angle"] = np.array([measured_angles[n], res.angles[n]])
+    return PlanData("<step>", cols)
+
+
+def _command_violations(model: Model, plan: PlanData) -> list[str]:
+    """Checks the command row (k = 1) breaks; row 0 is the measured state, which may."""
+    report = audit(model, plan)
+    return [
+        f"{c.check}[{c.wheel}]"
+        for c in report.checks
+        if 1 in c.violating_k and c.check not in ("alignment", "pose", "rate_column")
+    ]
+
+
+def _disturbed_loop(model: Model, steps: int, seed: int) -> list[tuple[str, list[str]]]:
+    """Closed loop on the paper reference with slip (measured velocity off by up to 20 %)
+    and steering-encoder noise (up to 0.05 rad); per step the status and what the command
+    breaks, judged by the audit against the measured state."""
+    rng = np.random.default_rng(seed)
+    ref = swmr.resample(paper_bezier(), model.tau)
+    steps = min(steps, len(ref) - 1)
+    pose = ref[0, 1:4].copy()
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    nu0 = np.array([c * nu0[0] + s * nu0[1], -s * nu0[0] + c * nu0[1], nu0[2]])
+    planner = swmr.Planner(model, nu0)
+    true_angles = np.array(planner.angles)
+    velocity = nu0.copy()
+    out = []
+    for k in range(steps):
+        measured_nu = velocity * (1.0 + rng.uniform(-0.2, 0.2, 3))
+        measured_angles = true_angles + rng.uniform(-0.05, 0.05, model.N)
+        res = planner.step(
+            pose, swmr.window(ref, k, model.K), swmr.Measured(measured_nu, measured_angles)
+        )
+        out.append(
+            (res.status, _command_violations(model, _command_rows(model, measured_nu, measured_angles, res)))
+        )
+        pose = swmr.integrate(pose, measured_nu, model.tau)
+        velocity = np.array(res.command)
+        true_angles = np.array(res.angles)
+    return out
+
+
+@pytest.mark.parametrize("layout", ["imoro", "tri", "octo8"])
+def test_disturbed_commands_stay_within_every_limit(layout: str) -> None:
+    model = swmr.load_layout(ROOT / "layouts" / f"{layout}.toml")
+    results = _disturbed_loop(model, 100, seed=hash(layout) % 1000)
+    broken = [(k, st, v) for k, (st, v) in enumerate(results) if v]
+    assert not broken, broken[:3]
+    # the disturbances are real: the fallbacks had to act in some periods
+    firsts = {swmr.Status.parse(st).first for st, _ in results}
+    assert firsts & {swmr.First.BRAKE, swmr.First.STEER, swmr.First.HOLD}, firsts
+
+
+def test_disturbed_rover_flags_what_it_cannot_meet() -> None:
+    model = swmr.load_layout(ROOT / "layouts" / "rover6.toml")
+    results = _disturbed_loop(model, 100, seed=3)
+    for k, (st, violations) in enumerate(results):
+        if violations:  # only a flagged stop may break a limit
+            assert not swmr.Status.parse(st).feasible_command, (k, st, violations)
+
+
+def test_measured_angles_anchor_the_steering_cones(imoro: Model) -> None:
+    ref = swmr.resample(paper_bezier(), imoro.tau)
+    nu0 = np.array([1.0, 0.0, 0.0])
+    planner = swmr.Planner(imoro, nu0)
+    measured = np.full(imoro.N, 0.3)  # the wheels really point 0.3 rad off the velocity
+    res = planner.step(ref[0, 1:4], swmr.window(ref, 0, imoro.K), swmr.Measured(angles=measured))
+    delta = imoro.steer_rate * imoro.tau
+    assert np.all(np.abs(np.asarray(res.angles) - measured) <= delta * (1 + 1e-9))
+    assert np.all(res.previous_angles == measured)
+    # without the measurement the same step would keep the angles at 0 (aligned with nu0)
+    own = swmr.Planner(imoro, nu0).step(ref[0, 1:4], swmr.window(ref, 0, imoro.K))
+    assert np.all(np.abs(np.asarray(own.angles)) <= delta * (1 + 1e-9))
+    assert not np.allclose(own.angles, res.angles)
+
+
+def test_measured_velocity_replaces_the_last_command(imoro: Model) -> None:
+    ref = swmr.resample(paper_bezier(), imoro.tau)
+    planner = swmr.Planner(imoro, np.array([1.0, 0.0, 0.0]))
+    res = planner.step(
+        ref[0, 1:4], swmr.window(ref, 0, imoro.K), swmr.Measured(velocity=np.array([0.5, 0, 0]))
+    )
+    assert np.array_equal(res.nu[0], [0.5, 0.0, 0.0])
+    with pytest.raises(swmr.StateError):
+        planner.step(ref[0, 1:4], swmr.window(ref, 1, imoro.K), swmr.Measured(velocity=[1.0]))
+    with pytest.raises(swmr.StateError):
+        planner.step(
+            ref[0, 1:4], swmr.window(ref, 1, imoro.K), swmr.Measured(angles=[math.nan] * 4)
+        )
+
+
+@pytest.mark.parametrize("turns", [1, -2, 5])
+def test_wrapped_yaw_plans_as_the_unwrapped_one(imoro: Model, turns: int) -> None:
+    ref = swmr.resample(paper_bezier(), imoro.tau)
+    nu0 = np.array([0.5, 0.2, 3.0])
+    a, b = swmr.Planner(imoro, nu0), swmr.Planner(imoro, nu0)
+    pose = ref[0, 1:4].copy()
+    for k in range(20):
+        window = swmr.window(ref, k, imoro.K)
+        ra = a.step(pose, window)
+        wrapped = pose.copy()
+        wrapped[2] += 2 * math.pi * turns
+        rb = b.step(wrapped, window)
+        # equal up to the rounding of psi + 2 pi n, amplified to the solver's tolerance; an
+        # unwrapped 2 pi error would show as a spin of several rad/s
+        np.testing.assert_allclose(ra.command, rb.command, rtol=0, atol=1e-6)
+        pose = swmr.integrate(pose, ra.nu[0], imoro.tau)
+
+
+def test_module_states_follow_wpilib_conventions(imoro: Model) -> None:
+    ref = swmr.resample(paper_bezier(), imoro.tau)
+    planner = swmr.Planner(imoro, np.array([0.0, 1.0, 0.0]), np.full(imoro.N, math.pi / 2))
+    res = planner.step(ref[0, 1:4], swmr.window(ref, 0, imoro.K))
+    vx, vy, om = res.command
+    for n, m in enumerate(res.modules):
+        dx, dy = imoro.positions[n]
+        zx, zy = vx - om * dy, vy + om * dx
+        assert m.name == imoro.wheel_names[n]
+        assert m.speed * math.cos(m.angle) == pytest.approx(zx, abs=1e-12)
+        assert m.speed * math.sin(m.angle) == pytest.approx(zy, abs=1e-12)
+        assert m.rate == pytest.approx((m.angle - math.pi / 2) / imoro.tau)
+
+
+def test_reset_starts_again(imoro: Model) -> None:
+    ref = swmr.resample(paper_bezier(), imoro.tau)
+    planner = swmr.Planner(imoro)
+    first = planner.step(ref[0, 1:4], swmr.window(ref, 0, imoro.K))
+    planner.step(ref[1, 1:4], swmr.window(ref, 1, imoro.K))
+    planner.reset()
+    assert planner.previous is None and np.all(planner.nu0 == 0.0)
+    again = planner.step(ref[0, 1:4], swmr.window(ref, 0, imoro.K))
+    assert np.array_equal(first.nu, again.nu) and first.status == again.status
+
+
+class _Faulty:
+    """A backend whose sessions delegate to Clarabel but raise on chosen solves."""
+
+    name = "faulty"
+
+    def __init__(self, fail: set[int], error: type[BaseException] = RuntimeError):
+        from swmr_cli.backends.clarabel_ import ClarabelBackend
+
+        self.inner = ClarabelBackend()
+        self.fail = fail
+        self.error = error
+        self.calls = 0
+
+    def setup(self, program: ConicProgram, options: SolverOptions) -> _Faulty:
+        self.session = self.inner.setup(program, options)
+        return self
+
+    def update(self, **data: np.ndarray | None) -> None:
+        self.session.update(**data)
+
+    def solve(self, time_limit: float | None = None) -> SolveResult:
+        self.calls += 1
+        if self.calls in self.fail:
+            try:
+                raise self.error("injected")
+            except BaseException as err:  # as clarabel_.py wraps a real backend's failure
+                raise SolverError(f"injected: {err}") from None
+        return self.session.solve(time_limit)
+
+
+def test_planner_survives_a_raising_solver(imoro: Model) -> None:
+    ref = swmr.resample(paper_bezier(), imoro.tau)
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / imoro.tau
+    backend = _Faulty(fail=set(range(3, 200, 4)))
+    planner = swmr.Planner(imoro, nu0, backend=backend)  # type: ignore[arg-type]
+    pose = ref[0, 1:4].copy()
+    statuses = []
+    for k in range(40):
+        res = planner.step(pose, swmr.window(ref, k, imoro.K))
+        statuses.append(swmr.Status.parse(res.status))
+        pose = swmr.integrate(pose, res.nu[0], imoro.tau)
+    failed = [s for s in statuses if s.outcome is swmr.Outcome.SOLVER_FAILED]
+    assert len(failed) >= 5 and all(s.detail == "raised" for s in failed)
+    assert all(s.feasible_command for s in statuses)
+
+
+def test_clarabel_failures_become_solver_errors(monkeypatch: pytest.MonkeyPatch) -> None:
+    import clarabel
+
+    from swmr_cli.backends.clarabel_ import ClarabelBackend
+
+    class Panicking:
+        def __init__(self, *args: object) -> None:
+            pass
+
+        def solve(self) -> None:
+            raise BaseException("pyo3 panic")  # PanicException derives from BaseException
+
+    import scipy.sparse as sp
+
+    from swmr_cli.backends import ConeKind, ConeSpec
+
+    program = ConicProgram(
+        sp.csc_matrix(np.eye(1)),
+        np.zeros(1),
+        sp.csc_matrix(np.ones((1, 1))),
+        np.ones(1),
+        (ConeSpec(ConeKind.NONNEG, 1),),
+    )
+    session = ClarabelBackend().setup(program, SolverOptions())
+    assert session.solve().status is SolveStatus.SOLVED
+    monkeypatch.setattr(clarabel, "DefaultSolver", Panicking)
+    session = ClarabelBackend().setup(program, SolverOptions())
+    with pytest.raises(SolverError, match="pyo3 panic"):
+        session.solve()
+
+
+def test_solve_result_keeps_only_finite_answers_of_the_right_shape() -> None:
+    ok = SolveResult.checked(SolveStatus.SOLVED, [1.0, 2.0], [0.0], 2, 1, 5, 0.1)
+    assert ok.usable and ok.x is not None and ok.z is not None
+    assert SolveResult.checked(SolveStatus.SOLVED, [1.0, math.nan], None, 2, 1, 5, 0.1).x is None
+    assert SolveResult.checked(SolveStatus.SOLVED, [1.0], None, 2, 1, 5, 0.1).x is None
+    assert not SolveResult.checked(SolveStatus.PRIMAL_INFEASIBLE, [1, 2], None, 2, 1, 1, 0).usable
