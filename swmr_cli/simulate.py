@@ -12,9 +12,9 @@ from .errors import ConfigError
 from .kinematics import signed_speeds, wheel_velocities
 from .model import Model
 from .motion import integrate, to_body
-from .status import START
 from .planner import Planner
 from .reference import window
+from .status import START
 from .terms import Array, Trajectory
 
 
@@ -279,7 +279,7 @@ def _rows(
     zeros = np.zeros(model.N)
     yield _row(model, 0, samples[0], pose, nu, angles, zeros, None, START)
     for k in range(T):
-        res = planner.step(pose, window(samples, k, model.K), trace=trace)  # type: ignore[arg-type]
+        res = planner.step(pose, window(samples, k, model.K), trace=trace)
         pose = integrate(pose, nu, model.tau)
         nu = np.array(res.nu[1], dtype=float)
         rates = (res.angles - angles) / model.tau

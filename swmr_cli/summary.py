@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from array import array
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any
@@ -11,7 +12,7 @@ import numpy as np
 
 from .costs.tracking import Tracking
 from .model import Model
-from .simulate import Simulation
+from .simulate import Rows, Simulation
 from .terms import Array, Trajectory
 
 #: Default of ``swmr plan --max-error``: the worst position error that passes silently [m].
@@ -63,17 +64,18 @@ class LimitUse:
         }
 
 
-def _uses(model: Model, sim: Simulation) -> dict[str, tuple[Array, float, str]]:
-    """Per evaluation (full name): the value per row, its bound and its unit.
+def _uses(model: Model, rows: Rows) -> dict[str, tuple[Array, float, str]]:
+    """Per evaluation (full name): the value per row of a block, its bound and its unit.
 
     Steering rate rows are per wheel (``steering_rate[<wheel>]``, row 0 is 0); constraint terms
-    see the executed plan with u_0 = 0, as ``swmr check`` does.
+    see the executed plan with u_0 = 0, as ``swmr check`` does. Terms evaluate row by row (the
+    contract of :meth:`ConstraintTerm.evaluate`, with u given), so a block gives the same
+    values as the whole plan.
     """
     out: dict[str, tuple[Array, float, str]] = {}
     for n, name in enumerate(model.wheel_names):
-        out[f"steering_rate[{name}]"] = (np.abs(sim.rates[:, n]), model.steer_rate, "rad/s")
-    u = np.diff(sim.nu, axis=0, prepend=sim.nu[:1])
-    traj = Trajectory(sim.nu, u, sim.poses, model.positions, model.tau)
+        out[f"steering_rate[{name}]"] = (np.abs(rows.rates[:, n]), model.steer_rate, "rad/s")
+    traj = Trajectory(rows.nu, rows.increments(), rows.poses, model.positions, model.tau)
     for index in range(len(model.constraints)):
         for ev in model.evaluate(index, traj):
             out[ev.name] = (np.asarray(ev.used, dtype=float), float(ev.limit), ev.unit)
@@ -83,6 +85,21 @@ def _uses(model: Model, sim: Simulation) -> dict[str, tuple[Array, float, str]]:
 def _fraction(value: float, limit: float) -> float:
     """Use of a bound: value / limit, or the value itself for a bound that is not positive."""
     return value / limit if limit > 0 else value
+
+
+def _most_used(uses: dict[str, tuple[Array, float, str]], lo: int, hi: int, k0: int) -> LimitUse:
+    """The evaluation with the highest use over rows lo..hi-1 of arrays that start at row k0."""
+    best: LimitUse | None = None
+    best_use = -math.inf
+    for name, (used, limit, unit) in uses.items():
+        part = used[lo - k0 : hi - k0]
+        i = int(np.argmax(part))
+        use = _fraction(float(part[i]), limit)
+        if use > best_use:
+            best_use = use
+            best = LimitUse(name.split("[")[0], float(part[i]), limit, unit, name, lo + i)
+    assert best is not None  # steering_rate is always there
+    return best
 
 
 def binding_at(model: Model, sim: Simulation, k: int, window: int | None = None) -> LimitUse:
@@ -98,17 +115,167 @@ def binding_at(model: Model, sim: Simulation, k: int, window: int | None = None)
         The evaluation with the highest use there (see :func:`_fraction`).
     """
     lo = max(0, k - (model.K if window is None else window))
-    best: LimitUse | None = None
-    best_use = -math.inf
-    for name, (used, limit, unit) in _uses(model, sim).items():
-        part = used[lo : k + 1]
-        i = int(np.argmax(part))
-        use = _fraction(float(part[i]), limit)
-        if use > best_use:
-            best_use = use
-            best = LimitUse(name.split("[")[0], float(part[i]), limit, unit, name, lo + i)
-    assert best is not None  # steering_rate is always there
-    return best
+    return _most_used(_uses(model, sim.rows()), lo, k + 1, 0)
+
+
+class _Error:
+    """Max (first row of it), sum of squares and last value of a per-row error."""
+
+    def __init__(self, unit: str):
+        self.unit = unit
+        self.max = -math.inf
+        self.max_k = 0
+        self.max_t = 0.0
+        self.squares = 0.0
+        self.final = 0.0
+        self.count = 0
+
+    def add(self, e: Array, rows: Rows) -> int | None:
+        """Take a block's values; the row of a new maximum, if the block holds one."""
+        self.squares += float(np.sum(e * e))
+        self.count += e.size
+        self.final = float(e[-1])
+        i = int(np.argmax(e))
+        if not e[i] > self.max:
+            return None
+        self.max, self.max_k, self.max_t = float(e[i]), rows.k0 + i, float(rows.t[i])
+        return self.max_k
+
+    def result(self) -> dict[str, Any]:
+        return {
+            "max": self.max,
+            "rms": math.sqrt(self.squares / self.count),
+            "final": self.final,
+            "max_k": self.max_k,
+            "max_t": self.max_t,
+            "unit": self.unit,
+        }
+
+
+class PlanFigures:
+    """The summary of a plan, accumulated block by block as the closed loop produces rows.
+
+    Memory does not grow with the plan except for the solve times (8 bytes per step, kept
+    for exact percentiles): terms are evaluated on each block, and only running maxima, sums
+    and counts are kept. :func:`plan_summary` is this over a whole :class:`Simulation`.
+
+    Args:
+        model: The plan's model.
+    """
+
+    def __init__(self, model: Model):
+        self.model = model
+        self._q_r: tuple[Array, Array] | None = None
+        for cost in model.costs:
+            if isinstance(cost, Tracking):
+                self._q_r = (np.array(cost.options.q), np.array(cost.options.r))
+                break
+        self.rows = 0
+        self._metric_e = 0.0
+        self._metric_u = 0.0
+        self._position = _Error("m")
+        self._heading = _Error("rad")
+        self._worst: dict[str, LimitUse] = {}  # per evaluation (full name)
+        self._solve_ms = array("d")
+        self._iterations = 0
+        self._first: Counter[str] = Counter()
+        self._outcome: Counter[str] = Counter()
+        # the last K rows' uses, for the limit binding before the worst position error
+        self._tail: tuple[int, dict[str, tuple[Array, float, str]]] | None = None
+        self._binding: LimitUse | None = None
+
+    def add(self, rows: Rows) -> None:
+        """Take the next block of rows (blocks in order, starting with row 0)."""
+        if rows.n == 0:
+            return
+        m = self.model
+        assert rows.k0 == self.rows, "blocks must come in order"
+        self.rows += rows.n
+        d = rows.poses - rows.reference
+        if self._q_r is not None:
+            q, r = self._q_r
+            planned = slice(1 if rows.k0 == 0 else 0, None)  # metric (21) sums k = 1..T
+            e, u = d[planned], rows.increments()[planned]
+            self._metric_e += float(np.sum(e * e * q))
+            self._metric_u += float(np.sum(u * u * r))
+        uses = _uses(m, rows)
+        for name, (used, limit, unit) in uses.items():
+            i = int(np.argmax(used))
+            old = self._worst.get(name)
+            if old is None or used[i] > old.worst:
+                group = name.split("[")[0]
+                self._worst[name] = LimitUse(group, float(used[i]), limit, unit, name, rows.k0 + i)
+        k0, recent = self._with_tail(rows, uses)
+        k = self._position.add(np.hypot(d[:, 0], d[:, 1]), rows)
+        if k is not None:
+            self._binding = _most_used(recent, max(0, k - m.K), k + 1, k0)
+        self._heading.add(np.abs(np.mod(d[:, 2] + math.pi, 2 * math.pi) - math.pi), rows)
+        start = 1 if rows.k0 == 0 else 0
+        self._solve_ms.extend(rows.solve_ms[start:].tolist())
+        self._iterations += int(np.sum(rows.iterations[start:]))
+        for s in rows.status[start:]:
+            p = s.split(":")
+            self._first[p[0]] += 1
+            self._outcome[p[1] if len(p) > 1 else p[0]] += 1
+        keep = min(self.rows - k0, m.K)
+        end = self.rows - k0
+        self._tail = (
+            self.rows - keep,
+            {name: (used[end - keep :], lim, unit) for name, (used, lim, unit) in recent.items()},
+        )
+
+    def _with_tail(
+        self, rows: Rows, uses: dict[str, tuple[Array, float, str]]
+    ) -> tuple[int, dict[str, tuple[Array, float, str]]]:
+        """This block's uses preceded by the last K rows before it: (first row, uses)."""
+        if self._tail is None:
+            return rows.k0, uses
+        k0, tail = self._tail
+        gap = np.full(rows.k0 - k0, -math.inf)  # an evaluation the tail does not have
+        joined = {
+            name: (np.concatenate([tail[name][0] if name in tail else gap, used]), lim, unit)
+            for name, (used, lim, unit) in uses.items()
+        }
+        return k0, joined
+
+    def binding(self) -> LimitUse:
+        """The limit most used over the K steps up to the worst position error (as
+        :func:`binding_at` there)."""
+        assert self._binding is not None, "no rows yet"
+        return self._binding
+
+    def result(self) -> dict[str, Any]:
+        """The figures as numbers (see :func:`plan_summary` for the keys)."""
+        steps = self.rows - 1
+        limits: dict[str, LimitUse] = {}
+        for cand in self._worst.values():
+            old = limits.get(cand.name)
+            if old is None or _fraction(cand.worst, cand.limit) > _fraction(old.worst, old.limit):
+                limits[cand.name] = cand
+        ms = np.frombuffer(self._solve_ms, dtype=float) if steps else np.zeros(0)
+        timing = (
+            {
+                "median": float(np.median(ms)),
+                "p90": float(np.percentile(ms, 90)),
+                "max": float(np.max(ms)),
+            }
+            if ms.size
+            else None
+        )
+        metric = None if self._q_r is None else self._metric_e + self._metric_u
+        return {
+            "steps": steps,
+            "metric_21": metric,
+            "position_error": self._position.result(),
+            "heading_error": self._heading.result(),
+            "limits": {name: use.to_dict() for name, use in limits.items()},
+            "solve_ms": timing,
+            "iterations_mean": self._iterations / steps if steps else None,
+            "status": {
+                "first": dict(sorted(self._first.items())),
+                "outcome": dict(sorted(self._outcome.items())),
+            },
+        }
 
 
 def plan_summary(model: Model, sim: Simulation) -> dict[str, Any]:
@@ -120,61 +287,12 @@ def plan_summary(model: Model, sim: Simulation) -> dict[str, Any]:
     worst row (see :class:`LimitUse`); ``solve_ms``: ``{"median", "p90", "max"}`` over the
     planned steps (None for a plan with no step); ``iterations_mean``; ``status``: counts of
     rows 1..T by the status's first part (``status.split(":")[0]``) and by its outcome (the
-    second part, or the first when there is only one).
+    second part, or the first when there is only one). See :class:`PlanFigures` for the same
+    over a stream of rows.
     """
-    steps = sim.t.size - 1
-    metric: float | None = None
-    for cost in model.costs:
-        if isinstance(cost, Tracking):
-            metric = sim.metric(np.array(cost.options.q), np.array(cost.options.r))
-            break
-    d = sim.poses - sim.reference
-    pos = np.hypot(d[:, 0], d[:, 1])
-    head = np.abs(np.mod(d[:, 2] + math.pi, 2 * math.pi) - math.pi)
-
-    def error(e: Array, unit: str) -> dict[str, Any]:
-        i = int(np.argmax(e))
-        return {
-            "max": float(e[i]),
-            "rms": float(np.sqrt(np.mean(e * e))),
-            "final": float(e[-1]),
-            "max_k": i,
-            "max_t": float(sim.t[i]),
-            "unit": unit,
-        }
-
-    limits: dict[str, LimitUse] = {}
-    for name, (used, limit, unit) in _uses(model, sim).items():
-        group = name.split("[")[0]
-        i = int(np.argmax(used))
-        cand = LimitUse(group, float(used[i]), limit, unit, name, i)
-        old = limits.get(group)
-        if old is None or _fraction(cand.worst, limit) > _fraction(old.worst, old.limit):
-            limits[group] = cand
-    ms = sim.solve_ms[1:]
-    timing = (
-        {
-            "median": float(np.median(ms)),
-            "p90": float(np.percentile(ms, 90)),
-            "max": float(np.max(ms)),
-        }
-        if ms.size
-        else None
-    )
-    parts = [s.split(":") for s in sim.status[1:]]
-    return {
-        "steps": steps,
-        "metric_21": metric,
-        "position_error": error(pos, "m"),
-        "heading_error": error(head, "rad"),
-        "limits": {name: use.to_dict() for name, use in limits.items()},
-        "solve_ms": timing,
-        "iterations_mean": float(sim.iterations[1:].mean()) if steps else None,
-        "status": {
-            "first": dict(sorted(Counter(p[0] for p in parts).items())),
-            "outcome": dict(sorted(Counter(p[1] if len(p) > 1 else p[0] for p in parts).items())),
-        },
-    }
+    figures = PlanFigures(model)
+    figures.add(sim.rows())
+    return figures.result()
 
 
 def percent(fraction: float) -> str:
