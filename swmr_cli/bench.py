@@ -665,12 +665,14 @@ def markdown(doc: dict[str, Any], outcomes: list[Outcome]) -> str:
         "|" + "---|" * len(COLUMNS),
     ]
     lines += ["| " + " | ".join(r) + " |" for r in table_rows(outcomes)]
-    for o in outcomes:
-        if o.failed_checks:
-            lines.append("")
-            lines.append(f"- {o.config.label} fails: {', '.join(o.failed_checks)}")
-    for note in doc.get("notes", []):
-        lines += ["", f"- note: {note}"]
+    extra = [
+        f"- {o.config.label} breaks (swmr check): {', '.join(o.failed_checks)}"
+        for o in outcomes
+        if o.failed_checks
+    ]
+    extra += [f"- note: {note}" for note in doc.get("notes", [])]
+    if extra:
+        lines += ["", *extra]
     scaling = doc.get("scaling")
     if scaling:
         lines += ["", f"## Scaling of proposed ({scaling['iterations']} iteration(s))", ""]

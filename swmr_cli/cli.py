@@ -726,12 +726,14 @@ def bench_cmd(
         out.print(table)
     elif not quiet:
         out.print(bench.plain_table(outcomes), highlight=False, soft_wrap=True, markup=False)
+    if not quiet:
         for o in outcomes:
             if o.failed_checks:
                 out.print(
                     f"{o.config.label} breaks: {', '.join(o.failed_checks)}",
                     highlight=False,
                     soft_wrap=True,
+                    markup=False,
                 )
         if grown is not None:
             for axis in ("K", "N"):
