@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from enum import StrEnum
 from pathlib import Path
@@ -18,7 +17,6 @@ from rich.table import Table
 
 from . import __version__
 from .config import Config, load_config
-from .costs.tracking import Tracking
 from .errors import ConfigError, PluginError, ReferenceFileError, SwmrError
 from .model import Model, build_model
 from .planio import (
@@ -31,7 +29,14 @@ from .planio import (
 )
 from .reference import read_reference, resample
 from .simulate import Simulation, simulate
-from .terms import Trajectory
+from .summary import (
+    BINDING_USE,
+    DEFAULT_MAX_ERROR,
+    binding_at,
+    percent,
+    plan_summary,
+    summary_rows,
+)
 
 app = typer.Typer(
     add_completion=False,
@@ -40,6 +45,26 @@ app = typer.Typer(
 )
 out = Console()
 err = Console(stderr=True)
+
+
+def _flags_take_no_value() -> None:
+    """Show flags (--json, --quiet, --help, ...) in --help without a value type: recent typer
+    labels them ``<bool>`` as if they took one."""
+    from typer.core import TyperOption
+
+    shown = getattr(TyperOption, "display_type_rich", None)
+    if shown is None:  # an older typer, which shows no type for flags
+        return
+
+    def display_type_rich(self: TyperOption, ctx: Any) -> str | None:
+        if self.is_flag and self.metavar is None:
+            return None
+        return shown(self, ctx)  # type: ignore[no-any-return]
+
+    TyperOption.display_type_rich = display_type_rich  # type: ignore[method-assign]
+
+
+_flags_take_no_value()
 
 
 class Start(StrEnum):
@@ -75,41 +100,14 @@ def _load(layout: Path) -> tuple[Config, Model]:
     return config, build_model(config, str(layout))
 
 
-def _percent(fraction: float) -> str:
-    """A use of a limit in %, rounded down (99.99999 % never shows as 100.0000 %)."""
-    return f"{math.floor(100 * fraction * 1e4) / 1e4:.4f} %"
-
-
 def summary(model: Model, sim: Simulation) -> list[tuple[str, str]]:
-    """The figures of a finished plan, as (name, value) rows."""
-    rows = [("steps", str(sim.t.size - 1))]
-    for cost in model.costs:
-        if isinstance(cost, Tracking):
-            q, r = np.array(cost.options.q), np.array(cost.options.r)
-            rows.append(("metric (21)", f"{sim.metric(q, r):.4f}"))
-    rate = np.abs(sim.rates).max() / model.steer_rate
-    rows.append(("worst steering rate", f"{_percent(rate)} of limit"))
-    u = np.diff(sim.nu, axis=0, prepend=sim.nu[:1])
-    traj = Trajectory(sim.nu, u, sim.poses, model.positions, model.tau)
-    worst: dict[str, float] = {}
-    for index in range(len(model.constraints)):
-        for ev in model.evaluate(index, traj):
-            key = ev.name.split("[")[0]
-            use = float(np.max(ev.used)) / ev.limit if ev.limit else float(np.max(ev.used))
-            worst[key] = max(worst.get(key, -np.inf), use)
-    for key, use in worst.items():
-        rows.append((f"worst {key}", f"{_percent(use)} of limit"))
-    ms = sim.solve_ms[1:]
-    if ms.size:
-        rows.append(("solve ms median / p90", f"{np.median(ms):.3f} / {np.percentile(ms, 90):.3f}"))
-        rows.append(("iterations mean", f"{sim.iterations[1:].mean():.2f}"))
-    flagged = sum(1 for s in sim.status if s == "infeasible")
-    if flagged:
-        rows.append(("steps with no feasible command (stopped)", str(flagged)))
-    return rows
+    """The figures of a finished plan, as (name, value) rows (see ``summary.plan_summary``)."""
+    return summary_rows(plan_summary(model, sim))
 
 
-def _header(config: Config, model: Model, sim: Simulation, start: str, ref: Path) -> dict[str, Any]:
+def _header(
+    config: Config, model: Model, sim: Simulation, start: str, ref: Path, figures: dict[str, Any]
+) -> dict[str, Any]:
     return {
         "version": __version__,
         "robot": {
@@ -135,7 +133,7 @@ def _header(config: Config, model: Model, sim: Simulation, start: str, ref: Path
         "constraints": [c.model_dump() for c in config.constraints],
         "start": start,
         "reference": str(ref),
-        "summary": dict(summary(model, sim)),
+        "summary": figures,
     }
 
 
@@ -192,8 +190,21 @@ def plan(
         bool, typer.Option("--predictions", help="Also write every step's planned horizon.")
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or table.")] = False,
+    max_error: Annotated[
+        float,
+        typer.Option(
+            "--max-error", min=0.0, help="Warn when the robot gets further off the path \\[m]."
+        ),
+    ] = DEFAULT_MAX_ERROR,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="Exit 1 when the --max-error warning is printed.")
+    ] = False,
 ) -> None:
-    """Plan a closed-loop run of LAYOUT along a reference and write the plan."""
+    """Plan a closed-loop run of LAYOUT along a reference and write the plan.
+
+    Exit code 0 on success, 1 when a step had no feasible command (or, with --strict, when the
+    robot got further than --max-error off the path), 2 for unusable input.
+    """
     try:
         config, model = _load(layout)
         if iterations is not None:
@@ -240,8 +251,9 @@ def plan(
                     progress=lambda done, _t: bar.update(task, completed=done),
                     make_planner=make_planner,
                 )
+        figures = plan_summary(model, sim)
         if kind is Format.json:
-            header = _header(config, model, sim, start.value, ref)
+            header = _header(config, model, sim, start.value, ref, figures)
             atomic_write(output, plan_json(sim, model.wheel_names, header, predictions))
         elif kind in (Format.traj, Format.ros):
             files = [(output, _interop_text(kind, config, model, sim, output, interop))]
@@ -260,9 +272,12 @@ def plan(
         table = Table(title=f"{model.name}: {output}")
         table.add_column("figure")
         table.add_column("value", justify="right")
-        for name, value in summary(model, sim):
+        for name, value in summary_rows(figures):
             table.add_row(name, value)
         out.print(table)
+    off = _tracking_warning(model, sim, figures, max_error)
+    if off:
+        err.print(f"[bold yellow]warning:[/] {escape(off)}", highlight=False, soft_wrap=True)
     if stopped:
         err.print(
             f"[bold red]warning:[/] {len(stopped)} step(s) had no feasible command (first: "
@@ -271,6 +286,8 @@ def plan(
             highlight=False,
             soft_wrap=True,
         )
+        raise typer.Exit(code=1)
+    if off and strict:
         raise typer.Exit(code=1)
 
 
@@ -349,6 +366,29 @@ def _interop_text(
     return traj_text(output.stem, sim.t, sim.poses, sim.nu, choreo_config)
 
 
+def _tracking_warning(
+    model: Model, sim: Simulation, figures: dict[str, Any], max_error: float
+) -> str | None:
+    """The --max-error warning of ``swmr plan`` (None when the robot stayed close enough)."""
+    pos = figures["position_error"]
+    if not pos["max"] > max_error:
+        return None
+    k = int(pos["max_k"])
+    bind = binding_at(model, sim, k)
+    use = bind.use
+    if use is not None and use < BINDING_USE:
+        why = f"no limit was binding there (most used: {bind.where} at {percent(use)})"
+    elif use is not None:
+        why = f"{bind.where} was binding there ({percent(use)} of its limit at k = {bind.k})"
+    else:
+        why = f"{bind.where} was binding there (margin {bind.margin:.6g} at k = {bind.k})"
+    return (
+        f"the robot was up to {pos['max']:.3f} m off the reference (more than --max-error "
+        f"{max_error:g} m) at t = {pos['max_t']:.3f} s (k = {k}); {why}; ends "
+        f"{pos['final']:.3f} m off. Slow the reference or raise the limit"
+    )
+
+
 def _load_plan(path: Path, model: Model, initial_angles: str | None) -> Any:
     """A plan file for ``swmr check``; a Choreo .traj is read as the layout's robot runs it."""
     from .audit import load_plan
@@ -369,12 +409,23 @@ def check(
     plan_file: Annotated[
         Path, typer.Argument(metavar="PLAN", help="Plan CSV or JSON, or a Choreo .traj.")
     ],
-    as_json: Annotated[bool, typer.Option("--json", help="Print a machine-readable report.")] = (
-        False
-    ),
+    as_json: Annotated[
+        bool,
+        typer.Option("--json", help="Print a JSON report (also for unusable input)."),
+    ] = False,
     tolerance: Annotated[
-        float, typer.Option(min=0.0, max=1.0, help="Relative slack on every limit (0 = exact).")
+        float, typer.Option(help="Relative slack on every limit, 0 to 1 (0 = exact).")
     ] = 0.0,
+    every: Annotated[
+        bool, typer.Option("--all", help="List every check, not only the failing ones.")
+    ] = False,
+    plain: Annotated[
+        bool,
+        typer.Option("--plain", help="Plain aligned text with full numbers (also when piped)."),
+    ] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Audit even when the layout is not the plan's.")
+    ] = False,
     initial_angles: Annotated[
         str | None,
         typer.Option(
@@ -385,56 +436,183 @@ def check(
 ) -> None:
     """Audit a plan against LAYOUT's limits, independently of the solver.
 
-    Exit code 0 when every check holds, 1 when something is violated, 2 for unusable input.
+    Prints one summary line (OK: ... or FAIL: ...), then the failing checks. Exit code 0 when
+    every check holds, 1 when something is violated, 2 for unusable input.
     """
-    from .audit import TABLE_COLUMNS, audit
+    from .audit import TABLE_COLUMNS, audit, check_layout
 
     try:
+        if not (0.0 <= tolerance <= 1.0):
+            raise ConfigError(
+                f"{tolerance!r} is not in [0, 1]; give a relative slack such as 1e-6",
+                field="--tolerance",
+            )
         _, model = _load(layout)
         plan = _load_plan(plan_file, model, initial_angles)
+        if not force:
+            check_layout(model, plan)
         try:
             report = audit(model, plan, tolerance)
         except PluginError as e:  # a term of the layout broke its contract on this plan
             e.source = e.source or str(layout)
             raise
     except SwmrError as e:
+        if as_json:
+            sys.stdout.write(json.dumps({"ok": False, "error": e.one_line()}, indent=1) + "\n")
+            raise typer.Exit(code=2) from None
         raise _fail(e) from None
     if as_json:
-        out.print_json(json.dumps(report.to_dict()))
+        sys.stdout.write(json.dumps(report.to_dict(), indent=1) + "\n")
+    elif plain or not sys.stdout.isatty():
+        sys.stdout.write(report.plain(every))
     else:
-        table = Table(title=f"{plan_file} against {layout}")
-        for col in TABLE_COLUMNS:
-            table.add_column(col)
-        for row, res in zip(report.rows(), report.checks, strict=True):
-            style = None if res.ok else "bold red"
-            table.add_row(*(escape(c) for c in row), style=style)
-        out.print(table)
+        style = "green" if report.ok else "bold red"
+        out.print(f"[{style}]{escape(report.summary())}[/]", highlight=False, soft_wrap=True)
+        pairs = zip(report.rows(), report.checks, strict=True)
+        rows = [(r, c) for r, c in pairs if every or not c.ok]
+        if rows:
+            table = Table(title=f"{plan_file} against {layout}")
+            for col in TABLE_COLUMNS:
+                table.add_column(col, overflow="fold")
+            for row, res in rows:
+                table.add_row(*(escape(c) for c in row), style=None if res.ok else "bold red")
+            out.print(table)
         for note in report.notes:
-            out.print(f"note: {escape(note)}", highlight=False)
-        verdict = "[green]all checks hold[/]" if report.ok else "[bold red]violations found[/]"
-        out.print(verdict)
+            out.print(f"note: {escape(note)}", highlight=False, soft_wrap=True)
     if not report.ok:
         raise typer.Exit(code=1)
 
 
+@app.command("plot")
+def plot_cmd(
+    plan_file: Annotated[
+        Path, typer.Argument(metavar="PLAN", help="Plan CSV or JSON, or a swmr bench JSON.")
+    ],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Figure to write (.png, .svg or .pdf).")
+    ],
+    layout: Annotated[
+        Path | None,
+        typer.Option(help="The plan's layout TOML; required for CSV plans."),
+    ] = None,
+) -> None:
+    """Draw a plan (path, steering, wheel speeds, tracking error) or a bench comparison.
+
+    Needs matplotlib: pip install "swmr[plot]". Steps that swmr check flags are marked red.
+    """
+    from .plot import plot
+
+    try:
+        model = None if layout is None else _load(layout)[1]
+        what = plot(plan_file, output, model)
+    except SwmrError as e:
+        raise _fail(e) from None
+    out.print(f"wrote {output} ({what})", highlight=False, soft_wrap=True)
+
+
 @app.command()
-def plugins() -> None:
+def plugins(
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print every plugin as JSON, with its options.")
+    ] = False,
+    plain: Annotated[
+        bool, typer.Option("--plain", help="Plain text, one plugin per line (also when piped).")
+    ] = False,
+) -> None:
     """List every discovered plugin: group, name, distribution, version, doc, options."""
     from .registry import describe_all
 
+    infos = describe_all()
+    if as_json:
+        doc = [
+            {
+                "group": i.found.group,
+                "name": i.found.name,
+                "distribution": i.found.distribution,
+                "version": i.found.version,
+                "description": i.doc,
+                "error": i.error,
+                "options": [
+                    {
+                        "name": o.name,
+                        "type": o.type,
+                        "required": o.required,
+                        "default": o.value,
+                        "unit": o.unit,
+                        "description": o.description,
+                    }
+                    for o in i.options
+                ],
+            }
+            for i in infos
+        ]
+        sys.stdout.write(json.dumps(doc, indent=1) + "\n")
+        return
+    if plain or not sys.stdout.isatty():
+        # One line per plugin (never wrapped, so grep finds it), its options indented below.
+        for info in infos:
+            f = info.found
+            about = f"broken: {info.error}" if info.error else info.doc
+            group = f.group.removeprefix("swmr.")
+            sys.stdout.write(f"{group}\t{f.name}\t{f.distribution} {f.version}\t{about}\n")
+            for o in info.options:
+                unit = f" [{o.unit}]" if o.unit else ""
+                sys.stdout.write(f"\t{o.name}: {o.type} = {o.default}{unit}\n")
+        return
     table = Table(title="swmr plugins", show_lines=True)
-    for col in ("group", "name", "from", "description", "options"):
-        table.add_column(col, overflow="fold")
-    for info in describe_all():
+    widest = max((len(i.found.name) for i in infos), default=4)
+    table.add_column("group", no_wrap=True)
+    table.add_column("name", no_wrap=True, min_width=widest)
+    table.add_column("from", overflow="fold")
+    table.add_column("description", overflow="fold")
+    table.add_column("options", overflow="fold")
+    for info in infos:
         f = info.found
         source = f"{f.distribution} {f.version}"
         group = f.group.removeprefix("swmr.")
         if info.error:
             table.add_row(group, f.name, source, f"[red]broken: {escape(info.error)}[/]", "")
             continue
-        opts = "\n".join(f"{o.name}: {o.type} = {o.default}" for o in info.options)
+        opts = "\n".join(
+            f"{o.name}: {o.type} = {o.default}" + (f" [{o.unit}]" if o.unit else "")
+            for o in info.options
+        )
         table.add_row(group, f.name, source, escape(info.doc), escape(opts))
     out.print(table)
+
+
+def _ref_help(text: str, option: str) -> str:
+    """Help of a ``swmr ref`` option, ending with each generator's default (read from the
+    generators' signatures, so the help cannot disagree with them)."""
+    import inspect
+
+    from .generators import GENERATORS
+
+    unset = {  # what a generator does with a default of None
+        "heading_value": "0",
+        "spin_rate": "pi/2",
+        "dt": "101 samples over the duration",
+        "turns": "1",
+    }
+    shown: list[tuple[str, str]] = []
+    for gen, fn in GENERATORS.items():
+        param = inspect.signature(fn).parameters.get(option)
+        if param is None:
+            continue
+        d = param.default
+        if d is None:
+            value = unset.get(option, "none")
+        elif isinstance(d, tuple):
+            value = ";".join(",".join(f"{c:g}" for c in p) for p in d)
+        elif isinstance(d, float):
+            value = f"{d:g}"
+        else:
+            value = str(d)
+        shown.append((gen, value))
+    values = {v for _, v in shown}
+    if len(values) == 1:
+        return f"{text} Default: {values.pop()}."
+    return f"{text} Default: {', '.join(f'{g} {v}' for g, v in shown)}."
 
 
 @app.command("ref")
@@ -443,28 +621,54 @@ def ref_cmd(
         str, typer.Argument(help="Generator: paper-bezier, line, circle, lemniscate, polyline.")
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="CSV file to write.")],
-    duration: Annotated[float | None, typer.Option(help="Duration \\[s].")] = None,
-    dt: Annotated[float | None, typer.Option(help="Sample spacing \\[s].")] = None,
-    length: Annotated[float | None, typer.Option(help="line: length \\[m].")] = None,
+    duration: Annotated[
+        float | None, typer.Option(help=_ref_help("Duration \\[s].", "duration"))
+    ] = None,
+    dt: Annotated[float | None, typer.Option(help=_ref_help("Sample spacing \\[s].", "dt"))] = None,
+    length: Annotated[
+        float | None, typer.Option(help=_ref_help("line: length \\[m].", "length"))
+    ] = None,
     heading_angle: Annotated[
-        float | None, typer.Option(help="line: direction of travel \\[rad].")
+        float | None,
+        typer.Option(help=_ref_help("line: direction of travel \\[rad].", "heading_angle")),
     ] = None,
-    radius: Annotated[float | None, typer.Option(help="circle: radius \\[m].")] = None,
-    turns: Annotated[float | None, typer.Option(help="circle / paper-bezier: turns.")] = None,
-    size: Annotated[float | None, typer.Option(help="lemniscate: half-width \\[m].")] = None,
+    radius: Annotated[
+        float | None, typer.Option(help=_ref_help("circle: radius \\[m].", "radius"))
+    ] = None,
+    turns: Annotated[
+        float | None, typer.Option(help=_ref_help("circle / paper-bezier: turns.", "turns"))
+    ] = None,
+    size: Annotated[
+        float | None, typer.Option(help=_ref_help("lemniscate: half-width \\[m].", "size"))
+    ] = None,
     waypoints: Annotated[
-        str | None, typer.Option(help='polyline: "x0,y0;x1,y1;..." \\[m].')
+        str | None, typer.Option(help=_ref_help('polyline: "x0,y0;x1,y1;..." \\[m].', "waypoints"))
     ] = None,
-    speed: Annotated[float | None, typer.Option(help="polyline: speed \\[m/s].")] = None,
+    speed: Annotated[
+        float | None, typer.Option(help=_ref_help("polyline: speed \\[m/s].", "speed"))
+    ] = None,
     heading: Annotated[
-        str | None, typer.Option(help="Heading profile: fixed, tangent, spinning (paper).")
+        str | None,
+        typer.Option(
+            help=_ref_help("Heading profile: fixed, tangent, spinning (paper).", "heading")
+        ),
     ] = None,
     heading_value: Annotated[
-        float | None, typer.Option(help="fixed: heading; spinning: start heading \\[rad].")
+        float | None,
+        typer.Option(
+            help=_ref_help("fixed: heading; spinning: start heading \\[rad].", "heading_value")
+        ),
     ] = None,
-    spin_rate: Annotated[float | None, typer.Option(help="spinning: rate \\[rad/s].")] = None,
+    spin_rate: Annotated[
+        float | None, typer.Option(help=_ref_help("spinning: rate \\[rad/s].", "spin_rate"))
+    ] = None,
 ) -> None:
-    """Write a reference trajectory CSV (t,x,y,psi) that ``swmr plan --ref`` reads."""
+    """Write a reference trajectory CSV (t,x,y,psi) that swmr plan --ref reads.
+
+    The defaults of line, circle, lemniscate and polyline are slow enough for every shipped
+    layout to follow from rest within 0.25 m; paper-bezier is the paper's reference, at the
+    speed of the paper's robot (layouts/imoro.toml).
+    """
     from .generators import generate, to_csv_text
 
     given = {

@@ -117,6 +117,9 @@ class Structure:
         rotations: R_1, R_2 of eq. (12) with the solver's tightened delta.
         plugin_rows: Row ranges of the constraint terms' zero, nonneg and soc blocks.
         plugin_soc_dims: Sizes of the terms' second-order cones, in row order.
+        plugin_block: The constraint terms' rows of A alone, as (positions in ``A.data``,
+            CSR column indices, CSR row pointers) in zero, nonneg, soc order, so that the
+            small problems read them without slicing A.
     """
 
     K: int
@@ -148,6 +151,7 @@ class Structure:
     rotations: tuple[Array, Array]
     plugin_rows: tuple[tuple[int, int], tuple[int, int], tuple[int, int]]
     plugin_soc_dims: tuple[int, ...]
+    plugin_block: tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -459,7 +463,27 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         rotations=R_pair,
         plugin_rows=((3 * K, m_zero), plugin_nonneg, (soc_start, m)),
         plugin_soc_dims=tuple(soc_dims),
+        plugin_block=_plugin_block(A, ((3 * K, m_zero), plugin_nonneg, (soc_start, m))),
     )
+
+
+def _plugin_block(
+    A: sp.csc_matrix, ranges: tuple[tuple[int, int], ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the constraint terms' rows live in ``A.data``, as a CSR pattern of their own."""
+    rows = A.indices
+    cols = np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
+    local = np.full(A.shape[0], -1, dtype=np.int64)
+    offset = 0
+    for r0, r1 in ranges:
+        local[r0:r1] = offset + np.arange(r1 - r0)
+        offset += r1 - r0
+    pos = np.flatnonzero(local[rows] >= 0)
+    order = np.lexsort((cols[pos], local[rows[pos]]))
+    pos = pos[order]
+    ptr = np.zeros(offset + 1, dtype=np.int64)
+    np.add.at(ptr, local[rows[pos]] + 1, 1)
+    return pos, cols[pos].astype(np.int64), np.cumsum(ptr)
 
 
 def _ball_map(model: Model, rotations: tuple[Array, Array]) -> Matrix:
@@ -649,6 +673,7 @@ def small_program_data(
     q: Array,
     extra: list[tuple[Array, Array]],
     margin: float,
+    dedupe: bool = True,
 ) -> ConicProgram:
     """A small problem over theta: min 1/2 theta' P theta + q' theta for plans x = x0 + T theta
     that meet every constraint term strictly, and extra rows ``G theta <= h`` given as (G, h).
@@ -656,38 +681,77 @@ def small_program_data(
     Inequalities and cone radii that theta moves are tightened by ``margin``; a row fixed by
     the state (e.g. one on xi^1, already decided by nu^0) holds or not whatever theta is.
     The steering cones are not included: the caller's plans keep them by construction.
+    Rows and cones that repeat (a velocity held over the horizon meets the same limit at
+    every step) and fixed rows that hold are dropped: the feasible set is the same
+    (``dedupe=False`` keeps them, for comparison).
     """
-    A = s.A.copy()
-    A.data = step.A_data
-    A = sp.csr_matrix(A)
     (z0, z1), (n0, n1), (c0, c1) = s.plugin_rows
-    parts_A, parts_b, cones = [], [], []
-    if z1 > z0:
-        parts_A.append(A[z0:z1] @ T)
-        parts_b.append(step.b[z0:z1] - A[z0:z1] @ x0)
-        cones.append(ConeSpec(ConeKind.ZERO, z1 - z0))
-    AT_nn = A[n0:n1] @ T
-    moved = np.abs(AT_nn).sum(axis=1) > 0.0
-    rows_nn = [AT_nn, *(G for G, _ in extra)]
-    b_nn = [step.b[n0:n1] - A[n0:n1] @ x0 - margin * moved, *(h for _, h in extra)]
+    pos, idx, ptr = s.plugin_block
+    nz, nn = z1 - z0, n1 - n0
+    Ap = sp.csr_array((step.A_data[pos], idx, ptr), shape=(ptr.size - 1, s.n))
+    # A x + s = b with x = x0 + T theta: rows  -(A T) theta + s = b - A x0  (sign kept as A)
+    AT = np.asarray(Ap @ T)
+    rhs = np.concatenate([step.b[z0:z1], step.b[n0:n1], step.b[c0:c1]]) - Ap @ x0
+    parts_A: list[Array] = []
+    parts_b: list[Array] = []
+    cones: list[ConeSpec] = []
+    if nz:
+        Az, bz = _unique_rows(AT[:nz], rhs[:nz], dedupe)
+        parts_A.append(Az)
+        parts_b.append(bz)
+        cones.append(ConeSpec(ConeKind.ZERO, bz.size))
+    An, bn = AT[nz : nz + nn], rhs[nz : nz + nn]
+    moved = np.abs(An).sum(axis=1) > 0.0
+    keep = moved | (bn < 0.0) | (not dedupe)  # a fixed row that holds says nothing
+    An, bn = _unique_rows(An[keep], bn[keep] - margin * moved[keep], dedupe)
+    rows_nn = [An, *(G for G, _ in extra)]
+    b_nn = [bn, *(h for _, h in extra)]
     parts_A.append(np.vstack(rows_nn))
     parts_b.append(np.concatenate(b_nn))
     cones.append(ConeSpec(ConeKind.NONNEG, parts_b[-1].size))
-    if c1 > c0:
-        b_soc = step.b[c0:c1] - A[c0:c1] @ x0
-        AT_soc = A[c0:c1] @ T
-        row = 0
-        for dim in s.plugin_soc_dims:  # tighten the radius of every cone theta moves
-            if np.any(AT_soc[row : row + dim]):
-                b_soc[row] -= margin
-            row += dim
-        parts_A.append(AT_soc)
-        parts_b.append(b_soc)
-        cones.extend(ConeSpec(ConeKind.SOC, d) for d in s.plugin_soc_dims)
+    row = nz + nn
+    dims = np.asarray(s.plugin_soc_dims, dtype=np.int64)
+    for dim in np.unique(dims):  # cones of one size as one block, each cone a row of it
+        starts = row + np.concatenate([[0], np.cumsum(dims)[:-1]])[dims == dim]
+        sel = starts[:, None] + np.arange(dim)
+        Ac = AT[sel]  # (cones, dim, J)
+        bc = rhs[sel].copy()  # (cones, dim)
+        moves = np.abs(Ac).sum(axis=(1, 2)) > 0.0
+        holds = bc[:, 0] >= np.linalg.norm(bc[:, 1:], axis=1)
+        keep = moves | ~holds | (not dedupe)
+        bc[:, 0] -= margin * moves  # tighten the radius of every cone theta moves
+        J = Ac.shape[2]
+        flat = np.concatenate([Ac[keep].reshape(-1, dim * J), bc[keep]], axis=1)
+        if dedupe:
+            flat = np.unique(flat, axis=0)
+        parts_A.append(flat[:, : dim * J].reshape(-1, J))
+        parts_b.append(flat[:, dim * J :].reshape(-1))
+        cones.extend([ConeSpec(ConeKind.SOC, int(dim))] * flat.shape[0])
     return ConicProgram(
-        sp.csc_matrix(P),
+        _dense_csc(np.triu(P)),
         q,
-        sp.csc_matrix(np.vstack(parts_A)),
+        _dense_csc(np.vstack(parts_A)),
         np.concatenate(parts_b),
         tuple(cones),
     )
+
+
+def _dense_csc(D: Array) -> sp.csc_matrix:
+    """A small dense matrix as CSC with every entry stored (cheaper than scipy's conversion)."""
+    m, n = D.shape
+    return sp.csc_matrix(
+        (
+            np.asarray(D, dtype=float).ravel(order="F"),
+            np.tile(np.arange(m), n),
+            np.arange(0, m * n + 1, m),
+        ),
+        shape=(m, n),
+    )
+
+
+def _unique_rows(A: Array, b: Array, dedupe: bool = True) -> tuple[Array, Array]:
+    """Rows of (A, b) without repeats."""
+    if not (b.size and dedupe):
+        return A, b
+    both = np.unique(np.column_stack([A, b]), axis=0)
+    return both[:, :-1], both[:, -1]

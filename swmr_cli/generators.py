@@ -176,7 +176,7 @@ def _apply_heading(
 def line(
     length: float = 1.0,
     heading_angle: float = 0.0,
-    duration: float = 1.0,
+    duration: float = 2.0,
     dt: float = DEFAULT_DT,
     heading: str = "fixed",
     heading_value: float | None = None,
@@ -212,7 +212,7 @@ def line(
 
 def circle(
     radius: float = 0.5,
-    duration: float = 2.0,
+    duration: float = 8.0,
     turns: float = 1.0,
     dt: float = DEFAULT_DT,
     heading: str = "tangent",
@@ -253,7 +253,7 @@ def circle(
 
 def lemniscate(
     size: float = 1.0,
-    duration: float = 4.0,
+    duration: float = 16.0,
     dt: float = DEFAULT_DT,
     heading: str = "tangent",
     heading_value: float | None = None,

@@ -71,6 +71,9 @@ class StepResult:
         wheel_names: Wheel names, in layout order.
         previous_angles: Steering angles the period started from [rad].
         tau: The period [s].
+        positions: Wheel positions [m], for :attr:`modules`.
+        over_budget: The layout has a time budget and this step took longer than it
+            (``solve_ms`` says by how much; the command is feasible all the same).
     """
 
     nu: Array
@@ -86,6 +89,7 @@ class StepResult:
     previous_angles: Array | None = None
     tau: float = 0.0
     positions: Array | None = None
+    over_budget: bool = False
 
     @property
     def command(self) -> Array:
@@ -304,13 +308,15 @@ class Planner:
         s.previous = plan
         s.moving = moving
         s.all_moving = bool(all_moving)
+        elapsed = 1e3 * (time.perf_counter() - t0)
+        budget = m.time_budget_ms
         return StepResult(
             nu=nu,
             angles=new_angles,
             iterations=0 if solution is None else solution.iterations,
             status=text,
             cost=0.0 if solution is None else solution.cost,
-            solve_ms=1e3 * (time.perf_counter() - t0),
+            solve_ms=elapsed,
             solver_ms=0.0 if solution is None else solution.solver_ms,
             history=() if solution is None else tuple(solution.history),
             solver_iterations=0 if solution is None else solution.solver_iterations,
@@ -318,6 +324,7 @@ class Planner:
             previous_angles=before,
             tau=m.tau,
             positions=m.positions,
+            over_budget=budget is not None and elapsed > budget,
         )
 
 

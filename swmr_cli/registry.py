@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import inspect
+import re
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from types import UnionType
@@ -90,11 +92,25 @@ def resolve(group: str, name: str) -> tuple[Found, Any]:
 
 @dataclass(frozen=True)
 class OptionInfo:
-    """One option of a plugin's options model."""
+    """One option of a plugin's options model.
+
+    Attributes:
+        name: The TOML key.
+        type: A short name of its type, e.g. ``float | None``.
+        default: The default as Python source (``required`` when there is none).
+        value: The default itself (None when required), for JSON.
+        required: Whether the option must be given.
+        description: Its line in the options model's docstring (``Attributes:``), plain text.
+        unit: The unit that description ends with in brackets (``[m/s]`` -> ``m/s``), or None.
+    """
 
     name: str
     type: str
     default: str
+    value: object = None
+    required: bool = False
+    description: str = ""
+    unit: str | None = None
 
 
 @dataclass(frozen=True)
@@ -129,6 +145,58 @@ def _type_name(annotation: object) -> str:
     return getattr(annotation, "__name__", str(annotation))
 
 
+def plain_text(doc: str) -> str:
+    """A docstring fragment without reStructuredText markup (``x`` -> x, :func:`f` -> f)."""
+    text = re.sub(r":\w+:`~?([^`]*)`", r"\1", doc)
+    return " ".join(text.replace("``", "").split())
+
+
+def attribute_docs(cls: object) -> dict[str, str]:
+    """The ``Attributes:`` section of a class's Google-style docstring: name -> description."""
+    doc = inspect.getdoc(cls) or ""
+    out: dict[str, str] = {}
+    lines = doc.splitlines()
+    try:
+        start = next(i for i, ln in enumerate(lines) if ln.strip() == "Attributes:")
+    except StopIteration:
+        return out
+    indent: int | None = None
+    name: str | None = None
+    for ln in lines[start + 1 :]:
+        if not ln.strip():
+            continue
+        depth = len(ln) - len(ln.lstrip())
+        if depth == 0:
+            break
+        indent = depth if indent is None else indent
+        m = re.match(r"(\w+)(?: \([^)]*\))?:\s*(.*)", ln.strip())
+        if depth == indent and m:
+            name = m.group(1)
+            out[name] = m.group(2)
+        elif name is not None and depth > indent:
+            out[name] += " " + ln.strip()
+        else:
+            break
+    return {k: plain_text(v) for k, v in out.items()}
+
+
+def _unit(description: str) -> str | None:
+    """The bracketed unit at the end of an option's description: ``... [m/s].`` -> ``m/s``."""
+    m = re.search(r"\[([^\[\]]+)\]\.?$", description.strip())
+    return m.group(1) if m else None
+
+
+def _json_value(value: object) -> object:
+    """A default as plain JSON (tuples as lists; anything else as its repr)."""
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    if isinstance(value, list | tuple):
+        return [_json_value(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _json_value(v) for k, v in value.items()}
+    return repr(value)
+
+
 def describe(found: Found, base: type | None = None) -> PluginInfo:
     """Import one entry point and describe it; failures become ``error``, never exceptions."""
     try:
@@ -143,10 +211,23 @@ def describe(found: Found, base: type | None = None) -> PluginInfo:
     options_model = getattr(obj, "Options", None)
     opts: list[OptionInfo] = []
     fields = getattr(options_model, "model_fields", {})
+    docs = attribute_docs(options_model) if options_model is not None else {}
     for name, info in fields.items():
-        default = "required" if info.is_required() else repr(info.default)
-        opts.append(OptionInfo(name, _type_name(info.annotation), default))
-    return PluginInfo(found, doc[0] if doc else "", tuple(opts), None)
+        required = info.is_required()
+        default = "required" if required else repr(info.default)
+        text = plain_text(info.description) if info.description else docs.get(name, "")
+        opts.append(
+            OptionInfo(
+                name,
+                _type_name(info.annotation),
+                default,
+                None if required else _json_value(info.default),
+                required,
+                text,
+                _unit(text),
+            )
+        )
+    return PluginInfo(found, plain_text(doc[0]) if doc else "", tuple(opts), None)
 
 
 def describe_all() -> list[PluginInfo]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -130,7 +130,7 @@ class SubproblemSolver:
             self._session = None
             raise
         elapsed = time.perf_counter() - started
-        return SolveResult(result.status, result.x, result.z, result.iterations, elapsed)
+        return replace(result, solve_time=elapsed)
 
 
 @lru_cache(maxsize=32)

@@ -54,9 +54,9 @@ def test_every_generator_is_a_valid_reference(name: str) -> None:
 @pytest.mark.parametrize(
     ("name", "options", "duration"),
     [
-        ("line", {}, 1.0),
-        ("circle", {}, 2.0),
-        ("lemniscate", {}, 4.0),
+        ("line", {}, 2.0),
+        ("circle", {}, 8.0),
+        ("lemniscate", {}, 16.0),
         ("line", {"duration": 3.0, "dt": 0.05}, 3.0),
         ("circle", {"duration": 1.0, "dt": 0.1}, 1.0),
         ("paper-bezier", {"duration": 2.0, "dt": 0.02}, 2.0),

@@ -49,7 +49,8 @@ def test_json_has_csv_contract_and_header(plans: dict[str, Path]) -> None:
     assert h["robot"]["name"] == "imoro" and len(h["robot"]["wheels"]) == 4
     assert h["limits"]["steer_rate"] == pytest.approx(5 * np.pi)
     assert h["planner"]["horizon"] == 6 and h["start"] == "reference"
-    assert "metric (21)" in h["summary"] and h["version"]
+    assert h["summary"]["metric_21"] > 0 and h["version"]
+    assert h["summary"]["steps"] == 100 and h["summary"]["position_error"]["unit"] == "m"
 
 
 def test_predictions(plans: dict[str, Path]) -> None:
@@ -68,7 +69,7 @@ def test_predictions(plans: dict[str, Path]) -> None:
 def test_check_passes_on_written_plans(plans: dict[str, Path], kind: str) -> None:
     code, text = run("check", str(LAYOUT), str(plans[kind]))
     assert code == 0, text
-    assert "all checks hold" in text
+    assert text.startswith("OK: ") and "checks hold" in text.splitlines()[0]
 
 
 def test_check_json_report(plans: dict[str, Path]) -> None:

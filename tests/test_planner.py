@@ -308,3 +308,36 @@ def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
         theta = rng.normal(size=basis.shape[0])
         exact = complete(imoro, step, np.tensordot(theta, basis, 1))
         assert np.allclose(x0 + T @ theta, exact, rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("layout", ["rover6", "asym4", "octo8"])
+def test_small_problems_drop_repeats_not_solutions(layout: str) -> None:
+    """A held velocity meets the same limit at every step: the small problems keep each row
+    once, and their optimum is the one of the problem with every repeat."""
+    from swmr_cli.backends import SolverOptions, default_backend, solve_once
+    from swmr_cli import load_layout
+    from swmr_cli.compile import build_step, horizon_for, small_program_data
+    from swmr_cli.reference import window
+    from swmr_cli.strategies import hold_basis, plan_map
+
+    model = load_layout(Path(__file__).resolve().parents[1] / "layouts" / f"{layout}.toml")
+    ref = resample(paper_bezier(), model.tau)
+    planner = Planner(model, np.array([0.2, 0.1, 0.3]))
+    h = horizon_for(model, planner.nu0, ref[3, 1:4], window(ref, 3, model.K))
+    step = build_step(model, planner._structure, h, planner._state.directions(None))
+    x0, T = plan_map(model, step, hold_basis(model.K))
+    rng = np.random.default_rng(0)
+    P = np.eye(3) + 0.1 * np.ones((3, 3))
+    q = rng.normal(size=3) * 5
+    small = small_program_data(planner._structure, step, x0, T, P, q, [], 1e-7)
+    full = small_program_data(planner._structure, step, x0, T, P, q, [], 1e-7, dedupe=False)
+    assert small.m * 2 <= full.m  # at least half the rows were repeats
+    a = solve_once(default_backend(), small, SolverOptions())
+    b = solve_once(default_backend(), full, SolverOptions())
+    assert a.x is not None and b.x is not None
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-5)  # at the solver's tolerance
+
+    def value(x: np.ndarray) -> float:
+        return float(0.5 * x @ P @ x + q @ x)
+
+    assert value(a.x) == pytest.approx(value(b.x), rel=1e-7, abs=1e-9)

@@ -442,9 +442,13 @@ def test_contract_breach_cli_names_file_and_field(fakes: Path, tmp_path: Path) -
 
 
 def _row(output: str, name: str) -> str:
-    lines = [ln for ln in output.splitlines() if f" {name} " in ln]
-    assert len(lines) == 1, (name, output)
-    return lines[0]
+    """A plugin's block of the plain listing: its line (group, name, source, description, tab
+    separated, never wrapped) and its option lines (indented by a tab)."""
+    lines = output.splitlines()
+    at = [i for i, ln in enumerate(lines) if not ln.startswith("\t") and ln.split("\t")[1] == name]
+    assert len(at) == 1, (name, output)
+    end = next((j for j in range(at[0] + 1, len(lines)) if not lines[j].startswith("\t")), None)
+    return "\n".join(lines[at[0] : end])
 
 
 def test_plugins_command_lists_fakes_and_marks_broken(fakes: Path) -> None:
@@ -464,7 +468,7 @@ def test_plugins_command_lists_fakes_and_marks_broken(fakes: Path) -> None:
     assert "broken:" not in _row(res.output, "wheel_speed")
     # the table keeps the sorted order of discovery
     order = [n for n in ("aaa_first", "acceleration", "fake_speed", "wheel_speed")]
-    pos = [res.output.index(f" {n} ") for n in order]
+    pos = [res.output.index(f"\t{n}\t") for n in order]
     assert pos == sorted(pos)
 
 
@@ -575,7 +579,7 @@ def test_good_fake_constraint_constrains_plan_and_is_audited(fakes: Path, tmp_pa
     assert failed == ["fake_speed"]
     res = runner.invoke(app, ["check", str(path), str(bad)], env=WIDE)
     assert res.exit_code == 1
-    assert "fake_speed" in res.output and "violations found" in res.output
+    assert res.output.startswith("FAIL: 1 of ") and "fake_speed" in res.output.splitlines()[0]
 
 
 # --------------------------------------------------------------------------------------------
@@ -650,9 +654,9 @@ def test_keepout_plans_and_is_audited(keepout: None, tmp_path: Path) -> None:
     assert cols["y"].max() <= KEEPOUT_Y
     assert cols["y"].max() > KEEPOUT_Y - 1e-3  # the constraint is active
 
-    res = runner.invoke(app, ["check", str(path), str(out)], env=WIDE)
+    res = runner.invoke(app, ["check", str(path), str(out), "--all"], env=WIDE)
     assert res.exit_code == 0, res.output
-    assert "keepout[0]" in res.output and "all checks hold" in res.output
+    assert "keepout[0]" in res.output and res.output.startswith("OK: ")
 
     # Shift the whole path up by 0.1 m: poses still follow from the velocities (translation),
     # wheels untouched, so only keepout can fail.
@@ -662,7 +666,7 @@ def test_keepout_plans_and_is_audited(keepout: None, tmp_path: Path) -> None:
     _write_plan(bad, raw, header)
     res = runner.invoke(app, ["check", str(path), str(bad)], env=WIDE)
     assert res.exit_code == 1, res.output
-    assert "keepout[0]" in res.output and "violations found" in res.output
+    assert res.output.startswith("FAIL: ") and "keepout[0]" in res.output.splitlines()[0]
     code, report = _check_json(path, bad)
     assert code == 1
     failed = [c["check"] for c in report["checks"] if not c["ok"]]
@@ -687,7 +691,7 @@ def test_keepout_tight_line_holds_on_the_executed_path(
     assert res.exit_code == 0, res.output
     cols = read_plan(out)
     assert c - 1e-3 < cols["y"].max() <= c
-    assert "infeasible" not in set(cols["status"])
+    assert "infeasible" not in {s.split(":")[0] for s in cols["status"]}
     res = runner.invoke(app, ["check", str(path), str(out)], env=WIDE)
     assert res.exit_code == 0, res.output
 
@@ -712,7 +716,7 @@ def test_sliding_along_a_keepout_under_an_acceleration_limit_stays_feasible(
     res = runner.invoke(app, ["plan", str(path), "--ref", str(ref), "-o", str(out), "-q"], env=WIDE)
     assert res.exit_code == 0, res.output
     statuses = read_plan(out)["status"]
-    assert "infeasible" not in list(statuses)
+    assert "infeasible" not in {s.split(":")[0] for s in statuses}
     res = runner.invoke(app, ["check", str(path), str(out)], env=WIDE)
     assert res.exit_code == 0, res.output
 
@@ -750,6 +754,6 @@ def test_plan_without_feasible_command_warns_and_exits_1(keepout: None, tmp_path
     assert res.exit_code == 1
     assert "no feasible command" in res.output and "swmr check" in res.output
     status = read_plan(out)["status"]
-    assert "infeasible" in set(status)
+    assert "infeasible" in {s.split(":")[0] for s in status}
     res = runner.invoke(app, ["check", str(layout), str(out)], env=WIDE)
     assert res.exit_code == 1  # the stop it had to command breaks the acceleration limit

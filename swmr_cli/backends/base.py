@@ -108,16 +108,18 @@ class SolveResult:
         status: How the solve ended.
         x: Primal point, shape (n,), or None when the backend gave none or one of the wrong
             shape or with a non-finite entry (checked here, once, for every backend).
-        z: Dual variables of the constraint rows, shape (m,), or None likewise.
         iterations: The backend's own iterations (interior-point steps for Clarabel).
         solve_time: Wall time of the update and solve calls [s].
+        z_raw: The dual variables as the backend gave them (see :attr:`z`).
+        m: Number of constraint rows (the expected size of ``z``).
     """
 
     status: SolveStatus
     x: Array | None
-    z: Array | None
     iterations: int
     solve_time: float
+    z_raw: Any = None
+    m: int = 0
 
     @staticmethod
     def checked(
@@ -129,10 +131,14 @@ class SolveResult:
         iterations: int,
         solve_time: float,
     ) -> SolveResult:
-        """A result whose ``x`` and ``z`` are kept only when finite and of the right shape."""
-        return SolveResult(
-            status, _vector(x, n), _vector(z, m), max(int(iterations), 0), solve_time
-        )
+        """A result whose ``x`` is kept only when finite and of the right shape."""
+        return SolveResult(status, _vector(x, n), max(int(iterations), 0), solve_time, z, m)
+
+    @property
+    def z(self) -> Array | None:
+        """Dual variables of the constraint rows, shape (m,), or None when missing, of the
+        wrong shape or not finite (converted on first use: the hot path never reads them)."""
+        return _vector(self.z_raw, self.m)
 
     @property
     def usable(self) -> bool:
