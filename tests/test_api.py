@@ -11,7 +11,7 @@ import pytest
 
 import swmr_cli as swmr
 from swmr_cli.audit import PlanData, audit
-from swmr_cli.backends import ConicProgram, SolverOptions, SolveResult, SolveStatus
+from swmr_cli.backends import ConicProgram, SolveResult, SolverOptions, SolveStatus
 from swmr_cli.errors import SolverError
 from swmr_cli.model import Model
 from swmr_cli.reference import paper_bezier
@@ -32,7 +32,7 @@ def test_readme_loop_runs_as_written(monkeypatch: pytest.MonkeyPatch) -> None:
     assert code is not None
     monkeypatch.chdir(ROOT)
     namespace: dict[str, object] = {}
-    exec(compile(code.group(1), "README.md", "exec"), namespace)  # noqa: S102
+    exec(compile(code.group(1), "README.md", "exec"), namespace)
     assert namespace["k"] == 99
     # from rest, with 2 % slip, it still follows the paper's reference closely
     assert float(namespace["worst"]) < 0.2  # type: ignore[arg-type]
@@ -86,7 +86,10 @@ def _disturbed_loop(model: Model, steps: int, seed: int) -> list[tuple[str, list
             pose, swmr.window(ref, k, model.K), swmr.Measured(measured_nu, measured_angles)
         )
         out.append(
-            (res.status, _command_violations(model, _command_rows(model, measured_nu, measured_angles, res)))
+            (
+                res.status,
+                _command_violations(model, _command_rows(model, measured_nu, measured_angles, res)),
+            )
         )
         pose = swmr.integrate(pose, measured_nu, model.tau)
         velocity = np.array(res.command)

@@ -314,8 +314,8 @@ def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
 def test_small_problems_drop_repeats_not_solutions(layout: str) -> None:
     """A held velocity meets the same limit at every step: the small problems keep each row
     once, and their optimum is the one of the problem with every repeat."""
-    from swmr_cli.backends import SolverOptions, default_backend, solve_once
     from swmr_cli import load_layout
+    from swmr_cli.backends import SolverOptions, default_backend, solve_once
     from swmr_cli.compile import build_step, horizon_for, small_program_data
     from swmr_cli.reference import window
     from swmr_cli.strategies import hold_basis, plan_map
