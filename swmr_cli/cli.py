@@ -254,6 +254,7 @@ def plan(
         figures = plan_summary(model, sim)
         if kind is Format.json:
             header = _header(config, model, sim, start.value, ref, figures)
+            header["method"] = method.value
             atomic_write(output, plan_json(sim, model.wheel_names, header, predictions))
         elif kind in (Format.traj, Format.ros):
             files = [(output, _interop_text(kind, config, model, sim, output, interop))]

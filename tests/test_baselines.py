@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -170,6 +171,13 @@ def test_elmpc_plan_through_the_cli(tmp_path: Path) -> None:
     )
     assert code == 0, text
     code, text = run_cli("check", layout, str(out))
+    assert code == 0, text
+    js = tmp_path / "p.json"
+    args = ["plan", layout, "--ref", str(ref), "--method", "elmpc", "--start", "reference"]
+    code, text = run_cli(*args, "-o", str(js))
+    assert code == 0, text
+    assert json.loads(js.read_text())["header"]["method"] == "elmpc"
+    code, text = run_cli("check", layout, str(js))
     assert code == 0, text
 
 
