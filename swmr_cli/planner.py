@@ -12,7 +12,7 @@ import numpy as np
 from .backends import Backend, default_backend
 from .compile import Structure, build_structure, horizon_for
 from .errors import StateError
-from .kinematics import STOP_SPEED, next_angles, signed_speeds, wrap_half_pi
+from .kinematics import STOP_SPEED, next_angles, signed_speeds, wheel_velocities, wrap_half_pi
 from .model import Model
 from .solve import IterationRecord, Solution, SubproblemSolver, algorithm1
 from .status import Status, status
@@ -105,10 +105,7 @@ class StepResult:
     def modules(self) -> tuple[ModuleState, ...]:
         """Per-wheel command (angle, signed speed, steering rate), in layout order."""
         assert self.positions is not None and self.previous_angles is not None
-        d = self.positions
-        vx, vy, om = (float(v) for v in self.nu[1])
-        z = np.stack([vx - om * d[:, 1], vy + om * d[:, 0]], axis=-1)
-        speeds = signed_speeds(z, self.angles)
+        speeds = signed_speeds(wheel_velocities(self.nu[1], self.positions), self.angles)
         rates = (self.angles - self.previous_angles) / self.tau
         return tuple(
             ModuleState(name, float(a), float(v), float(r))

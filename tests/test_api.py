@@ -272,3 +272,24 @@ def test_solve_result_keeps_only_finite_answers_of_the_right_shape() -> None:
     assert SolveResult.checked(SolveStatus.SOLVED, [1.0, math.nan], None, 2, 1, 5, 0.1).x is None
     assert SolveResult.checked(SolveStatus.SOLVED, [1.0], None, 2, 1, 5, 0.1).x is None
     assert not SolveResult.checked(SolveStatus.PRIMAL_INFEASIBLE, [1, 2], None, 2, 1, 1, 0).usable
+
+
+def test_walls_between_rooms() -> None:
+    """Only backends/clarabel_.py imports clarabel; the planner's rooms never import the CLI
+    or reach the solver except through the backend protocol."""
+    import ast
+
+    package = ROOT / "swmr_cli"
+    for path in package.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        names = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names.update(a.name.split(".")[0] for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+        rel = path.relative_to(package).as_posix()
+        if rel != "backends/clarabel_.py":
+            assert "clarabel" not in names, rel
+        if rel in ("planner.py", "strategies.py", "solve.py", "compile.py", "motion.py"):
+            assert not names & {"typer", "rich", "clarabel"}, rel
