@@ -293,3 +293,78 @@ def test_walls_between_rooms() -> None:
             assert "clarabel" not in names, rel
         if rel in ("planner.py", "strategies.py", "solve.py", "compile.py", "motion.py"):
             assert not names & {"typer", "rich", "clarabel"}, rel
+
+
+class _Clock:
+    """A fake ``time`` module: the planner's clock advances only when the backend solves."""
+
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def perf_counter(self) -> float:
+        return self.now
+
+
+class _Slow:
+    """A backend whose every solve takes ``cost`` seconds of the fake clock, cut at its time
+    limit when ``honour`` (as Clarabel's time limit does), or not (a blocking solve)."""
+
+    name = "slow"
+
+    def __init__(self, clock: _Clock, cost: float, honour: bool):
+        from swmr_cli.backends.clarabel_ import ClarabelBackend
+
+        self.inner, self.clock, self.cost, self.honour = ClarabelBackend(), clock, cost, honour
+        self.limits: list[float | None] = []
+
+    def setup(self, program: ConicProgram, options: SolverOptions) -> _Slow:
+        self.session = self.inner.setup(program, options)
+        return self
+
+    def update(self, **data: np.ndarray | None) -> None:
+        self.session.update(**data)
+
+    def solve(self, time_limit: float | None = None) -> SolveResult:
+        from dataclasses import replace
+
+        self.limits.append(time_limit)
+        result = self.session.solve(None)
+        spent = self.cost
+        if self.honour and time_limit is not None and time_limit < spent:
+            spent = time_limit
+            result = replace(result, status=SolveStatus.MAX_TIME)
+        self.clock.now += spent
+        return result
+
+
+@pytest.mark.parametrize("honour", [True, False])
+def test_the_budget_counts_every_solve(
+    imoro: Model, monkeypatch: pytest.MonkeyPatch, honour: bool
+) -> None:
+    import swmr_cli.planner
+    import swmr_cli.solve
+    import swmr_cli.strategies
+
+    clock = _Clock()
+    for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
+        monkeypatch.setattr(module, "time", clock)
+    model = imoro.with_settings(max_iterations=3, time_budget_ms=1.0)
+    backend = _Slow(clock, cost=0.6e-3, honour=honour)
+    ref = swmr.resample(paper_bezier(), model.tau)
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
+    planner = swmr.Planner(model, nu0, backend=backend)  # type: ignore[arg-type]
+    pose = ref[0, 1:4].copy()
+    for k in range(10):
+        backend.limits.clear()
+        res = planner.step(pose, swmr.window(ref, k, model.K))
+        status = swmr.Status.parse(res.status)
+        assert status.outcome is swmr.Outcome.TIME_BUDGET, res.status
+        assert status.feasible_command
+        # every solve got the time left, less what the rest of the iteration needs
+        assert all(limit is not None and limit > 0 for limit in backend.limits)
+        if honour:
+            assert res.solve_ms <= 1.0 + 1e-9 and not res.over_budget
+            assert len(backend.limits) == 2  # 0.6 ms, then the 0.3 ms left
+        else:  # a blocking solve overruns once, then no subproblem starts
+            assert len(backend.limits) == 2 and res.over_budget
+        pose = swmr.integrate(pose, res.nu[0], model.tau)
