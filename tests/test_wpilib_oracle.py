@@ -266,3 +266,25 @@ def test_our_sample_at_is_choreolibs(choreo, tmp_path: Path) -> None:  # type: i
             [s.x, s.y, s.vx, s.vy, s.omega], abs=1e-12
         )
         assert abs(math.remainder(got[3] - s.heading, 2 * math.pi)) < 1e-12
+
+
+def test_choreolib_loads_the_file_swmr_plan_writes(choreo, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from .conftest import read_plan, run_cli
+
+    ref = ROOT / "examples" / "paper_bezier.csv"
+    for out in (tmp_path / "p.traj", tmp_path / "p.csv"):
+        code, text = run_cli("plan", str(LAYOUT), "--ref", str(ref), "-o", str(out), "-q")
+        assert code == 0, text
+    plan = read_plan(tmp_path / "p.csv")
+    traj = choreo.load_swerve_trajectory_string((tmp_path / "p.traj").read_text())
+    t = plan["t"] - plan["t"][0]
+    assert len(traj.samples) == t.size and traj.name == "p"
+    for k in (1, 17, 50, 83, t.size - 1):
+        s = traj.sample_at(float(t[k]))
+        assert math.hypot(s.x - plan["x"][k], s.y - plan["y"][k]) < 1e-4
+        assert abs(math.remainder(s.heading - plan["psi"][k], 2 * math.pi)) < 1e-4
+        if k + 1 < t.size:
+            s = traj.sample_at(float(t[k] + 0.25 * (t[k + 1] - t[k])))
+            x = plan["x"][k] + 0.25 * (plan["x"][k + 1] - plan["x"][k])
+            y = plan["y"][k] + 0.25 * (plan["y"][k + 1] - plan["y"][k])
+            assert math.hypot(s.x - x, s.y - y) < 1e-3
