@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..audit import PlanData, derive_angles
+from ..audit import STOP_SPEED, PlanData, derive_angles
 from ..errors import ConfigError, PlanError, ReferenceFileError, SwmrError
 from ..reference import MAX_STEPS
 from ..terms import Array
@@ -302,7 +302,7 @@ def _angles(z: Array, initial: Array | None) -> Array:
             )[:, 0]
             out[:, n] = ax[1:] + (a0 - ax[0])
             continue
-        moving = np.flatnonzero(np.hypot(zx, zy) > 1e-9)
+        moving = np.flatnonzero(np.hypot(zx, zy) > STOP_SPEED)
         if moving.size == 0:
             continue
         f = int(moving[0])
@@ -353,7 +353,8 @@ def parse_angles(text: str, count: int) -> Array:
 def load_traj_plan(path: str | Path, model: Model, initial_angles: Array | None = None) -> PlanData:
     """A ``.traj`` as a plan for ``swmr check``, as a robot at the layout's tau would run it.
 
-    Each period t_0 + k*tau is sampled as ChoreoLib's ``sample_at`` does; the field-frame
+    Each period t_0 + k*tau is sampled as ChoreoLib's ``sample_at`` does (a sample itself at
+    its own time, see :func:`sample_at`); the field-frame
     velocity is rotated into the chassis frame by the sampled heading; wheel angles follow the
     audit's rule (heading modulo pi nearest the previous one, held while stopped) from
     ``initial_angles`` or, without them, from each wheel's first moving sample. The audit's
