@@ -20,7 +20,7 @@ from .compile import (
     predicted_poses,
 )
 from .errors import SolverError
-from .kinematics import steer_rotations
+from .kinematics import STOP_SPEED, steer_rotations
 from .model import Model
 from .status import Outcome
 from .terms import Array, ConstraintTerm, Trajectory
@@ -153,6 +153,19 @@ def _prediction(model: Model, step: StepData, nu: Array, Z: Array) -> Trajectory
     )
 
 
+def _only_stopped_fail(products: Array, prev: Array, Z: Array) -> bool:
+    """Every negative cone product belongs to a wheel at or below the stop speed at one end
+    of its step: that wheel is stopped (it keeps its angle, as the angle update does), and a
+    stop meets the steering limit. Solver noise of 1e-13 m/s on a wheel at the centre of
+    rotation otherwise fails the check (products of -1e-27) and stalls the planner."""
+    if not np.isfinite(products).all():  # NaN or overflow fails, whatever the speeds
+        return False
+    stopped = (np.hypot(Z[..., 0], Z[..., 1]) <= STOP_SPEED) | (
+        np.hypot(prev[..., 0], prev[..., 1]) <= STOP_SPEED
+    )
+    return bool(np.all((products >= 0.0) | stopped[..., None]))
+
+
 def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> bool:
     """Exact float64 check of P^K (eq. 14) at velocities nu^1..nu^K, with a tiny margin.
 
@@ -168,8 +181,9 @@ def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> b
     prev = np.concatenate([directions[None], Z[:-1]])  # heading / velocity before each step
     # (R_i a)' b >= 0 for i = 1, 2 (eq. 12), all wheels and steps at once
     Rab = (prev @ RR).reshape(K, N, 2, 2) * Z[:, :, None, :]  # (K, N, i, xy)
-    lowest = np.minimum.reduce(Rab[..., 0] + Rab[..., 1], axis=None)
-    if not lowest >= 0.0:  # written so that NaN (e.g. from overflow) fails too
+    products = Rab[..., 0] + Rab[..., 1]
+    lowest = np.minimum.reduce(products, axis=None)
+    if not lowest >= 0.0 and not _only_stopped_fail(products, prev, Z):
         return False
     if not model.constraints:
         return True

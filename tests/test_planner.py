@@ -341,3 +341,40 @@ def test_small_problems_drop_repeats_not_solutions(layout: str) -> None:
         return float(0.5 * x @ P @ x + q @ x)
 
     assert value(a.x) == pytest.approx(value(b.x), rel=1e-7, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "wheels",
+    [
+        # imoro plus a fifth wheel at the centre of rotation
+        [(0.3275, 0.1675), (-0.3275, 0.1675), (0.3275, -0.1675), (-0.3275, -0.1675), (0, 0)],
+        [(0.4, 0.0), (0.0, 0.0), (-0.4, 0.0)],  # three colinear wheels
+    ],
+)
+def test_a_wheel_at_the_centre_of_rotation_is_a_stopped_wheel(
+    imoro: Model, wheels: list[tuple[float, float]], tmp_path: Path
+) -> None:
+    """Spinning in place, a wheel at the centre gets only solver noise (about 1e-13 m/s); its
+    cone products (about -1e-27) must not reject every answer: the robot follows the
+    reference's stop as the four-wheel robot does, not nine periods late."""
+    t = np.arange(0.0, 2.6001, imoro.tau)
+    ref = np.column_stack([t, 0 * t, 0 * t, np.where(t < 2.0, 2.0 * t, 4.0)])
+    base = simulate(imoro, ref, "reference")
+    data = {
+        "robot": {
+            "name": "centre",
+            "wheels": [
+                {"name": f"w{i}", "position": [float(x), float(y)]}
+                for i, (x, y) in enumerate(wheels)
+            ],
+        },
+        "limits": {"steer_rate": imoro.steer_rate},
+        "planner": {"tau": imoro.tau, "horizon": imoro.K, "max_iterations": 3},
+        "cost": {"type": "tracking", "q": [30.0, 30.0, 1.0], "r": [0.3, 0.3, 0.3]},
+        "constraints": [{"type": "wheel_speed", "max": 5.0}],
+    }
+    model = build_model(parse_config(data, "<centre>"))
+    sim = simulate(model, ref, "reference")
+    assert not [s for s in sim.status if s.endswith(":kept:infeasible")]
+    np.testing.assert_allclose(sim.nu[:, 2], base.nu[:, 2], rtol=0, atol=1e-3)
+    check_simulation(model, sim, tmp_path / "plan.csv")
