@@ -211,9 +211,11 @@ def test_plugins_json() -> None:
     assert "``" not in text
 
 
-@pytest.mark.parametrize("command", ["plan", "check", "plot", "plugins", "ref", "init", "version"])
+@pytest.mark.parametrize(
+    "command", ["", "plan", "check", "plot", "plugins", "ref", "init", "bench", "serve", "version"]
+)
 def test_help_without_markup_and_flags_without_value(command: str) -> None:
-    code, text = run_cli(command, "--help")
+    code, text = run_cli(*([command] if command else []), "--help")
     assert code == 0
     assert "``" not in text and ":func:" not in text
     for line in text.splitlines():
