@@ -68,24 +68,18 @@ class CVXPY(BaselineState):
         g = cp.sum_squares(cp.multiply(e, np.sqrt(q)[None, :])) + cp.sum_squares(
             cp.multiply(np.sqrt(pb.r), u)
         )
-        self._g = g
         objective = g + model.rho * cp.sum_squares(u - self._u_hat)
         self._prob = cp.Problem(cp.Minimize(objective), cons)
         assert self._prob.is_dpp()
 
     def _set_balls(self, x_hat: Array) -> None:
+        """w = a_hat + M b_hat, M' w and ||w|| of every ball, in the order of ``_balls``."""
         pb = self.problem
         z = pb.wheels(x_hat)  # (K, N, 2)
-        off = np.empty(4 * len(self._balls))
-        rad = np.empty(len(self._balls))
-        for j, (k, n, i) in enumerate(self._balls):
-            M = pb.M[i]
-            w = z[k - 2, n] + M @ z[k - 1, n]
-            off[4 * j : 4 * j + 2] = w
-            off[4 * j + 2 : 4 * j + 4] = M.T @ w
-            rad[j] = np.hypot(w[0], w[1])
-        self._offset.value = off
-        self._radius.value = rad
+        w = z[:-1, :, None, :] + np.einsum("ipq,knq->knip", pb.M, z[1:])  # (K-1, N, 2, 2)
+        mtw = np.einsum("iqp,kniq->knip", pb.M, w)
+        self._offset.value = np.concatenate([w, mtw], axis=3).reshape(-1)
+        self._radius.value = np.hypot(w[..., 0], w[..., 1]).reshape(-1)
 
     def _feasible(self, x: Array, d: Array) -> bool:
         pb = self.problem
@@ -112,6 +106,7 @@ class CVXPY(BaselineState):
         d0 = np.zeros(3 * m.K)
         d0[:3] = self.nu0
         self._d0.value = d0
+        P, q, c0 = pb.quadratic(self.nu0, pose, reference)  # g in numpy (CVXPY's .value is slow)
         solver_ms = 0.0
         history: list[float] = []
         status = "max_iterations:cvxpy"
@@ -136,13 +131,12 @@ class CVXPY(BaselineState):
                 break
             x_new = np.array(value, dtype=float)
             done += 1
-            history.append(float(self._g.value))
+            history.append(float(0.5 * x_new @ P @ x_new + q @ x_new + c0))
             step = float(np.linalg.norm(pb.D @ (x_new - x_hat)))
             x_hat = x_new
             if step < m.tolerance:
                 status = "converged:cvxpy"
                 break
-        P, q, c0 = pb.quadratic(self.nu0, pose, reference)
         cost = float(0.5 * x_hat @ P @ x_hat + q @ x_hat + c0)
         return self.commit(
             x_hat, status, done, cost, t0, solver_ms, tuple(history), solver_iterations
