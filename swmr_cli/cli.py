@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any
@@ -20,19 +22,20 @@ from .config import Config, load_config
 from .errors import ConfigError, PluginError, ReferenceFileError, SwmrError
 from .model import Model, build_model
 from .planio import (
+    PlanWriter,
     atomic_write,
     atomic_write_all,
-    plan_csv,
-    plan_json,
     predictions_csv,
     predictions_path,
 )
 from .reference import read_reference, resample
-from .simulate import Simulation, simulate
+from .simulate import PlanRow, Rows, Simulation, blocks, closed_loop, collect
+from .status import Status
 from .summary import (
     BINDING_USE,
     DEFAULT_MAX_ERROR,
-    binding_at,
+    LimitUse,
+    PlanFigures,
     percent,
     plan_summary,
     summary_rows,
@@ -106,7 +109,7 @@ def summary(model: Model, sim: Simulation) -> list[tuple[str, str]]:
 
 
 def _header(
-    config: Config, model: Model, sim: Simulation, start: str, ref: Path, figures: dict[str, Any]
+    config: Config, model: Model, start: str, ref: Path, figures: dict[str, Any]
 ) -> dict[str, Any]:
     return {
         "version": __version__,
@@ -137,20 +140,66 @@ def _header(
     }
 
 
-def _simulate(
+#: Rows that ``swmr plan`` writes and summarises at a time (its memory does not grow with T).
+PLAN_BLOCK = 256
+
+
+def _closed_loop(
     model: Model,
     samples: np.ndarray,
     start: str,
     sources: tuple[str, str],
     progress: Any = None,
     make_planner: Any = None,
-) -> Simulation:
-    """simulate(), naming the file an error is about: (layout, reference)."""
+) -> Iterator[PlanRow]:
+    """closed_loop(), naming the file an error is about: (layout, reference)."""
     try:
-        return simulate(model, samples, start, progress, make_planner=make_planner)
+        rows = closed_loop(model, samples, start, progress, make_planner=make_planner)
     except SwmrError as e:
         e.source = e.source or (sources[1] if e.field == "--start" else sources[0])
         raise
+    return _naming(rows, sources[0])
+
+
+def _naming(rows: Iterator[PlanRow], layout: str) -> Iterator[PlanRow]:
+    """The rows; an error while planning them names the layout."""
+    try:
+        yield from rows
+    except SwmrError as e:
+        e.source = e.source or layout
+        raise
+
+
+@contextmanager
+def _progress(quiet: bool, total: int) -> Iterator[Callable[[int, int], None] | None]:
+    """A progress bar on stderr (none with --quiet), as a (done, total) callback."""
+    if quiet:
+        yield None
+        return
+    with Progress(
+        TextColumn("planning"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=err,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("plan", total=total)
+        yield lambda done, _t: bar.update(task, completed=done)
+
+
+class _Stops:
+    """Steps with no feasible command: how many, and the first."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.first: int | None = None
+
+    def add(self, rows: Rows) -> None:
+        for k, s in zip(rows.k.tolist(), rows.status, strict=True):
+            if not Status.parse(s).feasible_command:
+                self.count += 1
+                self.first = k if self.first is None else self.first
 
 
 @app.command()
@@ -229,46 +278,34 @@ def plan(
                 source=str(output.parent),
                 field="--output",
             )
-        if quiet:
-            sim = _simulate(
-                model, samples, start.value, (str(layout), str(ref)), None, make_planner
-            )
-        else:
-            with Progress(
-                TextColumn("planning"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TimeElapsedColumn(),
-                console=err,
-                transient=True,
-            ) as bar:
-                task = bar.add_task("plan", total=samples.shape[0] - 1)
-                sim = _simulate(
-                    model,
-                    samples,
-                    start.value,
-                    (str(layout), str(ref)),
-                    progress=lambda done, _t: bar.update(task, completed=done),
-                    make_planner=make_planner,
-                )
-        figures = plan_summary(model, sim)
-        if kind is Format.json:
-            header = _header(config, model, sim, start.value, ref, figures)
-            header["method"] = method.value
-            atomic_write(output, plan_json(sim, model.wheel_names, header, predictions))
-        elif kind in (Format.traj, Format.ros):
-            files = [(output, _interop_text(kind, config, model, sim, output, interop))]
-            if predictions:
-                files.append((predictions_path(output), predictions_csv(sim)))
-            atomic_write_all(files)
-        else:
-            files = [(output, plan_csv(sim, model.wheel_names))]
-            if predictions:
-                files.append((predictions_path(output), predictions_csv(sim)))
-            atomic_write_all(files)
+        acc, stops = PlanFigures(model), _Stops()
+        sources = (str(layout), str(ref))
+        with _progress(quiet, samples.shape[0] - 1) as progress:
+            rows = _closed_loop(model, samples, start.value, sources, progress, make_planner)
+            if kind in (Format.csv, Format.json):
+                # streamed: rows go to the file block by block and into the summary; the
+                # JSON header (with the summary) comes last
+                json_format = kind is Format.json
+                with PlanWriter(output, model.wheel_names, json_format, predictions) as w:
+                    for block in blocks(rows, PLAN_BLOCK, model.K):
+                        w.write(block)
+                        acc.add(block)
+                        stops.add(block)
+                    figures = acc.result()
+                    header = _header(config, model, start.value, ref, figures)
+                    header["method"] = method.value
+                    w.commit(header)
+            else:  # .traj and ROS documents are built from the whole run
+                sim = collect(rows, model.K)
+                acc.add(sim.rows())
+                stops.add(sim.rows())
+                figures = acc.result()
+                files = [(output, _interop_text(kind, config, model, sim, output, interop))]
+                if predictions:
+                    files.append((predictions_path(output), predictions_csv(sim)))
+                atomic_write_all(files)
     except SwmrError as e:
         raise _fail(e) from None
-    stopped = [k for k, s in enumerate(sim.status) if s == "infeasible"]
     if not quiet:
         table = Table(title=f"{model.name}: {output}")
         table.add_column("figure")
@@ -276,13 +313,13 @@ def plan(
         for name, value in summary_rows(figures):
             table.add_row(name, value)
         out.print(table)
-    off = _tracking_warning(model, sim, figures, max_error)
+    off = _tracking_warning(figures, acc.binding(), max_error)
     if off:
         err.print(f"[bold yellow]warning:[/] {escape(off)}", highlight=False, soft_wrap=True)
-    if stopped:
+    if stops.count:
         err.print(
-            f"[bold red]warning:[/] {len(stopped)} step(s) had no feasible command (first: "
-            f"k = {stopped[0]}); the planner commanded a stop there and the plan breaks a "
+            f"[bold red]warning:[/] {stops.count} step(s) had no feasible command (first: "
+            f"k = {stops.first}); the planner commanded a stop there and the plan breaks a "
             f"limit: run swmr check {escape(str(layout))} {escape(str(output))}",
             highlight=False,
             soft_wrap=True,
@@ -367,15 +404,18 @@ def _interop_text(
     return traj_text(output.stem, sim.t, sim.poses, sim.nu, choreo_config)
 
 
-def _tracking_warning(
-    model: Model, sim: Simulation, figures: dict[str, Any], max_error: float
-) -> str | None:
-    """The --max-error warning of ``swmr plan`` (None when the robot stayed close enough)."""
+def _tracking_warning(figures: dict[str, Any], bind: LimitUse, max_error: float) -> str | None:
+    """The --max-error warning of ``swmr plan`` (None when the robot stayed close enough).
+
+    Args:
+        figures: The plan's summary.
+        bind: The limit most used before the worst position error (``PlanFigures.binding``).
+        max_error: --max-error [m].
+    """
     pos = figures["position_error"]
     if not pos["max"] > max_error:
         return None
     k = int(pos["max_k"])
-    bind = binding_at(model, sim, k)
     use = bind.use
     if use is not None and use < BINDING_USE:
         why = f"no limit was binding there (most used: {bind.where} at {percent(use)})"

@@ -177,13 +177,17 @@ class PlanWriter:
         self._stream: _PlanStream | None = None
 
     def __enter__(self) -> PlanWriter:
-        main = self._open(self.path)
-        side: TextIO | None = None
-        if self.predictions and self.json_format:
-            side = self._spool()
-        elif self.predictions:
-            side = self._open(predictions_path(self.path))
-        self._stream = _PlanStream(main, side, self.json_format, self.wheel_names)
+        try:
+            main = self._open(self.path)
+            side: TextIO | None = None
+            if self.predictions and self.json_format:
+                side = self._spool()
+            elif self.predictions:
+                side = self._open(predictions_path(self.path))
+            self._stream = _PlanStream(main, side, self.json_format, self.wheel_names)
+        except BaseException:  # __exit__ does not run when __enter__ fails
+            self.__exit__(None, None, None)
+            raise
         return self
 
     def _open(self, path: Path) -> TextIO:

@@ -360,8 +360,18 @@ def simulate(
             :class:`Planner` (e.g. a baseline of :mod:`swmr_cli.baselines` with the same
             ``step``, ``nu0`` and ``angles``).
     """
-    rows = list(closed_loop(model, samples, start, progress, trace, make_planner))
-    b = Rows.stack(rows, rows[0].nu, model.K)
+    return collect(closed_loop(model, samples, start, progress, trace, make_planner), model.K)
+
+
+def collect(rows: Iterable[PlanRow], K: int) -> Simulation:
+    """A whole stream of rows 0..T (e.g. from :func:`closed_loop`) as one Simulation.
+
+    Args:
+        rows: The rows, in order, starting with row 0.
+        K: The horizon of the planner that made them.
+    """
+    got = list(rows)
+    b = Rows.stack(got, got[0].nu, K)
     return Simulation(
         t=b.t,
         poses=b.poses,
