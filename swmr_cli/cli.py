@@ -527,14 +527,15 @@ def check(
 @app.command("plot")
 def plot_cmd(
     plan_file: Annotated[
-        Path, typer.Argument(metavar="PLAN", help="Plan CSV or JSON, or a swmr bench JSON.")
+        Path,
+        typer.Argument(metavar="PLAN", help="Plan CSV, JSON or Choreo .traj, or a bench JSON."),
     ],
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Figure to write (.png, .svg or .pdf).")
     ],
     layout: Annotated[
         Path | None,
-        typer.Option(help="The plan's layout TOML; required for CSV plans."),
+        typer.Option(help="The plan's layout TOML; required for CSV and .traj plans."),
     ] = None,
 ) -> None:
     """Draw a plan (path, steering, wheel speeds, tracking error) or a bench comparison.

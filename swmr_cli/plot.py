@@ -309,7 +309,11 @@ def plan_figure(model: Model, plan: PlanData, report: Report, title: str) -> Fig
     else:
         for ax in (ax_pos, ax_head):
             ax.text(
-                0.5, 0.5, "no ref_x, ref_y, ref_psi columns", ha="center", transform=ax.transAxes
+                0.5,
+                0.5,
+                "no reference in this plan (ref_x, ref_y, ref_psi)",
+                ha="center",
+                transform=ax.transAxes,
             )
     ax_pos.set_title("position error")
     ax_pos.set_ylabel("||(x, y) - reference|| [m]")
@@ -423,10 +427,10 @@ def plot(path: Path, output: Path, layout: Model | None) -> str:
     """Draw a plan or bench file into ``output`` (.png, .svg or .pdf).
 
     Args:
-        path: A plan (CSV or JSON) or a ``swmr bench`` JSON file.
+        path: A plan (CSV, JSON or a Choreo ``.traj``) or a ``swmr bench`` JSON file.
         output: The figure file to write.
-        layout: The plan's layout; required for CSV plans, else taken from a JSON plan's header
-            (when given for a JSON plan, it must match the header's wheels).
+        layout: The plan's layout; required for CSV and .traj plans, else taken from a JSON
+            plan's header (when given for a JSON plan, it must match the header's wheels).
 
     Returns:
         What was drawn, for the command's one-line report.
@@ -452,7 +456,18 @@ def plot(path: Path, output: Path, layout: Model | None) -> str:
         n = len(bench["results"])
         _save(bench_figure(bench, f"swmr bench: {path.name}"), output)
         return f"{n} results, 2 panels"
-    plan = load_plan(path)
+    if path.suffix.lower() == ".traj":  # a Choreo trajectory, sampled as swmr check reads it
+        if layout is None:
+            raise ConfigError(
+                "a .traj carries no steering limits; pass --layout LAYOUT.toml",
+                source=str(path),
+                field="--layout",
+            )
+        from .interop.choreo import load_traj_plan
+
+        plan = load_traj_plan(path, layout)
+    else:
+        plan = load_plan(path)
     if layout is None:
         if not plan.header:
             raise ConfigError(

@@ -254,3 +254,15 @@ def test_without_matplotlib_exit_2_with_install_command(
     assert code == 2
     assert 'pip install "swmr[plot]"' in " ".join(text.split())
     assert not fig.exists()
+
+
+def test_choreo_traj_plan_with_its_layout(tmp_path: Path) -> None:
+    traj = tmp_path / "p.traj"
+    code, text = run_cli("plan", str(LAYOUT), "--ref", str(REF), "-o", str(traj), "-q")
+    assert code == 0, text
+    fig = tmp_path / "p.png"
+    code, text = run_cli("plot", str(traj), "-o", str(fig))
+    assert code == 2 and "--layout" in text and not fig.exists()
+    code, text = run_cli("plot", str(traj), "--layout", str(LAYOUT), "-o", str(fig))
+    assert code == 0, text
+    assert png_size(fig) == PLAN_PX and "0 flagged steps" in text
