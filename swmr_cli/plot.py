@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tempfile
 import textwrap
 from dataclasses import dataclass
@@ -376,8 +377,9 @@ def bench_figure(doc: dict[str, Any], title: str) -> Figure:
         if not _is_number(metric):
             continue
         it = res.get("iterations")
-        if _is_number(it):
-            series.setdefault(res["method"], []).append((float(it), float(metric)))
+        if _is_number(it):  # elmpc (1 SQP step) and elmpc2 (2) are one method's series
+            family = re.sub(r"\d+$", "", res["method"]) or res["method"]
+            series.setdefault(family, []).append((float(it), float(metric)))
         else:
             flat.append((res["method"], float(metric)))
     for method, pts in series.items():

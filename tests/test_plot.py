@@ -108,11 +108,19 @@ BENCH = {
         },
         {
             "method": "elmpc",
-            "iterations": None,
+            "iterations": 1,
             "median_ms": 0.27,
             "p90_ms": 0.3,
             "max_ms": 0.6,
             "metric": 9.29,
+        },
+        {
+            "method": "elmpc2",
+            "iterations": 2,
+            "median_ms": 0.5,
+            "p90_ms": 0.55,
+            "max_ms": 1.1,
+            "metric": 9.30,
         },
     ],
 }
@@ -209,6 +217,9 @@ def test_bench_figure(bench_file: Path, tmp_path: Path) -> None:
         assert list(lines["proposed"].get_xdata()) == [1.0, 3.0]
         assert list(lines["proposed"].get_ydata()) == [9.79, 9.39]
         assert float(lines["ipopt"].get_ydata()[0]) == 9.30
+        # e-LMPC's SQP steps as one series (Fig. 7): elmpc at 1, elmpc2 at 2
+        assert list(lines["elmpc"].get_xdata()) == [1.0, 2.0]
+        assert list(lines["elmpc"].get_ydata()) == [9.29, 9.30]
         # whisker caps: min/max of step_ms, or the median and max where there is none
         tops = sorted({round(float(y), 9) for ln in ax_t.get_lines() for y in ln.get_ydata()})
         for res in BENCH["results"]:
