@@ -16,6 +16,7 @@ The ball of eq. (15) for a' R b >= 0 (a = H_n nu^(k-1), b = H_n nu^k) around (a_
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Any, TypeAlias
 
@@ -190,13 +191,31 @@ def horizon_for(
     return Horizon(model.K, model.tau, model.positions, nu0, pose0, reference, turn_rates)
 
 
-def _blocks(cones: list[Cone] | tuple[Cone, ...], term: str) -> list[Block]:
+def _blocks(cones: list[Cone] | tuple[Cone, ...], n: int) -> list[Block]:
+    """The cones a term returned as COO blocks, checked: a Cone each, written on the whole
+    decision vector (n columns), its rows and constant agreeing, every number finite."""
     out = []
-    for cone in cones:
+    for j, cone in enumerate(cones):
         if not isinstance(cone, Cone):
             raise PluginError(f"returned {type(cone).__name__} from cones(), not a Cone")
-        coo = sp.coo_array(cone.expr.M)
-        out.append(Block(cone.kind, cone.dim, coo.row, coo.col, -coo.data, cone.expr.c.copy()))
+        M, c = cone.expr.M, np.asarray(cone.expr.c, dtype=float)
+        if getattr(M, "ndim", 0) != 2 or M.shape[1] != n:
+            raise PluginError(
+                f"returned cone {j} with a matrix of shape {getattr(M, 'shape', '?')} from "
+                f"cones(); it must have {n} columns (write it on the handles of h)"
+            )
+        if c.shape != (M.shape[0],):
+            raise PluginError(
+                f"returned cone {j} with {M.shape[0]} rows but a constant of shape {c.shape}"
+            )
+        coo = sp.coo_array(M)
+        # one sum per block: finite only if every entry is
+        if not math.isfinite(float(coo.data.sum()) + float(c.sum())):
+            what = "M" if not np.isfinite(coo.data).all() else "c"
+            raise PluginError(
+                f"returned cone {j} with a NaN or infinite entry in its {what} from cones()"
+            )
+        out.append(Block(cone.kind, cone.dim, coo.row, coo.col, -coo.data, c.copy()))
     return out
 
 
@@ -588,7 +607,9 @@ def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
     for i, term in enumerate(model.costs):
         try:
             squares = list(term.squares(h))
-        except Exception as err:  # a plugin may fail in any way; name it
+        except BaseException as err:  # a plugin may fail in any way, sys.exit() included
+            if isinstance(err, KeyboardInterrupt):
+                raise
             problem = f"failed in squares(): {type(err).__name__}: {err}"
             raise model.blame("cost", i, problem) from None
         for sq in squares:
@@ -601,10 +622,12 @@ def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
 def _term_blocks_one(model: Model, t: int, h: Horizon) -> list[Block]:
     term = model.constraints[t]
     try:
-        blocks = _blocks(list(term.cones(h)), type(term).__name__)
+        blocks = _blocks(list(term.cones(h)), h.n)
     except PluginError as err:
         raise model.blame("constraint", t, err.message) from None
-    except Exception as err:  # a plugin may fail in any way; name it
+    except BaseException as err:  # a plugin may fail in any way, sys.exit() included
+        if isinstance(err, KeyboardInterrupt):
+            raise
         problem = f"failed in cones(): {type(err).__name__}: {err}"
         raise model.blame("constraint", t, problem) from None
     for b in blocks:

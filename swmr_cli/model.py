@@ -13,7 +13,15 @@ from .config import Config, TermSpec, Wheel, format_validation_error, wheel_prob
 from .errors import ConfigError, PluginError
 from .kinematics import characteristic_matrices
 from .registry import find, resolve
-from .terms import Array, ConstraintTerm, CostTerm, Evaluation, LayoutTerm, Trajectory
+from .terms import (
+    Array,
+    ConstraintTerm,
+    CostTerm,
+    Evaluation,
+    LayoutTerm,
+    Trajectory,
+    evaluation_problem,
+)
 
 
 @dataclass(frozen=True)
@@ -97,10 +105,16 @@ class Model:
     def evaluate(self, index: int, traj: Trajectory) -> list[Evaluation]:
         """Constraint term ``index`` evaluated on ``traj``; a plugin that fails is named."""
         try:
-            return list(self.constraints[index].evaluate(traj))
-        except Exception as err:  # a plugin may fail in any way; name it
+            evaluations = list(self.constraints[index].evaluate(traj))
+        except BaseException as err:  # a plugin may fail in any way, sys.exit() included
+            if isinstance(err, KeyboardInterrupt):
+                raise
             problem = f"failed in evaluate(): {type(err).__name__}: {err}"
             raise self.blame("constraint", index, problem) from None
+        wrong = evaluation_problem(evaluations, traj.nu.shape[0])
+        if wrong is not None:
+            raise self.blame("constraint", index, wrong)
+        return evaluations
 
     def with_settings(self, **changes: object) -> Model:
         """A copy with some settings replaced (e.g. ``K``, ``max_iterations``, ``rho``)."""
@@ -136,7 +150,9 @@ def _term(
         return cls(options, positions, names)
     except ValueError as err:  # the plugin's own word on options that do not fit this robot
         raise ConfigError(str(err), source=source, field=field) from None
-    except Exception as err:  # a plugin may fail in any way; name it
+    except BaseException as err:  # a plugin may fail in any way, sys.exit() included
+        if isinstance(err, KeyboardInterrupt):
+            raise
         raise PluginError(
             f"plugin {spec.type!r} from {found.distribution} {found.version} failed to start: "
             f"{type(err).__name__}: {err}; fix or reinstall that package",
@@ -178,7 +194,9 @@ def _layout_wheels(config: Config, source: str) -> list[Wheel]:
             source=source,
             field="robot.layout",
         ) from None
-    except Exception as err:  # a plugin may fail in any way; name it
+    except BaseException as err:  # a plugin may fail in any way, sys.exit() included
+        if isinstance(err, KeyboardInterrupt):
+            raise
         raise PluginError(
             f"layout {spec.type!r} from {found.distribution} {found.version} failed: "
             f"{type(err).__name__}: {err}",

@@ -15,7 +15,7 @@ from .errors import StateError
 from .kinematics import STOP_SPEED, next_angles, signed_speeds, wheel_velocities, wrap_half_pi
 from .model import Model
 from .solve import IterationRecord, Solution, SubproblemSolver, algorithm1
-from .status import Status, status
+from .status import Outcome, Status, status
 from .strategies import Period, WheelState, first_iterate, price_stop
 from .terms import Array
 
@@ -307,6 +307,11 @@ class Planner:
         s.all_moving = bool(all_moving)
         elapsed = 1e3 * (time.perf_counter() - t0)
         budget = m.time_budget_ms
+        over = budget is not None and elapsed > budget
+        if over:  # say so, unless the status already names a failure
+            parsed = Status.parse(text)
+            if parsed.outcome not in (Outcome.SOLVER_FAILED, Outcome.STOP, Outcome.IDLE):
+                text = status(parsed.first, Outcome.TIME_BUDGET, "overrun")
         return StepResult(
             nu=nu,
             angles=new_angles,
@@ -321,7 +326,7 @@ class Planner:
             previous_angles=before,
             tau=m.tau,
             positions=m.positions,
-            over_budget=budget is not None and elapsed > budget,
+            over_budget=over,
         )
 
 

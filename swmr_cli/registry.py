@@ -60,7 +60,9 @@ def load(found: Found) -> Any:
     """
     try:
         return found.entry_point.load()
-    except Exception as err:  # a plugin may fail in any way; report it, do not crash
+    except BaseException as err:  # a plugin may fail in any way, sys.exit() included
+        if isinstance(err, KeyboardInterrupt):
+            raise
         raise PluginError(
             f"plugin {found.name!r} from {found.distribution} {found.version} failed to import: "
             f"{type(err).__name__}: {err}; reinstall or fix that package",

@@ -85,6 +85,14 @@ class Solution:
     solver_iterations: int = 0
 
 
+def unusable_reason(result: SolveResult) -> str:
+    """Why an answer cannot be used: the backend's status, or ``bad_answer`` when it claimed
+    a solution but gave no finite point of the right size."""
+    if result.status in (SolveStatus.SOLVED, SolveStatus.ALMOST_SOLVED):
+        return "bad_answer"
+    return result.status.value
+
+
 class SubproblemSolver:
     """The backend session of one structure, kept across iterations and control periods.
 
@@ -191,7 +199,9 @@ def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> b
     for t, term in enumerate(model.constraints):
         try:
             ok = bool(term.satisfied(traj, CHECK_TIGHTEN))
-        except Exception as err:  # a plugin may fail in any way; name it
+        except BaseException as err:  # a plugin may fail in any way, sys.exit() included
+            if isinstance(err, KeyboardInterrupt):
+                raise
             method = (
                 "evaluate()" if type(term).satisfied is ConstraintTerm.satisfied else "satisfied()"
             )
@@ -257,7 +267,7 @@ def algorithm1(
         ipm += result.iterations
         iterations += 1
         if not result.usable:
-            outcome, detail = Outcome.SOLVER_FAILED, result.status.value
+            outcome, detail = Outcome.SOLVER_FAILED, unusable_reason(result)
             if trace is not None:
                 kept = nu_hat.copy()
                 trace.append(IterationRecord(kept, None, kept, g_hat, None, g_hat, 0.0))

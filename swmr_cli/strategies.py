@@ -9,8 +9,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import motion
-from .backends import Backend, SolverOptions, SolveStatus
-from .backends import solve_once as backend_solve_once
+from .backends import Backend, SolverOptions, SolveStatus, primal_violation, solve_once
 from .compile import (
     StepData,
     Structure,
@@ -24,7 +23,7 @@ from .errors import SolverError
 from .expressions import Horizon
 from .kinematics import STOP_SPEED, steer_rotations, wrap_half_pi
 from .model import Model
-from .solve import CHECK_TIGHTEN, SOLVER_TOLERANCE, Solution, is_feasible
+from .solve import CHECK_TIGHTEN, SOLVER_TOLERANCE, Solution, is_feasible, unusable_reason
 from .status import First, Outcome
 from .terms import Array
 
@@ -35,6 +34,8 @@ DRIVE_FIT = 0.5
 #: Margin by which the small problems keep strictly inside every constraint term, so that the
 #: exact check (1e-9 relative) passes.
 SMALL_MARGIN = 1e-7
+#: Largest cone violation, relative to 1 + max |b|, of a small problem's answer that is used.
+SMALL_ANSWER_TOLERANCE = 1e-4
 #: Statuses of a small problem whose answer is worth checking.
 _ANSWERED = (SolveStatus.SOLVED, SolveStatus.ALMOST_SOLVED, SolveStatus.MAX_TIME)
 
@@ -119,6 +120,7 @@ class Period:
     backend: Backend
     _step: StepData | None = None
     _dirs: Array | None = None
+    failures: list[str] = field(default_factory=list)  # why small problems went unsolved
 
     def step_for(self, directions: Array) -> StepData:
         """The period's step data with these step-1 headings (built once, then redirected)."""
@@ -179,7 +181,9 @@ def first_iterate(p: Period) -> Start:
             return start
     # Nothing feasible (e.g. a keep-out the last prediction missed): command a stop, as an
     # emergency stop would, and flag the row.
-    return Start(First.INFEASIBLE, np.zeros((p.model.K, 3)), None, None, Outcome.STOP)
+    # A solver failure on the way is named: the stop may not be the limits' fault.
+    why = "solver_failed" if p.failures else None
+    return Start(First.INFEASIBLE, np.zeros((p.model.K, 3)), None, None, Outcome.STOP, why)
 
 
 def _candidate_start(p: Period, first: First, cand: Array) -> Start | None:
@@ -443,11 +447,21 @@ def small_program(
     program = small_program_data(p.structure, step, x0, T, P, q, extra, SMALL_MARGIN)
     limit = None if deadline is None else max(deadline - time.perf_counter(), 1e-4)
     try:
-        result = backend_solve_once(p.backend, program, SolverOptions(), limit)
+        result = solve_once(p.backend, program, SolverOptions(), limit)
     except SolverError:
+        p.failures.append("raised")
         return None, "raised"
     if result.status not in _ANSWERED or result.x is None:
-        return None, result.status.value
+        why = unusable_reason(result)
+        if not result.status.infeasible:
+            p.failures.append(why)
+        return None, why
+    # a small problem's answer is used without Algorithm 1's checks: it must be a point of
+    # the problem (a cut-short answer may be a little outside; garbage is far outside)
+    scale = 1.0 + float(np.abs(program.b).max(initial=0.0))
+    if primal_violation(program, result.x) > SMALL_ANSWER_TOLERANCE * scale:
+        p.failures.append("bad_answer")
+        return None, "bad_answer"
     return result.x, None
 
 

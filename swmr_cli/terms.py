@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -136,10 +137,35 @@ class ConstraintTerm(ABC):
         The planner calls this on every candidate plan; the default runs :meth:`evaluate`.
         A term may override it with a faster check of exactly the same set.
         """
+        rows = traj.nu.shape[0]
         for ev in self.evaluate(traj):
-            if not np.asarray(ev.used).max() <= ev.limit - margin * abs(ev.limit):
+            used = np.asarray(ev.used)
+            if used.shape != (rows,):
+                raise ValueError(evaluation_problem([ev], rows))
+            if not used.max() <= ev.limit - margin * abs(ev.limit):
+                # NaN from a sane trajectory is the term's fault, not the candidate's
+                problem = evaluation_problem([ev], rows)
+                if problem and bool(np.abs(traj.nu).max() < 1e100):
+                    raise ValueError(problem)
                 return False
         return True
+
+
+def evaluation_problem(evaluations: Sequence[Evaluation], rows: int) -> str | None:
+    """What is wrong with a term's evaluations of ``rows`` rows (None when nothing is): one
+    value per row, no NaN in them or in the limit."""
+    for ev in evaluations:
+        if not isinstance(ev, Evaluation):
+            return f"returned {type(ev).__name__} from evaluate(), not an Evaluation"
+        used = np.asarray(ev.used, dtype=float)
+        if used.shape != (rows,):
+            return f"{ev.name}: evaluate() returned shape {used.shape} for {rows} rows"
+        # -inf is allowed: "nothing to check in this row" (e.g. a pose the decision cannot move)
+        if np.isnan(used).any():
+            return f"{ev.name}: evaluate() returned NaN"
+        if math.isnan(float(ev.limit)):
+            return f"{ev.name}: evaluate() returned a limit of NaN"
+    return None
 
 
 class CostTerm(ABC):

@@ -11,6 +11,7 @@ from .base import (
     SolverOptions,
     SolverSession,
     SolveStatus,
+    primal_violation,
     solve_once,
 )
 
@@ -32,5 +33,6 @@ __all__ = [
     "SolverOptions",
     "SolverSession",
     "default_backend",
+    "primal_violation",
     "solve_once",
 ]

@@ -158,6 +158,24 @@ def _vector(v: Any, size: int) -> Array | None:
     return arr
 
 
+def primal_violation(program: ConicProgram, x: Array) -> float:
+    """How far ``x`` is from feasible for ``program``: the largest cone violation of
+    ``s = b - A x`` (0 when every cone holds), to tell an answer from garbage."""
+    s = program.b - program.A @ x
+    worst = 0.0
+    row = 0
+    for cone in program.cones:
+        part = s[row : row + cone.dim]
+        if cone.kind is ConeKind.ZERO:
+            worst = max(worst, float(np.abs(part).max(initial=0.0)))
+        elif cone.kind is ConeKind.NONNEG:
+            worst = max(worst, float(-part.min(initial=0.0)))
+        else:
+            worst = max(worst, float(np.linalg.norm(part[1:]) - part[0]))
+        row += cone.dim
+    return worst
+
+
 class SolverSession(Protocol):
     """A solver set up for one program pattern, refreshed with new numbers."""
 

@@ -1,0 +1,197 @@
+"""Faults injected at the solver boundary and in plugin numbers, driven through the closed loop:
+every emitted command passes the audit and every status says what happened."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import swmr_cli as swmr
+from swmr_cli.backends import default_backend
+from swmr_cli.backends.faults import Fault, FaultBackend
+from swmr_cli.errors import PluginError
+from swmr_cli.expressions import Horizon, nonneg, soc
+from swmr_cli.model import Model
+from swmr_cli.reference import paper_bezier
+from swmr_cli.terms import ConstraintTerm, Evaluation, Trajectory
+
+from .conftest import check_simulation
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(model: Model, backend: FaultBackend, start: str = "reference") -> swmr.Simulation:
+    ref = swmr.resample(paper_bezier(), model.tau)
+
+    def make(m: Model, nu0: np.ndarray, angles: np.ndarray | None) -> swmr.Planner:
+        return swmr.Planner(m, nu0, angles, backend=backend)
+
+    return swmr.simulate(model, ref, start, make_planner=make)
+
+
+EXPECTED = {
+    Fault.RAISE: "raised",
+    Fault.PANIC: "raised",
+    Fault.NAN: "bad_answer",
+    Fault.WRONG_LENGTH: "bad_answer",
+}
+
+
+@pytest.mark.parametrize("fault", list(Fault))
+@pytest.mark.parametrize("start", ["reference", "rest"])
+def test_every_fault_gives_audited_commands_and_honest_statuses(
+    imoro: Model, fault: Fault, start: str, tmp_path: Path
+) -> None:
+    every_third = FaultBackend(
+        default_backend(), lambda call: fault if call % 3 == 0 else None, delay=2e-3
+    )
+    model = imoro.with_settings(time_budget_ms=5.0) if fault is Fault.SLOW else imoro
+    sim = _run(model, every_third, start)
+    assert every_third.injected  # faults did happen
+    check_simulation(model, sim, tmp_path / "plan.csv")  # every command within every limit
+    parsed = [swmr.Status.parse(s) for s in sim.status[1:]]
+    assert all(s.feasible_command for s in parsed)
+    failed = [s for s in parsed if s.outcome is swmr.Outcome.SOLVER_FAILED]
+    if fault in EXPECTED:
+        assert failed and {s.detail for s in failed} == {EXPECTED[fault]}
+    else:  # the answer is checked exactly: garbage is rejected, a cut answer may be used
+        assert not failed
+    # the robot still follows the reference
+    err = np.hypot(*(sim.poses[:, :2] - sim.reference[:, :2]).T)
+    assert err.max() < 0.5
+
+
+def test_garbage_answers_are_rejected_by_the_exact_check(imoro: Model) -> None:
+    backend = FaultBackend(default_backend(), lambda call: Fault.GARBAGE, seed=1)
+    sim = _run(imoro, backend)
+    parsed = [swmr.Status.parse(s) for s in sim.status[1:]]
+    kinds = Counter(s.outcome for s in parsed)
+    # no garbage answer of Algorithm 1 is ever accepted: the warm start stands until standing
+    # still is cheaper; at rest a small problem's garbage is refused unless it happens to be
+    # a feasible point of its problem (then the robot turns toward it or stays: still safe)
+    accepted = {swmr.Outcome.CONVERGED, swmr.Outcome.MAX_ITERATIONS, swmr.Outcome.BACKOFF}
+    assert not set(kinds) & accepted, kinds
+    assert {s.detail for s in parsed if s.outcome is swmr.Outcome.SOLVER_FAILED} <= {"bad_answer"}
+    assert kinds[swmr.Outcome.KEPT] > 0
+
+
+def test_a_blocking_solver_overruns_the_budget_and_says_so(imoro: Model) -> None:
+    model = imoro.with_settings(time_budget_ms=2.0, max_iterations=3)
+    blocking = FaultBackend(
+        default_backend(), lambda call: Fault.SLOW, delay=6e-3, honour_limit=False
+    )
+    ref = swmr.resample(paper_bezier(), model.tau)
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
+    planner = swmr.Planner(model, nu0, backend=blocking)
+    pose = ref[0, 1:4].copy()
+    for k in range(5):
+        res = planner.step(pose, swmr.window(ref, k, model.K))
+        assert res.over_budget and res.solve_ms > 2.0
+        parsed = swmr.Status.parse(res.status)
+        # the overrun is named, unless the period ended in a stop (a stop's status wins)
+        assert parsed.detail == "overrun" or parsed.outcome is swmr.Outcome.STOP, res.status
+        assert res.iterations <= 1  # no second subproblem starts after the deadline
+        pose = swmr.integrate(pose, res.nu[0], model.tau)
+
+
+def test_every_small_problem_failing_at_rest_is_named(imoro: Model) -> None:
+    backend = FaultBackend(default_backend(), lambda call: Fault.RAISE)
+    sim = _run(imoro, backend, start="rest")
+    parsed = {str(swmr.Status.parse(s)) for s in sim.status[1:]}
+    assert parsed == {"rest:solver_failed:raised"}
+    assert np.all(sim.nu == 0.0)
+
+
+# -- plugin numbers ----------------------------------------------------------------------------
+class _Bad(ConstraintTerm):
+    """A keep-in y <= 1 whose numbers can be spoiled in chosen ways."""
+
+    mode = "ok"
+    time_varying = True
+
+    def cones(self, h: Horizon) -> list[Any]:
+        expr = 1.0 - h.poses()[1::3]
+        if self.mode == "nan_c":
+            expr = expr + np.full(expr.size, math.nan)
+        if self.mode == "inf_m":
+            expr = math.inf * expr
+        if self.mode == "narrow":
+            from swmr_cli.expressions import Affine
+
+            expr = Affine(expr.M[:, :-1], expr.c)
+        if self.mode == "soc_nan":
+            return [soc(0.0 * h.nu(1)[0:1] + math.nan, h.nu(1)[1:3])]
+        return [nonneg(expr)]
+
+    def evaluate(self, traj: Trajectory) -> list[Evaluation]:
+        used = traj.poses[:, 1].copy()
+        if self.mode == "eval_nan":
+            used[:] = math.nan
+        if self.mode == "eval_shape":
+            used = used[:-1]
+        return [Evaluation("bad", used, 1.0, "m")]
+
+
+def _with_bad(imoro: Model, mode: str, varying: bool = True) -> Model:
+    cls = type(f"Bad_{mode}", (_Bad,), {"mode": mode, "time_varying": varying})
+    term = cls(cls.Options(), imoro.positions, imoro.wheel_names)
+    return imoro.with_settings(
+        constraints=(*imoro.constraints, term),
+        constraint_refs=(*imoro.constraint_refs, ("constraints[1]", "plugin 'bad' from fake 1")),
+    )
+
+
+@pytest.mark.parametrize(
+    ("mode", "says"),
+    [
+        ("nan_c", "NaN or infinite entry in its c"),
+        ("inf_m", "NaN or infinite entry in its M"),
+        ("narrow", "columns"),
+        ("soc_nan", "NaN or infinite"),
+    ],
+)
+@pytest.mark.parametrize("varying", [True, False])
+def test_plugin_cones_with_bad_numbers_are_refused(
+    imoro: Model, mode: str, says: str, varying: bool
+) -> None:
+    model = _with_bad(imoro, mode, varying)
+    with pytest.raises(PluginError, match=says) as err:
+        swmr.Planner(model)
+    assert "plugin 'bad' from fake 1" in err.value.message
+    assert err.value.field == "constraints[1]"
+
+
+@pytest.mark.parametrize("mode", ["eval_nan", "eval_shape"])
+def test_plugin_evaluations_get_one_verdict_from_plan_and_check(
+    imoro: Model, mode: str, tmp_path: Path
+) -> None:
+    from swmr_cli.audit import audit as run_audit
+    from swmr_cli.audit import load_plan
+    from swmr_cli.planio import atomic_write, plan_csv
+
+    model = _with_bad(imoro, mode)
+    ref = swmr.resample(paper_bezier(), model.tau)
+    with pytest.raises(PluginError, match="evaluate") as planned:
+        swmr.simulate(model, ref, "reference")
+    good = swmr.simulate(imoro, ref, "reference")
+    path = tmp_path / "plan.csv"
+    atomic_write(path, plan_csv(good, imoro.wheel_names))
+    with pytest.raises(PluginError, match="evaluate") as checked:
+        run_audit(model, load_plan(path))
+    assert planned.value.field == checked.value.field == "constraints[1]"
+
+
+def test_plugin_calling_sys_exit_is_a_plugin_error(imoro: Model) -> None:
+    class Exiting(_Bad):
+        def cones(self, h: Horizon) -> list[Any]:
+            raise SystemExit(0)
+
+    term = Exiting(Exiting.Options(), imoro.positions, imoro.wheel_names)
+    model = imoro.with_settings(constraints=(*imoro.constraints, term))
+    with pytest.raises(PluginError, match="SystemExit"):
+        swmr.Planner(model)
