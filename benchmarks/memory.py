@@ -38,8 +38,12 @@ def run(args: list[str], source: Path | None) -> tuple[int, float]:
     err = proc.stderr.read()
     _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode not in (0, 1):
-        sys.exit(f"swmr {' '.join(args)} failed:\n{err.decode(errors='replace')}")
+    written = "-o" not in args or Path(args[args.index("-o") + 1]).exists()
+    if proc.returncode not in (0, 1) or b"Traceback" in err or not written:
+        sys.exit(
+            f"swmr {' '.join(args)} failed (exit {proc.returncode}, output written: {written}):"
+            f"\n{err.decode(errors='replace')}"
+        )
     return proc.returncode, usage.ru_maxrss / 1024.0  # Linux reports KiB
 
 
