@@ -25,12 +25,15 @@ from .planio import (
     PlanWriter,
     atomic_write,
     atomic_write_all,
+    is_stdout,
     predictions_csv,
     predictions_path,
+    refuse_overwriting_inputs,
+    writable_target,
 )
-from .reference import read_reference, resample
+from .reference import read_reference, resample, unwrap_psi
 from .simulate import PlanRow, Rows, Simulation, blocks, closed_loop, collect
-from .status import Status
+from .status import First, Status
 from .summary import (
     BINDING_USE,
     DEFAULT_MAX_ERROR,
@@ -194,12 +197,24 @@ class _Stops:
     def __init__(self) -> None:
         self.count = 0
         self.first: int | None = None
+        self.periods = 0  # planned periods (row 0 is the start)
+        self.failed = 0  # periods in which the solver failed or nothing was feasible
 
     def add(self, rows: Rows) -> None:
         for k, s in zip(rows.k.tolist(), rows.status, strict=True):
-            if not Status.parse(s).feasible_command:
+            parsed = Status.parse(s)
+            if parsed.first is First.START:
+                continue
+            self.periods += 1
+            self.failed += parsed.failed
+            if not parsed.feasible_command:
                 self.count += 1
                 self.first = k if self.first is None else self.first
+
+    @property
+    def mostly_failed(self) -> bool:
+        """More than half the periods failed: the plan says little about the planner."""
+        return 2 * self.failed > self.periods
 
 
 @app.command()
@@ -248,12 +263,16 @@ def plan(
     strict: Annotated[
         bool, typer.Option("--strict", help="Exit 1 when the --max-error warning is printed.")
     ] = False,
+    no_unwrap: Annotated[bool, typer.Option("--no-unwrap", help=_NO_UNWRAP_HELP)] = False,
 ) -> None:
     """Plan a closed-loop run of LAYOUT along a reference and write the plan.
 
-    Exit code 0 on success, 1 when a step had no feasible command (or, with --strict, when the
-    robot got further than --max-error off the path), 2 for unusable input.
+    -o - writes the plan (CSV or JSON) to standard output; the summary, warnings and progress
+    then go to standard error. Exit code 0 on success, 1 when a step had no feasible command
+    (or, with --strict, when the robot got further than --max-error off the path), 2 for
+    unusable input.
     """
+    shown = err if is_stdout(output) else out  # the summary table's console
     try:
         config, model = _load(layout)
         if iterations is not None:
@@ -261,8 +280,10 @@ def plan(
         if horizon is not None:
             model = model.with_settings(K=horizon)
         make_planner = _method_planner(method.value, model, iterations, layout)
+        kind = _plan_format(fmt, output)
+        _plan_outputs(output, kind, predictions, layout, ref, choreo_config)
         try:
-            samples = _reference(ref, model.tau)
+            samples = _reference(ref, model.tau, not no_unwrap)
         except ReferenceFileError as e:
             e.source = e.source or str(ref)
             raise
@@ -270,7 +291,6 @@ def plan(
             raise ReferenceFileError(
                 "shorter than one planner.tau; give a longer reference", source=str(ref)
             )
-        kind = _plan_format(fmt, output)
         interop = _interop_inputs(kind, config, layout, choreo_config)
         if not output.parent.exists():
             raise ConfigError(
@@ -312,7 +332,7 @@ def plan(
         table.add_column("value", justify="right")
         for name, value in summary_rows(figures):
             table.add_row(name, value)
-        out.print(table)
+        shown.print(table)
     off = _tracking_warning(figures, acc.binding(), max_error)
     if off:
         err.print(f"[bold yellow]warning:[/] {escape(off)}", highlight=False, soft_wrap=True)
@@ -325,17 +345,80 @@ def plan(
             soft_wrap=True,
         )
         raise typer.Exit(code=1)
+    if stops.mostly_failed:
+        err.print(
+            f"[bold red]warning:[/] the solver failed in {stops.failed} of {stops.periods} "
+            "periods (status solver_failed); every command is feasible, but the plan is not "
+            "the planner's: check the layout's limits and the reference",
+            highlight=False,
+            soft_wrap=True,
+        )
+        raise typer.Exit(code=1)
     if off and strict:
         raise typer.Exit(code=1)
 
 
-def _reference(ref: Path, tau: float) -> Any:
-    """A reference CSV resampled to tau, or a Choreo .traj sampled every tau."""
+_NO_UNWRAP_HELP = "Keep the reference's psi as written (a jump above pi is then a fast turn)."
+
+
+def _reference(ref: Path, tau: float, unwrap: bool = True) -> Any:
+    """A reference CSV resampled to tau, or a Choreo .traj sampled every tau.
+
+    A CSV's heading is unwrapped unless ``unwrap`` is False, with a note on stderr naming
+    where it wrapped.
+    """
     if ref.suffix.lower() == ".traj":
         from .interop.choreo import reference_samples
 
         return reference_samples(ref, tau)
-    return resample(read_reference(ref), tau)
+    data = read_reference(ref, unwrap=False)
+    if unwrap:
+        data, wraps = unwrap_psi(data)
+        if wraps:
+            err.print(
+                f"note: {ref}: psi jumps by more than pi between samples at {len(wraps)} "
+                f"line(s) (first: line {wraps[0] + 2}); read as a wrapped yaw and unwrapped "
+                "(--no-unwrap keeps it as written)",
+                highlight=False,
+                soft_wrap=True,
+                markup=False,
+            )
+    return resample(data, tau)
+
+
+def _plan_outputs(
+    output: Path,
+    kind: Format,
+    predictions: bool,
+    layout: Path,
+    ref: Path,
+    choreo_config: Path | None,
+) -> None:
+    """Refuse outputs of ``swmr plan`` that would replace an input or cannot be written."""
+    if is_stdout(output):
+        if kind not in (Format.csv, Format.json):
+            raise ConfigError(
+                "-o - (standard output) takes CSV or JSON plans; use --format csv or json",
+                field="--format",
+            )
+        if predictions:
+            raise ConfigError(
+                "cannot go with -o - (standard output holds one file); write to -o PLAN.csv",
+                field="--predictions",
+            )
+        return
+    outputs: list[tuple[str | Path, str]] = [(output, "--output")]
+    if predictions and kind is not Format.json:
+        outputs.append((predictions_path(output), "--predictions"))
+    inputs: list[tuple[str | Path, str]] = [
+        (layout, "the layout"),
+        (ref, "the reference (--ref)"),
+    ]
+    if choreo_config is not None:
+        inputs.append((choreo_config, "the --choreo-config file"))
+    refuse_overwriting_inputs(outputs, inputs)
+    for path, _ in outputs:
+        writable_target(path)  # a device, FIFO or socket is refused before planning
 
 
 _EXTENSIONS = {".csv": Format.csv, ".json": Format.json, ".traj": Format.traj}
@@ -545,8 +628,19 @@ def plot_cmd(
     from .plot import plot
 
     try:
+        inputs: list[tuple[str | Path, str]] = [(plan_file, "the plan")]
+        if layout is not None:
+            inputs.append((layout, "the layout (--layout)"))
+        refuse_overwriting_inputs([(output, "--output")], inputs)
+        target = writable_target(output)  # a symlink's target; a device or FIFO is refused
+        if target.suffix.lower() != output.suffix.lower():
+            raise ConfigError(
+                f"links to {target}, whose extension differs; give the figure's own path",
+                source=str(output),
+                field="--output",
+            )
         model = None if layout is None else _load(layout)[1]
-        what = plot(plan_file, output, model)
+        what = plot(plan_file, target, model)
     except SwmrError as e:
         raise _fail(e) from None
     out.print(f"wrote {output} ({what})", highlight=False, soft_wrap=True)
@@ -797,6 +891,8 @@ def init(
             raise ConfigError("exists; choose another name or pass --force", source=str(path))
         if not path.parent.exists():
             raise ConfigError("folder does not exist; create it first", source=str(path.parent))
+        if from_choreo is not None:
+            refuse_overwriting_inputs([(path, "PATH")], [(from_choreo, "the --from-choreo file")])
         if from_choreo is not None or steer_rate is not None:
             text = _layout_from_choreo(path, from_choreo, steer_rate)
             atomic_write(path, text)
@@ -874,6 +970,7 @@ def bench_cmd(
         bool, typer.Option("--scaling", help="Also time proposed over K and N; fit the growth.")
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or table.")] = False,
+    no_unwrap: Annotated[bool, typer.Option("--no-unwrap", help=_NO_UNWRAP_HELP)] = False,
 ) -> None:
     """Run the planner and the paper's baselines on one closed loop, timed side by side.
 
@@ -894,7 +991,7 @@ def bench_cmd(
                 e.source = e.source or str(layout)
             raise
         try:
-            samples = resample(read_reference(ref), model.tau)
+            samples = _reference(ref, model.tau, not no_unwrap)
         except ReferenceFileError as e:
             e.source = e.source or str(ref)
             raise
@@ -909,6 +1006,16 @@ def bench_cmd(
                     source=str(path.parent),
                     field=field,
                 )
+        written: list[tuple[str | Path, str]] = [
+            (path, field)
+            for path, field in ((output, "--output"), (markdown_path, "--markdown"))
+            if path is not None
+        ]
+        inputs: list[tuple[str | Path, str]] = [(layout, "the layout"), (ref, "the reference")]
+        refuse_overwriting_inputs(written, inputs)
+        for target, _ in written:
+            if not is_stdout(target):
+                writable_target(target)  # a device, FIFO or socket is refused before the runs
         for note in notes:
             err.print(f"note: {escape(note)}", highlight=False, soft_wrap=True)
         with Progress(
@@ -1002,6 +1109,7 @@ def serve_cmd(
         Path | None,
         typer.Option("--ref", help="Reference CSV (t,x,y,psi); a request's t picks its window."),
     ] = None,
+    no_unwrap: Annotated[bool, typer.Option("--no-unwrap", help=_NO_UNWRAP_HELP)] = False,
 ) -> None:
     """Run the planner as a process: JSON requests on stdin, one JSON answer per line on stdout.
 
@@ -1017,7 +1125,7 @@ def serve_cmd(
         samples = None
         if ref is not None:
             try:
-                samples = resample(read_reference(ref), model.tau)
+                samples = _reference(ref, model.tau, not no_unwrap)
             except ReferenceFileError as e:
                 e.source = e.source or str(ref)
                 raise
@@ -1038,8 +1146,16 @@ def version() -> None:
     out.print(__version__)
 
 
+def _terminated(signum: int, _frame: object) -> None:
+    """SIGTERM as an exit that unwinds: writers remove their temporary files on the way."""
+    raise SystemExit(128 + signum)
+
+
 def main() -> None:
     """Console-script entry point."""
+    import signal
+
+    signal.signal(signal.SIGTERM, _terminated)
     sys.exit(app())
 
 

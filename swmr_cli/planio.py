@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import os
 import shutil
+import stat
+import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,6 +20,98 @@ import numpy as np
 
 from .errors import OutputError
 from .simulate import Rows, Simulation
+
+#: The output path that means standard output (``-o -``).
+STDOUT = "-"
+
+
+def is_stdout(path: str | Path) -> bool:
+    """Whether an output path means standard output (``-``)."""
+    return str(path) == STDOUT
+
+
+_NOT_REGULAR = (
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def writable_target(path: str | Path) -> Path:
+    """The file a write to ``path`` replaces: ``path`` itself, or the file a symlink points to.
+
+    A symlink is followed (a write goes to its target, atomically, and the link stays); a
+    device, FIFO or socket is never replaced.
+
+    Raises:
+        OutputError: naming the path when it is a folder, not a regular file, or unreadable.
+    """
+    p = Path(path)
+    try:
+        st = os.stat(p)  # follows symlinks
+    except FileNotFoundError:
+        st = None  # a new file (or a dangling link: its target is created)
+    except OSError as err:
+        raise OutputError(f"cannot write there: {err.strerror}", source=str(p)) from None
+    if st is not None and stat.S_ISDIR(st.st_mode):
+        raise OutputError("is a folder; give a file name", source=str(p))
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        kind = next((what for test, what in _NOT_REGULAR if test(st.st_mode)), "not a file")
+        raise OutputError(
+            f"is {kind}, not a regular file; swmr writes only regular files, give a file name",
+            source=str(p),
+        )
+    return Path(os.path.realpath(p)) if p.is_symlink() else p
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name one file (after resolving symlinks; hard links included)."""
+    if is_stdout(a) or is_stdout(b):
+        return False
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet)
+        return False
+
+
+def refuse_overwriting_inputs(
+    outputs: Sequence[tuple[str | Path, str]], inputs: Sequence[tuple[str | Path, str]]
+) -> None:
+    """Refuse an output that is one of the inputs (or another output).
+
+    Args:
+        outputs: (path, option) of every file a command writes, e.g. ``(plan, "--output")``.
+        inputs: (path, what) of every file it reads, e.g. ``(ref, "the reference (--ref)")``.
+
+    Raises:
+        OutputError: naming the output, its option and the input it would replace.
+    """
+    for i, (out, option) in enumerate(outputs):
+        for src, what in inputs:
+            if same_file(out, src):
+                raise OutputError(
+                    f"is {what}; writing it would replace it: choose another {option}",
+                    source=str(out),
+                    field=option,
+                )
+        for other, other_option in outputs[:i]:
+            if same_file(out, other):
+                raise OutputError(
+                    f"is also {other_option}; give each output its own file",
+                    source=str(out),
+                    field=option,
+                )
+
+
+def _write_error(err: OSError, path: str | Path) -> OutputError:
+    """An OSError while writing (a full disk, a lost drive) as one line; nothing is replaced."""
+    why = err.strerror or str(err) or type(err).__name__
+    return OutputError(
+        f"cannot write: {why}; the old file (if any) is left as it was", source=str(path)
+    )
 
 
 def plan_columns(wheel_names: Sequence[str]) -> list[str]:
@@ -177,6 +272,12 @@ class PlanWriter:
         self._stream: _PlanStream | None = None
 
     def __enter__(self) -> PlanWriter:
+        if is_stdout(self.path) and self.predictions and not self.json_format:
+            raise OutputError(
+                "standard output holds one file; a CSV plan's predictions need -o PLAN.csv",
+                source=STDOUT,
+                field="--predictions",
+            )
         try:
             main = self._open(self.path)
             side: TextIO | None = None
@@ -185,14 +286,19 @@ class PlanWriter:
             elif self.predictions:
                 side = self._open(predictions_path(self.path))
             self._stream = _PlanStream(main, side, self.json_format, self.wheel_names)
+        except OSError as err:  # writing the header (a full disk); __exit__ would not run
+            self.__exit__(None, None, None)
+            raise _write_error(err, self.path) from None
         except BaseException:  # __exit__ does not run when __enter__ fails
             self.__exit__(None, None, None)
             raise
         return self
 
     def _open(self, path: Path) -> TextIO:
-        tmp, fh = _temp_beside(path)
-        self._temps.append((tmp, path))
+        if is_stdout(path):  # streamed as it comes: no temporary file, nothing to rename
+            return sys.stdout
+        tmp, fh, target = _temp_beside(path)
+        self._temps.append((tmp, target))
         self._handles.append(fh)
         return fh
 
@@ -213,7 +319,9 @@ class PlanWriter:
         try:
             self._stream.write(rows)
         except OSError as err:
-            raise OutputError(f"cannot write: {err.strerror}", source=str(self.path)) from None
+            raise _write_error(err, self.path) from None
+        except ValueError as err:  # json's allow_nan=False: a plan never holds NaN or inf
+            raise OutputError(f"cannot write: {err}", source=str(self.path)) from None
 
     @property
     def rows_written(self) -> int:
@@ -227,8 +335,12 @@ class PlanWriter:
             self._stream.finish(header)
             for fh in self._handles:
                 fh.close()
+            if is_stdout(self.path):
+                sys.stdout.flush()
         except OSError as err:
-            raise OutputError(f"cannot write: {err.strerror}", source=str(self.path)) from None
+            raise _write_error(err, self.path) from None
+        except ValueError as err:  # json's allow_nan=False: a plan never holds NaN or inf
+            raise OutputError(f"cannot write: {err}", source=str(self.path)) from None
         _rename_all(self._temps)
         self._temps = []
 
@@ -239,28 +351,35 @@ class PlanWriter:
         tb: TracebackType | None,
     ) -> None:
         for fh in self._handles:
-            fh.close()
+            with contextlib.suppress(OSError):  # a full disk while flushing: discarded below
+                fh.close()
         for tmp, _ in self._temps:  # not committed: leave every target as it was
             Path(tmp).unlink(missing_ok=True)
         self._temps = []
 
 
-def _temp_beside(path: Path) -> tuple[str, TextIO]:
-    """A temporary file in ``path``'s folder, open for writing text, with a plain file's mode.
+def _temp_beside(path: Path) -> tuple[str, TextIO, Path]:
+    """A temporary file beside the file that ``path`` names (a symlink's target), open for
+    writing text, with a plain file's mode.
+
+    Returns:
+        (temporary path, its handle, the target to rename it onto).
 
     Raises:
-        OutputError: naming the path when it is a folder or its folder cannot be written.
+        OutputError: naming the path when it is a folder, not a regular file
+            (:func:`writable_target`), or its folder cannot be written.
     """
-    if path.is_dir():
-        raise OutputError("is a folder; give a file name", source=str(path))
+    target = writable_target(path)
     umask = os.umask(0)
     os.umask(umask)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or "."
+        )
     except OSError as err:
         raise OutputError(f"cannot write there: {err.strerror}", source=str(path)) from None
     os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a plan is an ordinary file
-    return tmp, os.fdopen(fd, "w", encoding="utf-8", newline="")
+    return tmp, os.fdopen(fd, "w", encoding="utf-8", newline=""), target
 
 
 def _rename_all(temps: Sequence[tuple[str, Path]]) -> None:
@@ -270,35 +389,52 @@ def _rename_all(temps: Sequence[tuple[str, Path]]) -> None:
             try:
                 os.replace(tmp, path)
             except OSError as err:
-                raise OutputError(f"cannot write: {err.strerror}", source=str(path)) from None
+                raise _write_error(err, path) from None
     finally:
         for tmp, _ in temps:
             Path(tmp).unlink(missing_ok=True)
 
 
 def atomic_write(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see the old file or the whole new one."""
+    """Write ``text`` to ``path`` so that readers see the old file or the whole new one.
+
+    ``-`` writes to standard output; a symlink is written through to its target.
+    """
     atomic_write_all([(Path(path), text)])
 
 
 def atomic_write_all(files: Sequence[tuple[Path, str]]) -> None:
-    """Write several files all-or-nothing: every temporary file first, then the renames.
+    """Write several files all-or-nothing: every temporary file first, then the renames
+    (a path ``-`` is standard output, written after the files).
 
     Raises:
-        OutputError: naming the path that cannot be written; no target is touched then.
+        OutputError: naming the path that cannot be written (a folder, a device, a full
+            disk); no target is touched then and no temporary file is left.
     """
     temps: list[tuple[str, Path]] = []
+    to_stdout = [text for path, text in files if is_stdout(path)]
     try:
         for path, text in files:
-            tmp, fh = _temp_beside(path)
-            temps.append((tmp, path))
-            with fh:
-                fh.write(text)
+            if is_stdout(path):
+                continue
+            tmp, fh, target = _temp_beside(path)
+            temps.append((tmp, target))
+            try:
+                with fh:
+                    fh.write(text)
+            except OSError as err:
+                raise _write_error(err, path) from None
     except BaseException:
         for tmp, _ in temps:
             Path(tmp).unlink(missing_ok=True)
         raise
     _rename_all(temps)
+    for text in to_stdout:
+        try:
+            sys.stdout.write(text)
+            sys.stdout.flush()
+        except OSError as err:
+            raise _write_error(err, STDOUT) from None
 
 
 def plan_csv(sim: Simulation, wheel_names: Sequence[str]) -> str:

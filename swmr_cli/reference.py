@@ -14,16 +14,45 @@ from .terms import Array
 COLUMNS = ("t", "x", "y", "psi")
 #: Longest closed loop one run plans (about 2.8 h at tau = 0.01 s).
 MAX_STEPS = 1_000_000
+#: Physical bounds of a reference: |x|, |y| [m], |psi| [rad], and the speed between two
+#: samples [m/s]; beyond them a file is refused, not planned in overflow (t is bounded by
+#: ``MAX_STEPS``, so epoch times are fine).
+MAX_COORDINATE = 1e6
+MAX_HEADING = 1e6
+MAX_SPEED = 1e3
 
 
-def read_reference(path: str | Path) -> Array:
-    """Read a reference CSV with header ``t,x,y,psi`` (world frame, psi unwrapped).
+def unwrap_psi(data: Array) -> tuple[Array, list[int]]:
+    """Unwrap the heading of (t, x, y, psi) rows: a jump above pi between two samples is a
+    wrap (as ROS and WPILib export yaw in (-pi, pi]) and is taken the short way.
+
+    Returns:
+        The rows with psi unwrapped (a copy), and the indices of the rows after each wrap.
+    """
+    psi = data[:, 3]
+    jumps = np.flatnonzero(np.abs(np.diff(psi)) > math.pi) + 1
+    out = np.array(data, dtype=float, copy=True)
+    if jumps.size:
+        out[:, 3] = np.unwrap(psi)
+    return out, jumps.tolist()
+
+
+def read_reference(path: str | Path, unwrap: bool = True) -> Array:
+    """Read a reference CSV with header ``t,x,y,psi`` (world frame).
+
+    Args:
+        path: The file.
+        unwrap: Read a heading jump above pi between samples as a wrap and unwrap it
+            (:func:`unwrap_psi`); False keeps psi as written (a reference that really turns
+            more than pi per sample).
 
     Returns:
         Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
 
     Raises:
-        ReferenceFileError: naming the file, the row/column and the fix.
+        ReferenceFileError: naming the file, the row/column and the fix (also for values
+            beyond the physical bounds ``MAX_COORDINATE`` and ``MAX_HEADING``, or a speed
+            above ``MAX_SPEED`` between two samples).
     """
     p = Path(path)
     src = str(p)
@@ -70,6 +99,14 @@ def read_reference(path: str | Path) -> Array:
                     source=src,
                     field=f"line {i}, column {name}",
                 )
+            bound, unit = _BOUNDS.get(name, (math.inf, ""))
+            if abs(v) > bound:
+                raise ReferenceFileError(
+                    f"{v!r} is beyond the physical bound |{name}| <= {bound:g} {unit}; check "
+                    "the units and the file",
+                    source=src,
+                    field=f"line {i}, column {name}",
+                )
             data[i - 2, j] = v
     if data.shape[0] < 2:
         raise ReferenceFileError("needs at least 2 samples", source=src)
@@ -81,7 +118,26 @@ def read_reference(path: str | Path) -> Array:
             source=src,
             field=f"line {bad}, column t",
         )
-    return data
+    step = np.hypot(np.diff(data[:, 1]), np.diff(data[:, 2]))
+    fast = np.flatnonzero(step > MAX_SPEED * dt)
+    if fast.size:
+        at = int(fast[0])
+        dx, dy = np.abs(data[at + 1, 1:3] - data[at, 1:3])
+        column = "x" if dx >= dy else "y"
+        raise ReferenceFileError(
+            f"moves {step[at]:.6g} m in {dt[at]:.6g} s from the line before, faster than "
+            f"{MAX_SPEED:g} m/s; check the units, the times and the file",
+            source=src,
+            field=f"line {at + 3}, column {column}",
+        )
+    return unwrap_psi(data)[0] if unwrap else data
+
+
+_BOUNDS = {
+    "x": (MAX_COORDINATE, "m"),
+    "y": (MAX_COORDINATE, "m"),
+    "psi": (MAX_HEADING, "rad"),
+}
 
 
 def resample(data: Array, tau: float) -> Array:
