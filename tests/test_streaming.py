@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from swmr_cli.audit import audit, load_plan
 from swmr_cli.config import load_config
 from swmr_cli.model import Model, build_model
 from swmr_cli.planio import PlanWriter, plan_csv, plan_json, predictions_csv, predictions_path
@@ -109,6 +110,8 @@ def test_streamed_files_are_the_whole_plans_bytes(
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         [path.name] + ([] if json_format else [predictions_path(path).name])
     )
+    report = audit(imoro, load_plan(path))  # as swmr check reads it
+    assert report.ok, [c.row() for c in report.failed]
 
 
 @pytest.mark.parametrize("json_format", [False, True], ids=["csv", "json"])
