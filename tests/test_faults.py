@@ -195,3 +195,30 @@ def test_plugin_calling_sys_exit_is_a_plugin_error(imoro: Model) -> None:
     model = imoro.with_settings(constraints=(*imoro.constraints, term))
     with pytest.raises(PluginError, match="SystemExit"):
         swmr.Planner(model)
+
+
+def test_plan_mostly_failed_warns_and_exits_1(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from typer.testing import CliRunner
+
+    import swmr_cli.planner
+    from swmr_cli.cli import app
+
+    def raising() -> FaultBackend:
+        return FaultBackend(default_backend(), lambda call: Fault.RAISE)
+
+    monkeypatch.setattr(swmr_cli.planner, "default_backend", raising)
+    out = tmp_path / "plan.csv"
+    args = [
+        "plan",
+        str(ROOT / "layouts" / "imoro.toml"),
+        "--ref",
+        str(ROOT / "examples" / "paper_bezier.csv"),
+    ]
+    res = CliRunner().invoke(app, [*args, "-o", str(out), "-q"])
+    assert res.exit_code == 1, res.output
+    assert "solver failed in 100 of 100 periods" in " ".join(res.output.split())
+    assert out.exists()  # the plan is written (every command is feasible), and checks
+    res = CliRunner().invoke(app, ["check", str(ROOT / "layouts" / "imoro.toml"), str(out)])
+    assert res.exit_code == 0, res.output
