@@ -171,8 +171,10 @@ def _validate(doc: Any, wheels: int, horizon: int, with_reference: bool) -> Requ
 
 def window_index(t: float, t0: float, tau: float, last: int) -> int:
     """Step k = round((t - t0) / tau) of a reference starting at t0, clamped to 0..last."""
-    k = math.floor((t - t0) / tau + 0.5)
-    return min(max(k, 0), last)
+    x = (t - t0) / tau + 0.5  # may overflow to +-inf for a finite but huge t
+    if not x < last:
+        return last
+    return max(math.floor(x), 0) if x > 0 else 0
 
 
 class Server:

@@ -128,6 +128,8 @@ def test_window_index_known_answers() -> None:
     assert window_index(0.516, 0.5, 0.01, 100) == 2
     assert window_index(-3.0, 0.5, 0.01, 100) == 0
     assert window_index(7.0, 0.5, 0.01, 100) == 100
+    assert window_index(1e308, 0.0, 1e-3, 100) == 100  # (t - t0) / tau overflows
+    assert window_index(-1e308, 0.0, 1e-3, 100) == 0
 
 
 def test_window_index_rounds_to_the_nearest_period() -> None:
