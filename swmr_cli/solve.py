@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
@@ -138,7 +138,8 @@ class SubproblemSolver:
             self._session = None
             raise
         elapsed = time.perf_counter() - started
-        return replace(result, solve_time=elapsed)
+        r = result  # rebuilt by hand: dataclasses.replace costs more than the rest of this
+        return SolveResult(r.status, r.x, r.iterations, elapsed, r.z_raw, r.m)
 
 
 @lru_cache(maxsize=32)
