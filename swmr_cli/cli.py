@@ -655,7 +655,11 @@ def plugins(
         bool, typer.Option("--plain", help="Plain text, one plugin per line (also when piped).")
     ] = False,
 ) -> None:
-    """List every discovered plugin: group, name, distribution, version, doc, options."""
+    """List every discovered plugin: group, name, distribution, version, doc, options.
+
+    With SWMR_PLUGINS set (comma-separated distribution names), only those distributions'
+    plugins and the built-ins load; the others are listed as skipped.
+    """
     from .registry import describe_all
 
     infos = describe_all()
@@ -668,6 +672,7 @@ def plugins(
                 "version": i.found.version,
                 "description": i.doc,
                 "error": i.error,
+                "skipped": i.skipped,
                 "options": [
                     {
                         "name": o.name,
@@ -689,6 +694,7 @@ def plugins(
         for info in infos:
             f = info.found
             about = f"broken: {info.error}" if info.error else info.doc
+            about = f"skipped: {info.skipped}" if info.skipped else about
             group = f.group.removeprefix("swmr.")
             sys.stdout.write(f"{group}\t{f.name}\t{f.distribution} {f.version}\t{about}\n")
             for o in info.options:
@@ -708,6 +714,9 @@ def plugins(
         group = f.group.removeprefix("swmr.")
         if info.error:
             table.add_row(group, f.name, source, f"[red]broken: {escape(info.error)}[/]", "")
+            continue
+        if info.skipped:
+            table.add_row(group, f.name, source, f"[yellow]skipped: {escape(info.skipped)}[/]", "")
             continue
         opts = "\n".join(
             f"{o.name}: {o.type} = {o.default}" + (f" [{o.unit}]" if o.unit else "")

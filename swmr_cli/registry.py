@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import os
 import re
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
@@ -12,6 +13,10 @@ from typing import Annotated, Any, Union, get_args, get_origin
 from .errors import PluginError
 
 GROUPS = ("swmr.constraints", "swmr.costs", "swmr.layouts")
+#: The environment variable naming the third-party distributions whose plugins load.
+ALLOW_ENV = "SWMR_PLUGINS"
+#: The distribution of the built-in terms, which always load.
+BUILTIN = "swmr"
 
 
 @dataclass(frozen=True)
@@ -34,8 +39,50 @@ class Found:
     entry_point: EntryPoint
 
 
+def canonical_name(name: str) -> str:
+    """A distribution name as packaging compares them (``Swmr_Keepout`` -> ``swmr-keepout``)."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def allowed_distributions() -> frozenset[str] | None:
+    """The distributions ``SWMR_PLUGINS`` names (canonical), or None when it is not set.
+
+    Set but empty means built-ins only.
+    """
+    raw = os.environ.get(ALLOW_ENV)
+    if raw is None:
+        return None
+    return frozenset(canonical_name(n.strip()) for n in raw.split(",") if n.strip())
+
+
+def is_allowed(found: Found) -> bool:
+    """Whether ``found`` may load: a built-in, or SWMR_PLUGINS unset or naming its distribution."""
+    allow = allowed_distributions()
+    dist = canonical_name(found.distribution)
+    return allow is None or dist == BUILTIN or dist in allow
+
+
 def find(group: str) -> list[Found]:
-    """Phase 1: every entry point of ``group``, sorted by name then distribution."""
+    """Phase 1: every entry point of ``group`` that may load (see :func:`is_allowed`), sorted
+    by name then distribution."""
+    return [f for f in find_all(group) if is_allowed(f)]
+
+
+def skipped(group: str) -> list[Found]:
+    """The entry points of ``group`` that ``SWMR_PLUGINS`` leaves out (never imported)."""
+    return [f for f in find_all(group) if not is_allowed(f)]
+
+
+def _skip_reason(found: Found) -> str:
+    return (
+        f"{ALLOW_ENV}={os.environ.get(ALLOW_ENV, '')!r} does not name {found.distribution}; add "
+        f"it (comma-separated) or unset {ALLOW_ENV}"
+    )
+
+
+def find_all(group: str) -> list[Found]:
+    """Every entry point of ``group`` in installed metadata, whatever ``SWMR_PLUGINS`` says,
+    sorted by name then distribution."""
     out = []
     for ep in entry_points(group=group):
         dist = ep.dist
@@ -77,6 +124,12 @@ def resolve(group: str, name: str) -> tuple[Found, Any]:
         PluginError: if no such plugin is installed, or it fails to import.
     """
     found = [f for f in find(group) if f.name == name]
+    left_out = [f for f in skipped(group) if f.name == name]
+    if not found and left_out:
+        raise PluginError(
+            f"{group} plugin {name!r} is installed by {left_out[0].distribution}, but "
+            f"{_skip_reason(left_out[0])}"
+        )
     if not found:
         known = ", ".join(sorted({f.name for f in find(group)})) or "none"
         raise PluginError(
@@ -124,12 +177,15 @@ class PluginInfo:
         doc: First line of the plugin class's docstring.
         options: Its options (empty when it failed to load).
         error: Why it cannot be used, or None.
+        skipped: Why it was not loaded (``SWMR_PLUGINS`` leaves its distribution out), or
+            None.
     """
 
     found: Found
     doc: str
     options: tuple[OptionInfo, ...]
     error: str | None
+    skipped: str | None = None
 
 
 def _type_name(annotation: object) -> str:
@@ -233,7 +289,8 @@ def describe(found: Found, base: type | None = None) -> PluginInfo:
 
 
 def describe_all() -> list[PluginInfo]:
-    """Every plugin of every group, sorted; broken ones carry their error."""
+    """Every plugin of every group, sorted; broken ones carry their error, and those that
+    ``SWMR_PLUGINS`` leaves out their reason (they are not imported)."""
     from .terms import ConstraintTerm, CostTerm, LayoutTerm
 
     bases: dict[str, type] = {
@@ -241,4 +298,8 @@ def describe_all() -> list[PluginInfo]:
         "swmr.costs": CostTerm,
         "swmr.layouts": LayoutTerm,
     }
-    return [describe(f, bases[g]) for g in GROUPS for f in find(g)]
+    return [
+        describe(f, bases[g]) if is_allowed(f) else PluginInfo(f, "", (), None, _skip_reason(f))
+        for g in GROUPS
+        for f in find_all(g)
+    ]

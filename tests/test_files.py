@@ -31,6 +31,7 @@ from swmr_cli.errors import OutputError, ReferenceFileError
 from swmr_cli.reference import read_reference, unwrap_psi
 
 from .conftest import LAYOUT, ROOT
+from .test_plugins import FAKE_CONSTRAINTS, fakes  # noqa: F401  (fakes: the fixture)
 
 ENTRY = "import sys; from swmr_cli.cli import main; sys.argv[0] = 'swmr'; main()"
 
@@ -511,3 +512,54 @@ def test_plan_writer_to_stdout_streams(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(OutputError, match="standard output"):
         planio.PlanWriter("-", ["w"], False, True).__enter__()
     assert buf.getvalue() == ""
+
+
+# --------------------------------------------------------------------------------------------
+# SWMR_PLUGINS: only the named third-party distributions load (the fakes of test_plugins)
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.usefixtures("fakes")
+def test_swmr_plugins_loads_only_named_distributions(monkeypatch: pytest.MonkeyPatch) -> None:
+    from swmr_cli.registry import find, skipped
+
+    monkeypatch.setenv("SWMR_PLUGINS", "swmr-fakespeed, Zzz_Swmr_First")  # canonical names
+    names = {f.name: f.distribution for f in find("swmr.constraints")}
+    assert names["fake_speed"] == "swmr-fakespeed" and names["aaa_first"] == "zzz-swmr-first"
+    assert names["wheel_speed"] == "swmr"  # built-ins always load
+    left = {f.name for f in skipped("swmr.constraints")}
+    assert left == set(FAKE_CONSTRAINTS) - {"fake_speed", "aaa_first"} | {"twin"}
+    assert not left & set(names)
+    assert "fake_triangle" in {f.name for f in find("swmr.layouts")}
+    monkeypatch.setenv("SWMR_PLUGINS", "")  # set and empty: built-ins only
+    assert {f.distribution for g in ("swmr.constraints", "swmr.layouts") for f in find(g)} == {
+        "swmr"
+    }
+    monkeypatch.delenv("SWMR_PLUGINS")
+    assert set(FAKE_CONSTRAINTS) <= {f.name for f in find("swmr.constraints")}
+
+
+@pytest.mark.usefixtures("fakes")
+def test_swmr_plugins_skipped_are_not_imported_and_shown(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    monkeypatch.setenv("SWMR_PLUGINS", "swmr-fakespeed")
+    res = CliRunner().invoke(app, ["plugins", "--plain"])
+    assert res.exit_code == 0, res.output
+    lines = {ln.split("\t")[1]: ln for ln in res.stdout.splitlines() if not ln.startswith("\t")}
+    assert "broken:" not in lines["broken_import"]  # never imported, so never broken
+    assert "skipped: SWMR_PLUGINS='swmr-fakespeed' does not name swmr-broken" in lines[
+        "broken_import"
+    ]
+    assert "skipped" not in lines["fake_speed"] and "skipped" not in lines["wheel_speed"]
+    assert "fake_broken_mod" not in sys.modules
+    doc = json.loads(CliRunner().invoke(app, ["plugins", "--json"]).stdout)
+    by_name = {d["name"]: d for d in doc}
+    assert by_name["liar"]["skipped"] and by_name["liar"]["error"] is None
+    assert by_name["fake_speed"]["skipped"] is None
+    # a layout naming a skipped plugin: exit 2, one line saying why
+    layout = tmp_path / "l.toml"
+    layout.write_text(LAYOUT.read_text() + '\n[[constraints]]\ntype = "liar"\n')
+    res = cli("plan", str(layout), "--ref", str(ROOT / "examples" / "paper_bezier.csv"), "-q",
+              "-o", str(tmp_path / "p.csv"))  # fmt: skip
+    one_line_error(res, "constraints[", "liar", "swmr-contract", "SWMR_PLUGINS")
