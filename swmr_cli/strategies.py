@@ -214,9 +214,14 @@ def brake(p: Period) -> Start | None:
     s = p.state
     directions = s.directions(s.wheels(s.nu0))
     step = p.step_for(directions)
-    init = scaled_hold(p, s.nu0, step, directions)
+    # nu^0 held is what failed: try it scaled down at once, then the best profile along it
+    # (one small problem covers every ramp), and the fixed ramps only if that fails
+    init = scaled_hold(p, s.nu0, step, directions, slopes=(1.0,), skip_full=True)
     if init is None:
+        before = len(p.failures)
         init = brake_profile(p, step, directions)
+        if init is None and len(p.failures) > before:  # not solved, so not known infeasible
+            init = scaled_hold(p, s.nu0, step, directions, skip_full=True)
     return None if init is None else Start(First.BRAKE, init, step, directions)
 
 
@@ -465,23 +470,43 @@ def small_program(
     return result.x, None
 
 
-def scaled_hold(p: Period, nu: Array, step: StepData, directions: Array) -> Array | None:
+#: Ramps of :func:`scaled_hold`: from a jump to the target, to 1/200 of the way per period.
+RAMP_SLOPES = (1.0, 0.5, 0.25, 0.1, 0.05, 0.02, 0.01, 0.005)
+
+
+def scaled_hold(
+    p: Period,
+    nu: Array,
+    step: StepData,
+    directions: Array,
+    slopes: tuple[float, ...] = RAMP_SLOPES,
+    skip_full: bool = False,
+) -> Array | None:
     """A first iterate along ``nu``: held, scaled down or ramped until every limit holds.
 
     Every candidate is a positive multiple of ``nu`` at every step, so each wheel keeps its
     direction and the steering cones between steps hold strictly. Ramps (from the current
     velocity toward ``nu``) serve acceleration-like limits.
+
+    Args:
+        slopes: The ramps tried for each scale.
+        skip_full: Leave out scale 1 (``nu`` itself held, already known to fail).
     """
     m = p.model
     k = np.arange(1, m.K + 1)[:, None].astype(float)
     current = p.state.nu0
     scales: tuple[float, ...] = (1.0, 0.9, 0.75, 0.5, 0.25, 0.1, 0.03, 0.01, 0.001)
+    if skip_full:
+        scales = scales[1:]
     if np.any(current != 0.0):
         scales += (0.0,)  # brake to a stop (a gradual one, with the slower ramps)
     for scale in scales:
         target = scale * nu
-        # from a jump to the target, to ramps covering 1/200 of the way per period
-        for slope in (1.0, 0.5, 0.25, 0.1, 0.05, 0.02, 0.01, 0.005):
+        if np.array_equal(target, current):  # every ramp is the same plan
+            ramps: tuple[float, ...] = slopes[:1]
+        else:
+            ramps = slopes
+        for slope in ramps:
             cand = current + np.minimum(1.0, slope * k) * (target - current)
             if is_feasible(m, step, directions, cand):
                 return np.asarray(cand)
