@@ -118,9 +118,9 @@ class Structure:
         rotations: R_1, R_2 of eq. (12) with the solver's tightened delta.
         plugin_rows: Row ranges of the constraint terms' zero, nonneg and soc blocks.
         plugin_soc_dims: Sizes of the terms' second-order cones, in row order.
-        plugin_block: The constraint terms' rows of A alone, as (positions in ``A.data``,
-            CSR column indices, CSR row pointers) in zero, nonneg, soc order, so that the
-            small problems read them without slicing A.
+        plugin_block: The constraint terms' entries of A alone, as (positions in
+            ``A.data``, columns, rows counted in zero, nonneg, soc order), so that the small
+            problems read them without slicing A.
     """
 
     K: int
@@ -489,7 +489,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
 def _plugin_block(
     A: sp.csc_matrix, ranges: tuple[tuple[int, int], ...]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where the constraint terms' rows live in ``A.data``, as a CSR pattern of their own."""
+    """Where the constraint terms' entries live in ``A.data``, with their column and row."""
     rows = A.indices
     cols = np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
     local = np.full(A.shape[0], -1, dtype=np.int64)
@@ -498,11 +498,7 @@ def _plugin_block(
         local[r0:r1] = offset + np.arange(r1 - r0)
         offset += r1 - r0
     pos = np.flatnonzero(local[rows] >= 0)
-    order = np.lexsort((cols[pos], local[rows[pos]]))
-    pos = pos[order]
-    ptr = np.zeros(offset + 1, dtype=np.int64)
-    np.add.at(ptr, local[rows[pos]] + 1, 1)
-    return pos, cols[pos].astype(np.int64), np.cumsum(ptr)
+    return pos, cols[pos].astype(np.int64), local[rows[pos]]
 
 
 def _ball_map(model: Model, rotations: tuple[Array, Array]) -> Matrix:
@@ -709,12 +705,17 @@ def small_program_data(
     (``dedupe=False`` keeps them, for comparison).
     """
     (z0, z1), (n0, n1), (c0, c1) = s.plugin_rows
-    pos, idx, ptr = s.plugin_block
+    pos, idx, row_of = s.plugin_block
     nz, nn = z1 - z0, n1 - n0
-    Ap = sp.csr_array((step.A_data[pos], idx, ptr), shape=(ptr.size - 1, s.n))
-    # A x + s = b with x = x0 + T theta: rows  -(A T) theta + s = b - A x0  (sign kept as A)
-    AT = np.asarray(Ap @ T)
-    rhs = np.concatenate([step.b[z0:z1], step.b[n0:n1], step.b[c0:c1]]) - Ap @ x0
+    R = nz + nn + (c1 - c0)
+    vals = step.A_data[pos]
+    # A x + s = b with x = x0 + T theta: A T theta + s = b - A x0, summed row by row
+    terms = vals[:, None] * T[idx]
+    AT = np.empty((R, T.shape[1]))
+    for j in range(T.shape[1]):
+        AT[:, j] = np.bincount(row_of, weights=terms[:, j], minlength=R)
+    Ax0 = np.bincount(row_of, weights=vals * x0[idx], minlength=R)
+    rhs: Array = np.concatenate([step.b[z0:z1], step.b[n0:n1], step.b[c0:c1]]) - Ax0
     parts_A: list[Array] = []
     parts_b: list[Array] = []
     cones: list[ConeSpec] = []
@@ -746,7 +747,7 @@ def small_program_data(
         J = Ac.shape[2]
         flat = np.concatenate([Ac[keep].reshape(-1, dim * J), bc[keep]], axis=1)
         if dedupe:
-            flat = np.unique(flat, axis=0)
+            flat = _distinct(flat)
         parts_A.append(flat[:, : dim * J].reshape(-1, J))
         parts_b.append(flat[:, dim * J :].reshape(-1))
         cones.extend([ConeSpec(ConeKind.SOC, int(dim))] * flat.shape[0])
@@ -776,5 +777,13 @@ def _unique_rows(A: Array, b: Array, dedupe: bool = True) -> tuple[Array, Array]
     """Rows of (A, b) without repeats."""
     if not (b.size and dedupe):
         return A, b
-    both = np.unique(np.column_stack([A, b]), axis=0)
+    both = _distinct(np.column_stack([A, b]))
     return both[:, :-1], both[:, -1]
+
+
+def _distinct(rows: Array) -> Array:
+    """The distinct rows, in their first order (bit-for-bit comparison of each row)."""
+    flat = np.ascontiguousarray(rows)
+    keys = flat.view(np.dtype((np.void, flat.dtype.itemsize * flat.shape[1]))).ravel()
+    _, first = np.unique(keys, return_index=True)
+    return flat[np.sort(first)]
