@@ -59,7 +59,7 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     seen: dict[str, Any] = {}
     for key, value in pairs:
         if key in seen:
-            raise _MalformedError(f"{key}: given twice; send each field once")
+            raise _MalformedError(f"{_key(key)}: given twice; send each field once")
         seen[key] = value
     return seen
 
@@ -84,6 +84,12 @@ def _vector(value: Any, field: str, size: int, what: str) -> Array:
     if len(value) != size:
         raise _MalformedError(f"{field}: expected {size} numbers {what}, got {len(value)}")
     return np.array([_number(v, f"{field}[{i}]") for i, v in enumerate(value)])
+
+
+def _key(key: str) -> str:
+    """A field name as an error names it: as sent when it is a plain name, else quoted as
+    JSON (so that a name holding a newline or control characters keeps the error one line)."""
+    return key if key.isidentifier() and key.isascii() else json.dumps(key)
 
 
 def _kind(value: Any) -> str:
@@ -130,7 +136,7 @@ def _validate(doc: Any, wheels: int, horizon: int, with_reference: bool) -> Requ
         raise _MalformedError(f"request: expected a JSON object, got {_kind(doc)}")
     for key in doc:
         if key not in FIELDS:
-            raise _MalformedError(f"{key}: unknown field; use {', '.join(FIELDS)}")
+            raise _MalformedError(f"{_key(key)}: unknown field; use {', '.join(FIELDS)}")
     if "reset" in doc:
         if doc["reset"] is not True:
             raise _MalformedError('reset: only true is allowed; send {"reset": true}')

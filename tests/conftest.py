@@ -114,3 +114,24 @@ def check_simulation(model: Model, sim: object, path: Path) -> None:
     write_plan_csv(path, sim, model.wheel_names)  # type: ignore[arg-type]
     report = audit(model, load_plan(path))
     assert report.ok, [c.row() for c in report.failed]
+
+
+def _fuzz_profiles() -> None:
+    """Hypothesis profiles for tests/test_fuzz.py: ``ci`` (default: derandomized, so the suite
+    stays fast and repeatable) and ``long`` (SWMR_FUZZ=long: random; test_fuzz.examples then
+    asks for 20 times as many examples)."""
+    import os
+
+    try:
+        from hypothesis import HealthCheck, settings
+    except ImportError:  # the fuzz tests skip themselves
+        return
+    slow = [HealthCheck.too_slow, HealthCheck.data_too_large]
+    settings.register_profile(
+        "ci", derandomize=True, deadline=None, suppress_health_check=slow, print_blob=True
+    )
+    settings.register_profile("long", deadline=None, suppress_health_check=slow, print_blob=True)
+    settings.load_profile("long" if os.environ.get("SWMR_FUZZ") == "long" else "ci")
+
+
+_fuzz_profiles()
