@@ -90,6 +90,9 @@ def _writers(short_ref: Path) -> dict[str, Callable[[Path], list[str]]]:
         "plan json": lambda p: [
             "plan", str(LAYOUT), "--ref", str(short_ref), "-q", "--format", "json", "-o", str(p)
         ],
+        "plan traj": lambda p: [
+            "plan", str(LAYOUT), "--ref", str(short_ref), "-q", "--format", "traj", "-o", str(p)
+        ],
         "ref": lambda p: ["ref", "line", "-o", str(p)],
         "init": lambda p: ["init", str(p), "--force"],
         "bench": lambda p: [
@@ -99,8 +102,9 @@ def _writers(short_ref: Path) -> dict[str, Callable[[Path], list[str]]]:
     }  # fmt: skip
 
 
-WRITERS = ["plan csv", "plan json", "ref", "init", "bench"]
-EXT = {"plan csv": ".csv", "plan json": ".json", "ref": ".csv", "init": ".toml", "bench": ".json"}
+WRITERS = ["plan csv", "plan json", "plan traj", "ref", "init", "bench"]
+EXT = {"plan csv": ".csv", "plan json": ".json", "plan traj": ".traj", "ref": ".csv",
+       "init": ".toml", "bench": ".json"}  # fmt: skip
 
 
 @pytest.mark.parametrize("writer", WRITERS)
