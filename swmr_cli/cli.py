@@ -989,6 +989,8 @@ def bench_cmd(
     """
     from . import bench
 
+    piped = any(p is not None and is_stdout(p) for p in (output, markdown_path))
+    shown = err if piped else out  # with -o - the table goes to stderr
     try:
         config, model = _load(layout)
         counts = _int_list(iterations, "--iterations")
@@ -1079,19 +1081,19 @@ def bench_cmd(
         atomic_write_all(files)
     except SwmrError as e:
         raise _fail(e) from None
-    if not quiet and out.is_terminal:
+    if not quiet and shown.is_terminal:
         table = Table(title=f"swmr bench: {model.name} on {ref}")
         for col in bench.COLUMNS:
             table.add_column(col, justify="left" if col == "method" else "right", overflow="fold")
         for row in bench.table_rows(outcomes):
             table.add_row(*row)
-        out.print(table)
+        shown.print(table)
     elif not quiet:
-        out.print(bench.plain_table(outcomes), highlight=False, soft_wrap=True, markup=False)
+        shown.print(bench.plain_table(outcomes), highlight=False, soft_wrap=True, markup=False)
     if not quiet:
         for o in outcomes:
             if o.failed_checks:
-                out.print(
+                shown.print(
                     f"{o.config.label} breaks: {', '.join(o.failed_checks)}",
                     highlight=False,
                     soft_wrap=True,
@@ -1104,7 +1106,7 @@ def bench_cmd(
                     f"{axis}={n}: {v:.3f} ms"
                     for n, v in zip(s["sizes"], s["median_ms"], strict=True)
                 )
-                out.print(
+                shown.print(
                     f"growth in {axis} ({s['fixed']}): {pts}; time ~ {axis}^{s['exponent']:.2f}",
                     highlight=False,
                     soft_wrap=True,

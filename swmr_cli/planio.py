@@ -68,7 +68,7 @@ def writable_target(path: str | Path) -> Path:
 def same_file(a: str | Path, b: str | Path) -> bool:
     """Whether two paths name one file (after resolving symlinks; hard links included)."""
     if is_stdout(a) or is_stdout(b):
-        return False
+        return is_stdout(a) and is_stdout(b)
     if os.path.realpath(a) == os.path.realpath(b):
         return True
     try:

@@ -502,6 +502,17 @@ def test_plan_to_stdout_json_and_ref(short_ref: Path) -> None:
     assert res.stdout == short_ref.read_text()
 
 
+def test_bench_to_stdout(short_ref: Path) -> None:
+    res = cli("bench", str(LAYOUT), "--ref", str(short_ref), "--methods", "proposed",
+              "--iterations", "1", "--repeat", "1", "-o", "-")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)  # the table went to stderr
+    assert doc["scenario"]["steps"] == 30 and "proposed" in res.stderr
+    res = cli("bench", str(LAYOUT), "--ref", str(short_ref), "--methods", "proposed", "-o", "-",
+              "--markdown", "-")  # fmt: skip
+    one_line_error(res, "--markdown", "--output")
+
+
 def test_plan_to_stdout_refuses_predictions_and_traj(short_ref: Path) -> None:
     res = cli("plan", str(LAYOUT), "--ref", str(short_ref), "-q", "-o", "-", "--predictions")
     one_line_error(res, "--predictions", "standard output")
