@@ -273,6 +273,7 @@ def plan(
     unusable input.
     """
     shown = err if is_stdout(output) else out  # the summary table's console
+    unwrapped: list[str] = []
     try:
         config, model = _load(layout)
         if iterations is not None:
@@ -283,7 +284,7 @@ def plan(
         kind = _plan_format(fmt, output)
         _plan_outputs(output, kind, predictions, layout, ref, choreo_config)
         try:
-            samples = _reference(ref, model.tau, not no_unwrap)
+            samples = _reference(ref, model.tau, not no_unwrap, unwrapped)
         except ReferenceFileError as e:
             e.source = e.source or str(ref)
             raise
@@ -326,6 +327,7 @@ def plan(
                 atomic_write_all(files)
     except SwmrError as e:
         raise _fail(e) from None
+    _notes(unwrapped)
     if not quiet:
         table = Table(title=f"{model.name}: {output}")
         table.add_column("figure")
@@ -361,11 +363,12 @@ def plan(
 _NO_UNWRAP_HELP = "Keep the reference's psi as written (a jump above pi is then a fast turn)."
 
 
-def _reference(ref: Path, tau: float, unwrap: bool = True) -> Any:
+def _reference(ref: Path, tau: float, unwrap: bool, notes: list[str]) -> Any:
     """A reference CSV resampled to tau, or a Choreo .traj sampled every tau.
 
-    A CSV's heading is unwrapped unless ``unwrap`` is False, with a note on stderr naming
-    where it wrapped.
+    A CSV's heading is unwrapped unless ``unwrap`` is False; where it wrapped is appended to
+    ``notes`` (printed once the command gets past its input checks, so that unusable input
+    still ends in one line).
     """
     if ref.suffix.lower() == ".traj":
         from .interop.choreo import reference_samples
@@ -375,15 +378,18 @@ def _reference(ref: Path, tau: float, unwrap: bool = True) -> Any:
     if unwrap:
         data, wraps = unwrap_psi(data)
         if wraps:
-            err.print(
-                f"note: {ref}: psi jumps by more than pi between samples at {len(wraps)} "
-                f"line(s) (first: line {wraps[0] + 2}); read as a wrapped yaw and unwrapped "
-                "(--no-unwrap keeps it as written)",
-                highlight=False,
-                soft_wrap=True,
-                markup=False,
+            notes.append(
+                f"{ref}: psi jumps by more than pi between samples at {len(wraps)} line(s) "
+                f"(first: line {wraps[0] + 2}); read as a wrapped yaw and unwrapped "
+                "(--no-unwrap keeps it as written)"
             )
     return resample(data, tau)
+
+
+def _notes(notes: list[str]) -> None:
+    """Print ``note:`` lines on stderr."""
+    for note in notes:
+        err.print(f"note: {note}", highlight=False, soft_wrap=True, markup=False)
 
 
 def _plan_outputs(
@@ -1002,7 +1008,7 @@ def bench_cmd(
                 e.source = e.source or str(layout)
             raise
         try:
-            samples = _reference(ref, model.tau, not no_unwrap)
+            samples = _reference(ref, model.tau, not no_unwrap, notes)
         except ReferenceFileError as e:
             e.source = e.source or str(ref)
             raise
@@ -1131,17 +1137,19 @@ def serve_cmd(
 
     from .serve import serve
 
+    unwrapped: list[str] = []
     try:
         _, model = _load(layout)
         samples = None
         if ref is not None:
             try:
-                samples = _reference(ref, model.tau, not no_unwrap)
+                samples = _reference(ref, model.tau, not no_unwrap, unwrapped)
             except ReferenceFileError as e:
                 e.source = e.source or str(ref)
                 raise
     except SwmrError as e:
         raise _fail(e) from None
+    _notes(unwrapped)
     try:
         serve(model, samples, sys.stdin, sys.stdout)
     except BrokenPipeError:  # the client closed our stdout: it is gone, as at end of input

@@ -451,6 +451,15 @@ def test_plan_unwraps_with_a_note_and_no_unwrap_keeps_it(tmp_path: Path) -> None
     checked(out)
 
 
+def test_unwrap_note_never_joins_an_error(tmp_path: Path) -> None:
+    """Found by the fuzzing: a wrapped reference whose start is then refused printed the note
+    and the error (two lines for unusable input)."""
+    ref = write_ref(tmp_path / "w.csv", [(0.0, 0.0, 0.0, 0.0), (0.01, 0.0, 0.0, 5.0)])
+    res = cli("plan", str(LAYOUT), "--ref", str(ref), "-q", "-o", str(tmp_path / "p.csv"),
+              "--start", "reference")  # fmt: skip
+    one_line_error(res, "--start", "wheel_speed")
+
+
 def test_bench_and_serve_unwrap(tmp_path: Path) -> None:
     ref = write_ref(tmp_path / "w.csv", WRAPPED)
     res = cli("bench", str(LAYOUT), "--ref", str(ref), "--methods", "proposed", "--iterations",
