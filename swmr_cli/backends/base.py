@@ -110,7 +110,8 @@ class SolveResult:
             shape or with a non-finite entry (checked here, once, for every backend).
         iterations: The backend's own iterations (interior-point steps for Clarabel).
         solve_time: Wall time of the update and solve calls [s].
-        z_raw: The dual variables as the backend gave them (see :attr:`z`).
+        z_raw: The dual variables as the backend gave them, or a function returning them
+            (see :attr:`z`).
         m: Number of constraint rows (the expected size of ``z``).
     """
 
@@ -138,7 +139,8 @@ class SolveResult:
     def z(self) -> Array | None:
         """Dual variables of the constraint rows, shape (m,), or None when missing, of the
         wrong shape or not finite (converted on first use: the hot path never reads them)."""
-        return _vector(self.z_raw, self.m)
+        raw = self.z_raw() if callable(self.z_raw) else self.z_raw
+        return _vector(raw, self.m)
 
     @property
     def usable(self) -> bool:

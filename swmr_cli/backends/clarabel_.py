@@ -106,7 +106,10 @@ class ClarabelSession:
             self._pending = {}
         elapsed = time.perf_counter() - started
         status = _STATUS.get(str(sol.status), SolveStatus.UNSOLVED)
-        return SolveResult.checked(status, sol.x, sol.z, self._n, self._m, sol.iterations, elapsed)
+        # sol.z is converted from Rust only if someone reads the duals (the hot path does not)
+        return SolveResult.checked(
+            status, sol.x, lambda: sol.z, self._n, self._m, sol.iterations, elapsed
+        )
 
 
 class ClarabelBackend:
