@@ -191,28 +191,41 @@ def test_elmpc_plan_refuses_other_terms(tmp_path: Path) -> None:
     assert not (tmp_path / "p.csv").exists()
 
 
-def test_paper_scenario_metrics(imoro, paper, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    """On the paper scenario (the first 0.3 s): IPOPT's local optimum of P^K and e-LMPC's
-    metric (21) are within 1 % of proposed at 3 iterations; SLSQP within 2 %; CVXPY, the
-    same subproblem as proposed, within 0.05 % at each iteration count."""
-    short = paper[:31]
-    proposed = {
-        it: simulate(imoro.with_settings(max_iterations=it), short, "reference").metric(Q, R)
+@pytest.fixture(scope="module")
+def proposed_metrics(imoro, paper) -> dict[int, float]:  # type: ignore[no-untyped-def]
+    """Metric (21) of proposed at 1 and 3 iterations on the paper scenario's first 0.3 s."""
+    return {
+        it: simulate(imoro.with_settings(max_iterations=it), paper[:31], "reference").metric(Q, R)
         for it in (1, 3)
     }
-    assert proposed[3] < proposed[1]
-    ipopt = simulate(imoro, short, "reference", make_planner=_ipopt()).metric(Q, R)
-    assert ipopt == pytest.approx(proposed[3], rel=0.01)
+
+
+def test_paper_scenario_metrics(imoro, paper, proposed_metrics, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """On the paper scenario (the first 0.3 s), e-LMPC's metric (21) is within 1 % of proposed
+    at 3 iterations and SLSQP's within 2 %; proposed refines and its plan passes swmr check."""
+    short = paper[:31]
+    assert proposed_metrics[3] < proposed_metrics[1]
     for make, rel in ((ELMPC, 0.01), (elmpc2, 0.01), (SLSQP, 0.02)):
         assert simulate(imoro, short, "reference", make_planner=make).metric(Q, R) == (
-            pytest.approx(proposed[3], rel=rel)
+            pytest.approx(proposed_metrics[3], rel=rel)
         )
-    for it in (1, 3):
-        sim = simulate(
-            imoro.with_settings(max_iterations=it), short, "reference", make_planner=_cvxpy()
-        )
-        assert sim.metric(Q, R) == pytest.approx(proposed[it], rel=5e-4)
     check_simulation(imoro, simulate(imoro, short, "reference"), tmp_path / "proposed.csv")
+
+
+def test_ipopt_metric_near_proposed(imoro, paper, proposed_metrics) -> None:  # type: ignore[no-untyped-def]
+    """IPOPT's local optimum of P^K: metric (21) within 1 % of proposed at 3 iterations."""
+    ipopt = simulate(imoro, paper[:31], "reference", make_planner=_ipopt()).metric(Q, R)
+    assert ipopt == pytest.approx(proposed_metrics[3], rel=0.01)
+
+
+def test_cvxpy_is_the_same_subproblem(imoro, paper, proposed_metrics) -> None:  # type: ignore[no-untyped-def]
+    """CVXPY + Clarabel on the subproblem (17): metric (21) within 0.05 % of proposed at each
+    iteration count."""
+    make = _cvxpy()
+    for it in (1, 3):
+        model = imoro.with_settings(max_iterations=it)
+        sim = simulate(model, paper[:31], "reference", make_planner=make)
+        assert sim.metric(Q, R) == pytest.approx(proposed_metrics[it], rel=5e-4)
 
 
 def test_elmpc_breaks_the_linearised_speed_limit(imoro, paper) -> None:  # type: ignore[no-untyped-def]
