@@ -100,7 +100,7 @@ def test_unsupported_terms_are_refused() -> None:
     with pytest.raises(ConfigError) as info:
         supported(model, "elmpc")
     assert info.value.field == "constraints[1]"
-    assert "wheel_speed" in info.value.message and "--method proposed" in info.value.message
+    assert "wheel_speed" in info.value.message and "method proposed" in info.value.message
     with pytest.raises(ConfigError):
         ELMPC(model)
     supported(imoro_variant(), "elmpc")  # wheel_speed alone is fine

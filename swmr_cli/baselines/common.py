@@ -61,8 +61,8 @@ def supported(model: Model, method: str) -> None:
         if not isinstance(cost, Tracking) or len(model.costs) != 1:
             field = model.cost_refs[i][0] if i < len(model.cost_refs) else "cost"
             raise ConfigError(
-                f"--method {method} supports only one tracking cost (eq. 18); "
-                "use --method proposed for other costs",
+                f"method {method} supports only one tracking cost (eq. 18); "
+                "use method proposed for other costs",
                 field=field,
             )
     for i, term in enumerate(model.constraints):
@@ -73,8 +73,8 @@ def supported(model: Model, method: str) -> None:
                 else (f"constraints[{i}]", type(term).__name__)
             )
             raise ConfigError(
-                f"--method {method} honours only {', '.join(SUPPORTED_CONSTRAINTS)} constraints, "
-                f"not {origin}; remove that term or use --method proposed",
+                f"method {method} honours only {', '.join(SUPPORTED_CONSTRAINTS)} constraints, "
+                f"not {origin}; remove that term or use method proposed",
                 field=field,
             )
 
