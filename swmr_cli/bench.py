@@ -269,6 +269,8 @@ def select_methods(model: Model, methods: Sequence[str] | None) -> tuple[list[st
     """
     explicit = methods is not None
     chosen = list(METHODS if methods is None else methods)
+    if not chosen:
+        raise ConfigError(f"no method given; choose from {', '.join(METHODS)}", field="--methods")
     for method in chosen:
         if method not in METHODS:
             raise ConfigError(

@@ -209,6 +209,7 @@ def test_unsupported_layout(tmp_path: Path, short_ref: Path) -> None:
     ("args", "needle"),
     [
         (["--methods", "proposed,fmincon"], "--methods"),
+        (["--methods", ","], "--methods"),
         (["--iterations", "0"], "--iterations"),
         (["--iterations", "one"], "--iterations"),
     ],
