@@ -194,12 +194,26 @@ def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> b
     lowest = np.minimum.reduce(products, axis=None)
     if not lowest >= 0.0 and not _only_stopped_fail(products, prev, Z):
         return False
+    return terms_satisfied(model, step, nu, CHECK_TIGHTEN, Z)
+
+
+def terms_satisfied(
+    model: Model, step: StepData, nu: Array, margin: float, Z: Array | None = None
+) -> bool:
+    """Every constraint term holds at velocities nu^1..nu^K with a relative ``margin`` (the
+    steering cones are not checked here; see :func:`is_feasible`).
+
+    Args:
+        Z: The wheel velocities of ``nu``, shape (K, N, 2), if the caller has them.
+    """
     if not model.constraints:
         return True
+    if Z is None:
+        Z = (nu @ model.wheel_map).reshape(nu.shape[0], model.N, 2)
     traj = _prediction(model, step, nu, Z)
     for t, term in enumerate(model.constraints):
         try:
-            ok = bool(term.satisfied(traj, CHECK_TIGHTEN))
+            ok = bool(term.satisfied(traj, margin))
         except BaseException as err:  # a plugin may fail in any way, sys.exit() included
             if isinstance(err, KeyboardInterrupt):
                 raise

@@ -23,7 +23,14 @@ from .errors import SolverError
 from .expressions import Horizon
 from .kinematics import STOP_SPEED, steer_rotations, wrap_half_pi
 from .model import Model
-from .solve import CHECK_TIGHTEN, SOLVER_TOLERANCE, Solution, is_feasible, unusable_reason
+from .solve import (
+    CHECK_TIGHTEN,
+    SOLVER_TOLERANCE,
+    Solution,
+    is_feasible,
+    terms_satisfied,
+    unusable_reason,
+)
 from .status import First, Outcome
 from .terms import Array
 
@@ -34,6 +41,9 @@ DRIVE_FIT = 0.5
 #: Margin by which the small problems keep strictly inside every constraint term, so that the
 #: exact check (1e-9 relative) passes.
 SMALL_MARGIN = 1e-7
+#: Relative margin by which the unconstrained best held velocity must meet every term to be
+#: taken without solving the small problem.
+FREE_MARGIN = 1e-6
 #: Largest cone violation, relative to 1 + max |b|, of a small problem's answer that is used.
 SMALL_ANSWER_TOLERANCE = 1e-4
 #: Statuses of a small problem whose answer is worth checking.
@@ -393,6 +403,13 @@ def held_motion(
     # blind to one velocity component would otherwise leave it to solver noise)
     P = 2.0 * (F.T @ WF) / scale + 1e-6 * np.eye(3)
     q = 2.0 * (WF.T @ f) / scale
+    # The unconstrained best is the answer when it already meets every term strictly (the
+    # common case at rest): a 3 x 3 solve and one check instead of a conic problem.
+    free = np.linalg.solve(P, -q)
+    if (wedge_rows is None or bool(np.all(wedge_rows @ free > 0.0))) and terms_satisfied(
+        m, step, np.tile(free, (m.K, 1)), FREE_MARGIN
+    ):
+        return free, None
     extra = [] if wedge_rows is None else [(-wedge_rows, np.zeros(wedge_rows.shape[0]))]
     return small_program(p, step, x0, T, P, q, extra, p.deadline)
 
