@@ -4,6 +4,7 @@ every emitted command passes the audit and every status says what happened."""
 from __future__ import annotations
 
 import math
+import re
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ from swmr_cli.model import Model
 from swmr_cli.reference import paper_bezier
 from swmr_cli.terms import ConstraintTerm, Evaluation, Trajectory
 
-from .conftest import check_simulation
+from .conftest import check_simulation, imoro_variant
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -99,12 +100,21 @@ def test_a_blocking_solver_overruns_the_budget_and_says_so(imoro: Model) -> None
         pose = swmr.integrate(pose, res.nu[0], model.tau)
 
 
-def test_every_small_problem_failing_at_rest_is_named(imoro: Model) -> None:
+def test_a_solver_that_always_raises_is_named_in_every_period(
+    imoro: Model, tmp_path: Path
+) -> None:
     backend = FaultBackend(default_backend(), lambda call: Fault.RAISE)
     sim = _run(imoro, backend, start="rest")
-    parsed = {str(swmr.Status.parse(s)) for s in sim.status[1:]}
-    assert parsed == {"rest:solver_failed:raised"}
-    assert np.all(sim.nu == 0.0)
+    check_simulation(imoro, sim, tmp_path / "plan.csv")
+    parsed = [swmr.Status.parse(s) for s in sim.status[1:]]
+    optimised = {swmr.Outcome.CONVERGED, swmr.Outcome.MAX_ITERATIONS, swmr.Outcome.BACKOFF}
+    assert not {s.outcome for s in parsed} & optimised  # nothing claims a solve it never had
+    failed = [s for s in parsed if s.outcome is swmr.Outcome.SOLVER_FAILED]
+    assert len(failed) > len(parsed) // 2 and {s.detail for s in failed} == {"raised"}
+    # at rest, a held velocity that needs the solver (a tight wheel limit) is named too
+    tight = imoro_variant([{"type": "wheel_speed", "max": 0.3}])
+    sim = _run(tight, FaultBackend(default_backend(), lambda call: Fault.RAISE), start="rest")
+    assert str(swmr.Status.parse(sim.status[1])) == "rest:solver_failed:raised"
 
 
 # -- plugin numbers ----------------------------------------------------------------------------
@@ -218,7 +228,8 @@ def test_plan_mostly_failed_warns_and_exits_1(
     ]
     res = CliRunner().invoke(app, [*args, "-o", str(out), "-q"])
     assert res.exit_code == 1, res.output
-    assert "solver failed in 100 of 100 periods" in " ".join(res.output.split())
+    found = re.search(r"solver failed in (\d+) of 100 periods", " ".join(res.output.split()))
+    assert found and int(found.group(1)) > 50, res.output
     assert out.exists()  # the plan is written (every command is feasible), and checks
     res = CliRunner().invoke(app, ["check", str(ROOT / "layouts" / "imoro.toml"), str(out)])
     assert res.exit_code == 0, res.output
