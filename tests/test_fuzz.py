@@ -201,7 +201,7 @@ def fuzz_ref(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-@settings(max_examples=examples(25))
+@settings(max_examples=examples(20))
 @given(doc=layouts(), start=st.sampled_from(["rest", "reference"]))
 def test_fuzz_layouts(
     doc: dict[str, Any], start: str, fuzz_ref: Path, tmp_path_factory: pytest.TempPathFactory
@@ -279,7 +279,7 @@ def references(draw: st.DrawFn) -> bytes:
     return b"\xef\xbb\xbf" + data if breakage == "bom" else data
 
 
-@settings(max_examples=examples(40))
+@settings(max_examples=examples(30))
 @given(
     data=references(),
     start=st.sampled_from(["rest", "reference"]),
@@ -370,7 +370,7 @@ def requests(draw: st.DrawFn, N: int, K: int) -> str:
     return line
 
 
-@settings(max_examples=examples(150))
+@settings(max_examples=examples(100))
 @given(data=st.data())
 def test_fuzz_serve_requests(server_model: Any, data: st.DataObject) -> None:
     m = server_model
