@@ -269,6 +269,19 @@ def test_bench_and_plot_outputs_equal_to_inputs_refused(short_ref: Path, tmp_pat
     assert ref.read_bytes() == before
 
 
+def test_choreo_inputs_equal_to_outputs_refused(short_ref: Path, tmp_path: Path) -> None:
+    traj = tmp_path / "robot.traj"
+    traj.write_text("{}")
+    res = cli("plan", str(LAYOUT), "--ref", str(short_ref), "-q", "-o", str(traj),
+              "--choreo-config", str(traj))  # fmt: skip
+    one_line_error(res, "--output", "--choreo-config")
+    toml = tmp_path / "robot.toml"
+    toml.write_text("{}")
+    res = cli("init", str(toml), "--from-choreo", str(toml), "--steer-rate", "10", "--force")
+    one_line_error(res, "PATH", "--from-choreo")
+    assert traj.read_text() == toml.read_text() == "{}"
+
+
 # --------------------------------------------------------------------------------------------
 # A full disk
 # --------------------------------------------------------------------------------------------
