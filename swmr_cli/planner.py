@@ -15,7 +15,7 @@ from .errors import StateError
 from .kinematics import STOP_SPEED, next_angles, signed_speeds, wheel_velocities, wrap_half_pi
 from .model import Model
 from .solve import IterationRecord, Solution, SubproblemSolver, algorithm1
-from .status import Outcome, Status, status
+from .status import Status, status
 from .strategies import Period, WheelState, first_iterate, price_stop
 from .terms import Array
 
@@ -121,9 +121,9 @@ class Planner:
 
     Args:
         model: The planner model (see :func:`swmr_cli.load_layout`).
-        nu0: Initial chassis velocity [m/s, m/s, rad/s]; default the layout's ``[initial]``.
-        angles: Initial steering angles [rad]; default the layout's, else aligned with
-            ``nu0`` (0 when at rest).
+        nu0: Initial chassis velocity [m/s, m/s, rad/s]. With neither ``nu0`` nor
+            ``angles`` the layout's ``[initial]`` state; with only ``angles``, at rest.
+        angles: Initial steering angles [rad]; default aligned with ``nu0`` (0 at rest).
         backend: Solver backend (default Clarabel).
     """
 
@@ -186,12 +186,19 @@ class Planner:
     def _measure(self, measured: Measured) -> None:
         """Re-plan from measured velocity and/or angles (the cones are built about them)."""
         s, m = self._state, self.model
-        if measured.angles is not None:
-            a = _vector(measured.angles, m.N, "measured.angles").copy()
+        # both parts validated before either is taken: a refused step changes nothing
+        a = None if measured.angles is None else _vector(measured.angles, m.N, "measured.angles")
+        v = (
+            None
+            if measured.velocity is None
+            else _vector(measured.velocity, 3, "measured.velocity")
+        )
+        if a is not None:
+            a = a.copy()
             a.flags.writeable = False
             s.angles = a
-        if measured.velocity is not None:
-            s.set_velocity(_vector(measured.velocity, 3, "measured.velocity").copy())
+        if v is not None:
+            s.set_velocity(v.copy())
         z0 = s.wheels(s.nu0)
         roll = np.where(signed_speeds(z0, s.angles) < 0.0, -1.0, 1.0)
         s.signs = np.where(s.moving, roll, s.signs)
@@ -229,7 +236,8 @@ class Planner:
 
         Raises:
             StateError: a pose, reference window or measurement that is not finite or has
-                the wrong shape.
+                the wrong shape (the planner's state is left as it was).
+            PluginError: a constraint or cost plugin failed or broke the plugin contract.
         """
         t0 = time.perf_counter()
         m = self.model
@@ -308,10 +316,10 @@ class Planner:
         elapsed = 1e3 * (time.perf_counter() - t0)
         budget = m.time_budget_ms
         over = budget is not None and elapsed > budget
-        if over:  # say so, unless the status already names a failure
+        if over:  # say so where the status has room; StepResult.over_budget always does
             parsed = Status.parse(text)
-            if parsed.outcome not in (Outcome.SOLVER_FAILED, Outcome.STOP, Outcome.IDLE):
-                text = status(parsed.first, Outcome.TIME_BUDGET, "overrun")
+            if parsed.detail is None:
+                text = status(parsed.first, parsed.outcome, "overrun")
         return StepResult(
             nu=nu,
             angles=new_angles,

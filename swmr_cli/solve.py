@@ -137,6 +137,9 @@ class SubproblemSolver:
         except SolverError:
             self._session = None
             raise
+        except Exception as err:  # a third-party backend's own error: the same contract
+            self._session = None
+            raise SolverError(f"{self.backend.name} failed: {type(err).__name__}: {err}") from None
         elapsed = time.perf_counter() - started
         r = result  # rebuilt by hand: dataclasses.replace costs more than the rest of this
         return SolveResult(r.status, r.x, r.iterations, elapsed, r.z_raw, r.m)

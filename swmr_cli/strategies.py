@@ -19,7 +19,6 @@ from .compile import (
     redirect,
     small_program_data,
 )
-from .errors import SolverError
 from .expressions import Horizon
 from .kinematics import STOP_SPEED, steer_rotations, wrap_half_pi
 from .model import Model
@@ -192,7 +191,7 @@ def first_iterate(p: Period) -> Start:
     # Nothing feasible (e.g. a keep-out the last prediction missed): command a stop, as an
     # emergency stop would, and flag the row.
     # A solver failure on the way is named: the stop may not be the limits' fault.
-    why = "solver_failed" if p.failures else None
+    why = p.failures[0] if p.failures else None
     return Start(First.INFEASIBLE, np.zeros((p.model.K, 3)), None, None, Outcome.STOP, why)
 
 
@@ -263,7 +262,9 @@ def from_rest(p: Period) -> Start:
     least cost g that every constraint term allows (the target), and the same with every
     wheel also within delta/2 of its held angle. When the second gains at least
     :data:`DRIVE_FIT` of the target's cost reduction the robot drives off along it;
-    otherwise it turns the wheels in place toward the target.
+    otherwise it turns the wheels in place toward the target. Staying at rest is checked
+    like any other command: when it breaks a term (e.g. a keep-in the robot stands outside
+    of), the period is ``infeasible``.
     """
     m, s = p.model, p.state
     K = m.K
@@ -271,42 +272,56 @@ def from_rest(p: Period) -> Start:
     # the desired velocity only picks the roll signs of the first small problem
     directions = s.directions(s.wheels(desired_velocity(p)))
     step = p.step_for(directions)
+
+    def stay(outcome: Outcome, detail: str | None = None) -> Start:
+        if not is_feasible(m, step, directions, stop):
+            return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, detail)
+        return Start(First.REST, stop, step, directions, outcome, detail)
+
     g_rest = cost_value(step, complete(m, step, stop))
     if not g_rest > 0.0:
-        return Start(First.REST, stop, step, directions, Outcome.IDLE)
+        return stay(Outcome.IDLE)
     # the constant motion the cost likes best among those every constraint term allows
     target, why = held_motion(p, step, None, g_rest)
     if target is None:
-        return Start(First.REST, stop, step, directions, Outcome.SOLVER_FAILED, why)
+        # a problem proven infeasible means no held motion is allowed: nothing to gain
+        failed = why not in ("primal_infeasible", "dual_infeasible")
+        return stay(Outcome.SOLVER_FAILED if failed else Outcome.IDLE, why if failed else None)
     gain = g_rest - held_cost(m, step, target)
     if gain <= 1e-9 * g_rest:  # no allowed motion lowers the cost
-        return Start(First.REST, stop, step, directions, Outcome.IDLE)
+        return stay(Outcome.IDLE)
     z_t = s.wheels(target)
     directions = s.directions(z_t)
     step = p.step_for(directions)
     # ... and the best one the held wheel angles allow: drive off if it gains at least
     # DRIVE_FIT of what the target gains, else turn the wheels toward the target first
     G = wedge(m, directions)
+    why = None
     if np.all(G @ target >= 0.0):
         drive: Array | None = target
     else:
-        drive, _ = held_motion(p, step, G, g_rest)
+        drive, why = held_motion(p, step, G, g_rest)
     fit = 0.0 if drive is None else (g_rest - held_cost(m, step, drive)) / gain
     init = None if drive is None or fit < DRIVE_FIT else scaled_hold(p, drive, step, directions)
     if init is None:
-        return turn_in_place(p, z_t)
+        if not is_feasible(m, step, directions, stop):
+            return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, why)
+        # a drive problem that failed (not one that was only worse) is named
+        failed = why is not None and why not in ("primal_infeasible", "dual_infeasible")
+        return turn_in_place(p, z_t, why if failed else None)
     return Start(First.REST, init, step, directions)
 
 
-def turn_in_place(p: Period, z_target: Array) -> Start:
-    """Rotate each stopped wheel toward its target heading at up to omega_max."""
+def turn_in_place(p: Period, z_target: Array, detail: str | None = None) -> Start:
+    """Rotate each stopped wheel toward its target heading at up to omega_max (the chassis
+    stays at rest; the caller has checked that standing still meets every term)."""
     m, s = p.model, p.state
     limit = m.delta * (1.0 - CHECK_TIGHTEN)
     moving = np.hypot(z_target[:, 0], z_target[:, 1]) > STOP_SPEED
     target = np.arctan2(z_target[:, 1], z_target[:, 0])
     turn = np.clip(wrap_half_pi(target - s.angles), -limit, limit)
     angles = s.angles + np.where(moving, turn, 0.0)
-    return Start(First.TURN, np.zeros((m.K, 3)), None, None, Outcome.TURNING, None, angles)
+    return Start(First.TURN, np.zeros((m.K, 3)), None, None, Outcome.TURNING, detail, angles)
 
 
 def price_stop(p: Period, start: Start, solution: Solution) -> Solution | None:
@@ -328,12 +343,13 @@ def price_stop(p: Period, start: Start, solution: Solution) -> Solution | None:
     if g_stop < solution.cost - SOLVER_TOLERANCE * max(1.0, g_stop) and is_feasible(
         m, start.step, start.directions, stop
     ):
+        failed = solution.outcome is Outcome.SOLVER_FAILED  # the failure stays the news
         return replace(
             solution,
             nu=stop,
             cost=g_stop,
-            outcome=Outcome.STOP,
-            detail=None,
+            outcome=solution.outcome if failed else Outcome.STOP,
+            detail=solution.detail if failed else None,
             history=[*solution.history, g_stop],
         )
     return None
@@ -440,7 +456,7 @@ def brake_profile(p: Period, step: StepData, directions: Array) -> Array | None:
     nu0 = p.state.nu0
     x0, T = plan_map(m, step, np.eye(K)[:, :, None] * nu0)  # theta = alpha
     bounds = [(-np.eye(K), np.zeros(K)), (np.eye(K), np.ones(K))]  # 0 <= alpha <= 1
-    sol, _ = small_program(p, step, x0, T, np.eye(K), -np.ones(K), bounds, None)
+    sol, _ = small_program(p, step, x0, T, np.eye(K), -np.ones(K), bounds, p.deadline)
     if sol is None:
         return None
     cand = np.clip(sol, 0.0, 1.0)[:, None] * nu0
@@ -470,7 +486,7 @@ def small_program(
     limit = None if deadline is None else max(deadline - time.perf_counter(), 1e-4)
     try:
         result = solve_once(p.backend, program, SolverOptions(), limit)
-    except SolverError:
+    except Exception:  # SolverError, or whatever a third-party backend raises
         p.failures.append("raised")
         return None, "raised"
     if result.status not in _ANSWERED or result.x is None:

@@ -57,10 +57,12 @@ def _command_rows(
 def _command_violations(model: Model, plan: PlanData) -> list[str]:
     """Checks the command row (k = 1) breaks; row 0 is the measured state, which may."""
     report = audit(model, plan)
+    # row 0 is the measured state (slip makes its angles disagree with its velocity); the
+    # command row must agree with its own angles, so alignment is checked there too
     return [
         f"{c.check}[{c.wheel}]"
         for c in report.checks
-        if 1 in c.violating_k and c.check not in ("alignment", "pose", "rate_column")
+        if 1 in c.violating_k and c.check not in ("pose", "rate_column")
     ]
 
 
@@ -100,7 +102,7 @@ def _disturbed_loop(model: Model, steps: int, seed: int) -> list[tuple[str, list
 @pytest.mark.parametrize("layout", ["imoro", "tri", "octo8"])
 def test_disturbed_commands_stay_within_every_limit(layout: str) -> None:
     model = swmr.load_layout(ROOT / "layouts" / f"{layout}.toml")
-    results = _disturbed_loop(model, 100, seed=hash(layout) % 1000)
+    results = _disturbed_loop(model, 100, seed={"imoro": 1, "tri": 2, "octo8": 3}[layout])
     broken = [(k, st, v) for k, (st, v) in enumerate(results) if v]
     assert not broken, broken[:3]
     # the disturbances are real: the fallbacks had to act in some periods
@@ -111,6 +113,7 @@ def test_disturbed_commands_stay_within_every_limit(layout: str) -> None:
 def test_disturbed_rover_flags_what_it_cannot_meet() -> None:
     model = swmr.load_layout(ROOT / "layouts" / "rover6.toml")
     results = _disturbed_loop(model, 100, seed=3)
+    assert any(v for _, v in results)  # the disturbances do make some periods infeasible
     for k, (st, violations) in enumerate(results):
         if violations:  # only a flagged stop may break a limit
             assert not swmr.Status.parse(st).feasible_command, (k, st, violations)
@@ -368,3 +371,36 @@ def test_the_budget_counts_every_solve(
         else:  # a blocking solve overruns once, then no subproblem starts
             assert len(backend.limits) == 2 and res.over_budget
         pose = swmr.integrate(pose, res.nu[0], model.tau)
+
+
+def test_odometry_yaw_crossing_pi_between_periods(imoro: Model) -> None:
+    """Spinning through +-pi, odometry's yaw jumps by 2 pi from one period to the next; the
+    planner continues it from its last pose, so the commands equal the unwrapped run's."""
+    t = np.arange(0.0, 1.0001, imoro.tau)
+    ref = np.column_stack([t, 0.3 * t, 0 * t, 2.5 + 3.0 * t])  # psi 2.5 -> 5.5 rad
+    nu0 = np.array([0.3, 0.0, 3.0])
+    a, b = swmr.Planner(imoro, nu0), swmr.Planner(imoro, nu0)
+    pose = ref[0, 1:4].copy()
+    crossed = False
+    for k in range(len(t) - 1):
+        window = swmr.window(ref, k, imoro.K)
+        ra = a.step(pose, window)
+        odometry = pose.copy()
+        odometry[2] = math.remainder(pose[2], 2 * math.pi)
+        crossed = crossed or odometry[2] < 0.0
+        rb = b.step(odometry, window)
+        np.testing.assert_allclose(ra.command, rb.command, rtol=0, atol=1e-6)
+        pose = swmr.integrate(pose, ra.nu[0], imoro.tau)
+    assert crossed
+
+
+def test_a_refused_measurement_changes_nothing(imoro: Model) -> None:
+    ref = swmr.resample(paper_bezier(), imoro.tau)
+    nu0 = np.array([1.0, 0.0, 0.0])
+    planner, fresh = swmr.Planner(imoro, nu0), swmr.Planner(imoro, nu0)
+    bad = swmr.Measured(velocity=np.array([math.nan, 0.0, 0.0]), angles=np.full(imoro.N, 3.0))
+    with pytest.raises(swmr.StateError):
+        planner.step(ref[0, 1:4], swmr.window(ref, 0, imoro.K), bad)
+    a = planner.step(ref[0, 1:4], swmr.window(ref, 0, imoro.K))
+    b = fresh.step(ref[0, 1:4], swmr.window(ref, 0, imoro.K))
+    assert np.array_equal(a.nu, b.nu) and a.status == b.status

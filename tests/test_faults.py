@@ -233,3 +233,25 @@ def test_plan_mostly_failed_warns_and_exits_1(
     assert out.exists()  # the plan is written (every command is feasible), and checks
     res = CliRunner().invoke(app, ["check", str(ROOT / "layouts" / "imoro.toml"), str(out)])
     assert res.exit_code == 0, res.output
+
+
+def test_standing_outside_a_keep_in_at_rest_is_infeasible(imoro: Model) -> None:
+    """At rest, staying put is a command like any other: when it breaks a term the period is
+    infeasible, not a solver failure or an idle rest."""
+    model = _with_bad(imoro, "ok")  # keep-in y <= 1
+    ref = np.zeros((model.K + 1, 3))
+    ref[:, 1] = 1.5  # the reference stands outside too
+    res = swmr.Planner(model).step(np.array([0.0, 1.5, 0.0]), ref)
+    assert res.status.startswith("infeasible:stop"), res.status
+
+
+def test_turning_because_the_drive_problem_failed_says_why(imoro: Model) -> None:
+    # wheels parked in an X: the drive problem (wheels within delta/2 of their angles) is a
+    # conic problem; make every conic solve raise
+    angles = np.arctan2(imoro.positions[:, 1], imoro.positions[:, 0])
+    backend = FaultBackend(default_backend(), lambda call: Fault.RAISE)
+    planner = swmr.Planner(imoro, np.zeros(3), angles, backend=backend)
+    ref = np.zeros((imoro.K + 1, 3))
+    ref[:, 0] = np.linspace(0.0, 0.06, imoro.K + 1)
+    res = planner.step(np.zeros(3), ref)
+    assert res.status == "turn:turning:raised", res.status
