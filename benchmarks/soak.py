@@ -2,7 +2,9 @@
 
 Reports the steps at which any check of ``swmr check`` is violated (must be 0), the peak
 resident memory after 10 % and 100 % of the steps, and the median step time of the first and
-the last 10 % (the drift between them should stay under 10 %).
+the last 10 % (the drift between them should stay under 10 %), as wall time and as this
+process's CPU time, and, as a control for the machine's load changing during the run, a fresh
+planner's median over the first 10 % timed right after the run.
 
 The loop is the library's: ``swmr_cli.Planner.step`` on the reference window, the pose
 advanced by ``swmr_cli.integrate``, rows kept only until their chunk is audited (as
@@ -94,7 +96,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--chunk", type=int, default=5_000)
     ap.add_argument("--layout", type=Path, default=ROOT / "layouts" / "imoro.toml")
-    ap.add_argument("--loop", type=float, default=16.0, help="Seconds per lemniscate loop.")
+    # 20 s per loop: the first and last 10 % of 100,000 steps are 5 whole loops each (and the
+    # heading, a turn per 4 s, is in phase with the loop), so they time the same motions.
+    ap.add_argument("--loop", type=float, default=20.0, help="Seconds per lemniscate loop.")
     ap.add_argument("--spin", type=float, default=np.pi / 2, help="Heading rate [rad/s].")
     a = ap.parse_args()
     model = swmr.load_layout(a.layout)
@@ -109,15 +113,17 @@ def main() -> None:
     nu = np.array(planner.nu0, dtype=float)
     angles = np.array(planner.angles, dtype=float)
     step_ms = np.empty(a.steps)
+    cpu_ms = np.empty(a.steps)
     rows = [(0, float(samples[0, 0]), pose.copy(), nu.copy(), angles.copy())]
     violating, failed, statuses = 0, set(), {}
     rss10 = float("nan")
     tenth = max(a.steps // 10, 1)
     for k in range(a.steps):
         ref = window(samples, k, model.K)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = planner.step(pose, ref)
         step_ms[k] = 1e3 * (time.perf_counter() - t0)
+        cpu_ms[k] = 1e3 * (time.process_time() - c0)
         pose = swmr.integrate(pose, nu, model.tau)
         nu = np.array(res.nu[1], dtype=float)
         angles = np.array(res.angles, dtype=float)
@@ -134,6 +140,8 @@ def main() -> None:
     rss100 = peak_rss_mb()
     head = float(np.median(step_ms[:tenth]))
     tail = float(np.median(step_ms[-tenth:]))
+    cpu_head = float(np.median(cpu_ms[:tenth]))
+    cpu_tail = float(np.median(cpu_ms[-tenth:]))
     print(
         f"steps with an audit violation: {violating}"
         + (f" ({', '.join(sorted(failed))})" if failed else "")
@@ -144,7 +152,35 @@ def main() -> None:
         f"median step: {head:.3f} ms (first 10 %), {tail:.3f} ms (last 10 %), "
         f"drift {100 * (tail / head - 1):+.1f} %"
     )
+    print(
+        f"median step CPU time: {cpu_head:.3f} ms (first 10 %), {cpu_tail:.3f} ms (last 10 %), "
+        f"drift {100 * (cpu_tail / cpu_head - 1):+.1f} %"
+    )
     print(f"p99 step: {np.percentile(step_ms, 99):.3f} ms, max {step_ms.max():.3f} ms")
+    # Control: a fresh planner runs the first 10 % again, right after the last 10 %, so the
+    # long-lived planner's last tenth is compared with the same motions timed under the same
+    # machine conditions (on a shared machine the load changes over minutes).
+    control = fresh_first_tenth(model, samples, tenth)
+    print(
+        f"control (a fresh planner on the first 10 %, timed after the run): median step "
+        f"{control:.3f} ms; last 10 % of the long run vs it: {100 * (tail / control - 1):+.1f} %"
+    )
+
+
+def fresh_first_tenth(model: Model, samples: np.ndarray, steps: int) -> float:
+    """Median wall time [ms] of a new planner's first ``steps`` steps along ``samples``."""
+    pose, nu, angles = start_state(model, samples, "rest")
+    planner = swmr.Planner(model, nu, angles)
+    nu = np.array(planner.nu0, dtype=float)
+    ms = np.empty(steps)
+    for k in range(steps):
+        ref = window(samples, k, model.K)
+        t0 = time.perf_counter()
+        res = planner.step(pose, ref)
+        ms[k] = 1e3 * (time.perf_counter() - t0)
+        pose = swmr.integrate(pose, nu, model.tau)
+        nu = np.array(res.nu[1], dtype=float)
+    return float(np.median(ms))
 
 
 if __name__ == "__main__":
