@@ -31,10 +31,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "direct method faer": {"direct_solve_method": "faer"},
     "static regularisation 1e-7": {"static_regularization_constant": 1e-7},
     "no iterative refinement": {"iterative_refinement_enable": False},
+    "refinement to 1e-6": {
+        "iterative_refinement_reltol": 1e-6,
+        "iterative_refinement_abstol": 1e-6,
+    },
+    "one refinement step": {"iterative_refinement_max_iter": 1},
 }
 
 
-def run(model: swmr.Model, ref: np.ndarray, change: dict[str, Any]) -> tuple[float, float, float, float]:
+def run(
+    model: swmr.Model, ref: np.ndarray, change: dict[str, Any]
+) -> tuple[float, float, float, float]:
     original: Callable[..., Any] = clarabel_._settings
 
     def patched(options: Any) -> Any:

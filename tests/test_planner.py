@@ -98,11 +98,13 @@ def test_initial_velocity_over_limit_brakes_feasibly() -> None:
 
 def test_time_budget_is_anytime(imoro: Model) -> None:
     # a budget of a few subproblems: the step stops early yet returns a tracking plan
-    tight = imoro.with_settings(max_iterations=50, tolerance=0.0, time_budget_ms=4.0)
+    # (about 6 subproblems reach solver noise, where Algorithm 1 stops on its own: the budget
+    # must end the iterations before that, on a quiet machine as on a loaded one)
+    tight = imoro.with_settings(max_iterations=50, tolerance=0.0, time_budget_ms=1.5)
     sim = simulate(tight, resample(paper_bezier(), tight.tau), "reference")
     _no_violation(sim, tight)
     used = sim.iterations[1:]
-    assert used.max() < 50 and np.median(used) >= 2
+    assert used.max() < 50 and np.median(used) >= 1
     assert any("time_budget" in s for s in sim.status)
     err = np.hypot(*(sim.poses[:, :2] - sim.reference[:, :2]).T)
     assert np.mean(err) < 0.05

@@ -72,12 +72,14 @@ class SolverOptions:
     Attributes:
         tolerance: Feasibility and duality-gap tolerance (absolute and relative).
         refinement_tolerance: Tolerance of the iterative refinement of the KKT solves.
+        refinement: Refine the KKT solves iteratively at all.
         presolve: Let the backend drop or merge rows (off when the pattern must stay fixed for
             ``update``).
     """
 
     tolerance: float | None = None
     refinement_tolerance: float | None = None
+    refinement: bool | None = None
     presolve: bool | None = None
 
 

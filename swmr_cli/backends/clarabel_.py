@@ -46,6 +46,8 @@ def _settings(options: SolverOptions) -> Any:
         for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
             setattr(settings, name, options.tolerance)
         settings.tol_ktratio = 10 * options.tolerance
+    if options.refinement is not None:
+        settings.iterative_refinement_enable = options.refinement
     if options.refinement_tolerance is not None:
         settings.iterative_refinement_reltol = options.refinement_tolerance
         settings.iterative_refinement_abstol = options.refinement_tolerance
