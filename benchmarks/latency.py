@@ -12,12 +12,13 @@ Configurations: 1 and 3 iterations without a budget, and 3 iterations with
 ``time_budget_ms`` = 1 and 2. Every configuration runs once untimed first; rounds are
 interleaved in a shuffled order.
 
-Run: python benchmarks/latency.py [--steps 10000] [--rounds 2]
+Run: python benchmarks/latency.py [--steps 10000] [--rounds 2] [--no-gc]
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import platform
 import random
 from collections.abc import Callable
@@ -119,7 +120,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--steps", type=int, default=10_000, help="steps per configuration")
     ap.add_argument("--rounds", type=int, default=2, help="interleaved rounds")
+    ap.add_argument(
+        "--no-gc",
+        action="store_true",
+        help="run with Python's cyclic garbage collector off, as a real-time loop may (the "
+        "planner's step makes no reference cycles)",
+    )
     args = ap.parse_args()
+    if args.no_gc:
+        gc.collect()
+        gc.disable()
     base = swmr.load_layout(ROOT / "layouts" / "imoro.toml")
     paper = swmr.resample(swmr.read_reference(ROOT / "examples" / "paper_bezier.csv"), base.tau)
     lap_steps = 1.0 / base.tau * (4 * (1.25 + 0.5 + 0.5 + 0.3 + 0.25))
@@ -148,7 +158,10 @@ def main() -> None:
         rng.shuffle(order)
         for name in order:
             jobs[name](figs[name])
-    print(f"# {platform.machine()}, python {platform.python_version()}, swmr {swmr.__version__}")
+    print(
+        f"# {platform.machine()}, python {platform.python_version()}, swmr {swmr.__version__}, "
+        f"garbage collector {'off' if args.no_gc else 'on'}"
+    )
     print(
         f"# paper: {runs_paper * args.rounds} runs of {paper.shape[0] - 1} steps; stops: "
         f"{args.rounds} runs of {stops.shape[0] - 1} steps; {args.rounds} interleaved rounds"

@@ -404,3 +404,29 @@ def test_a_refused_measurement_changes_nothing(imoro: Model) -> None:
     a = planner.step(ref[0, 1:4], swmr.window(ref, 0, imoro.K))
     b = fresh.step(ref[0, 1:4], swmr.window(ref, 0, imoro.K))
     assert np.array_equal(a.nu, b.nu) and a.status == b.status
+
+
+def test_the_step_makes_no_reference_cycles(imoro: Model) -> None:
+    """A control loop may turn Python's cyclic collector off (its pauses are the latency
+    spikes): the planner's steps must then free everything by reference counting alone."""
+    import gc
+
+    ref = swmr.resample(paper_bezier(), imoro.tau)
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / imoro.tau
+    planner = swmr.Planner(imoro, nu0)
+    pose = ref[0, 1:4].copy()
+    planner.step(pose, swmr.window(ref, 0, imoro.K))  # first call: caches fill once
+    gc.collect()
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        for k in range(1, 60):
+            res = planner.step(
+                pose, swmr.window(ref, k, imoro.K), swmr.Measured(angles=planner.angles)
+            )
+            _ = res.modules
+            pose = swmr.integrate(pose, res.nu[0], imoro.tau)
+        assert gc.collect() == 0
+    finally:
+        if was:
+            gc.enable()
