@@ -136,10 +136,31 @@ class Planner:
     ):
         self.model = model
         self.backend = default_backend() if backend is None else backend
+        self._start = (nu0, angles)  # what warm_up() returns to
         self.reset(nu0, angles)
         h = horizon_for(model, self.nu0, np.zeros(3), np.zeros((model.K + 1, 3)))
         self._structure: Structure = build_structure(model, h)
         self._solver = SubproblemSolver(self._structure, self.backend)
+
+    def warm_up(self) -> None:
+        """Run the step's code paths once on a made-up motion, then return to the start state.
+
+        Optional: a real-time program calls it after construction, before its loop, so that
+        the first real step costs about what later ones do (Python and numpy fill their
+        caches on first use). The solver session is set up again by the first real step,
+        which therefore plans exactly as a planner that never warmed up.
+        """
+        m = self.model
+        ahead = np.zeros((m.K + 1, 3))
+        ahead[:, 0] = np.linspace(0.0, 0.5 * m.K * m.tau, m.K + 1)  # 0.5 m/s forward
+        self.reset(np.zeros(3), np.zeros(m.N))
+        pose = np.zeros(3)
+        for _ in range(3):  # from rest, then moving
+            result = self.step(pose, ahead)
+            pose = pose + m.tau * result.command
+            ahead = ahead + (ahead[1] - ahead[0])
+        _ = result.modules
+        self.reset(*self._start)
 
     # -- state --------------------------------------------------------------------------
     def reset(self, nu0: Array | None = None, angles: Array | None = None) -> None:

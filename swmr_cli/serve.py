@@ -196,6 +196,7 @@ class Server:
         self.model = model
         self.samples = samples
         self.planner = Planner(model)  # the layout's [initial] state
+        self.planner.warm_up()  # before the first request: it costs about what later ones do
 
     def answer(self, line: str) -> dict[str, Any] | None:
         """The answer to one request line (None for a blank line, which is no request)."""

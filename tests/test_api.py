@@ -430,3 +430,17 @@ def test_the_step_makes_no_reference_cycles(imoro: Model) -> None:
     finally:
         if was:
             gc.enable()
+
+
+def test_warm_up_leaves_the_plans_as_they_were(imoro: Model) -> None:
+    ref = swmr.resample(paper_bezier(), imoro.tau)
+    warmed, fresh = swmr.Planner(imoro), swmr.Planner(imoro)
+    warmed.warm_up()
+    assert warmed.previous is None and np.all(warmed.nu0 == 0.0)
+    pose_a = pose_b = ref[0, 1:4].copy()
+    for k in range(15):
+        a = warmed.step(pose_a, swmr.window(ref, k, imoro.K))
+        b = fresh.step(pose_b, swmr.window(ref, k, imoro.K))
+        assert np.array_equal(a.nu, b.nu) and a.status == b.status
+        pose_a = swmr.integrate(pose_a, a.nu[0], imoro.tau)
+        pose_b = swmr.integrate(pose_b, b.nu[0], imoro.tau)
