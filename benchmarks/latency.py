@@ -4,7 +4,7 @@ Two scenarios, each about 10,000 steps per configuration:
 
 - ``paper``: the paper's scenario (layouts/imoro.toml, its Bezier reference, ``--start
   reference``), 100 runs of 100 steps, each with a new Planner (so "first" is the first call
-  after constructing one, as a robot's program does once);
+  after constructing one and calling its ``warm_up()``, as a robot's program does once);
 - ``stops``: one run of about 100 s on a square driven with stops and spins in place at the
   corners, from rest (periods at rest, turning in place, braking and driving).
 
@@ -84,6 +84,7 @@ def run_paper(model: Model, ref: np.ndarray, runs: int, fig: Figures) -> None:
     for _ in range(runs):
         pose, nu0, angles = start_state(model, ref, "reference")
         planner = swmr.Planner(model, nu0, angles)
+        planner.warm_up()
         for k in range(ref.shape[0] - 1):
             res = planner.step(pose, swmr.window(ref, k, model.K))
             fig.add(res, k == 0)
@@ -93,6 +94,7 @@ def run_paper(model: Model, ref: np.ndarray, runs: int, fig: Figures) -> None:
 def run_stops(model: Model, ref: np.ndarray, fig: Figures) -> None:
     pose, nu0, angles = start_state(model, ref, "rest")
     planner = swmr.Planner(model, nu0, angles)
+    planner.warm_up()
     for k in range(ref.shape[0] - 1):
         res = planner.step(pose, swmr.window(ref, k, model.K))
         fig.add(res, k == 0)
