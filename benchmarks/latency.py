@@ -80,25 +80,24 @@ class Figures:
         self.kinds.setdefault(kind, []).append(res.solve_ms)
 
 
-def run_paper(model: Model, ref: np.ndarray, runs: int, fig: Figures) -> None:
-    for _ in range(runs):
-        pose, nu0, angles = start_state(model, ref, "reference")
-        planner = swmr.Planner(model, nu0, angles)
-        planner.warm_up()
-        for k in range(ref.shape[0] - 1):
-            res = planner.step(pose, swmr.window(ref, k, model.K))
-            fig.add(res, k == 0)
-            pose = swmr.integrate(pose, res.nu[0], model.tau)
-
-
-def run_stops(model: Model, ref: np.ndarray, fig: Figures) -> None:
-    pose, nu0, angles = start_state(model, ref, "rest")
+def run(model: Model, ref: np.ndarray, start: str, fig: Figures) -> None:
+    """One closed loop along ``ref`` on a new, warmed-up planner."""
+    pose, nu0, angles = start_state(model, ref, start)
     planner = swmr.Planner(model, nu0, angles)
     planner.warm_up()
     for k in range(ref.shape[0] - 1):
         res = planner.step(pose, swmr.window(ref, k, model.K))
         fig.add(res, k == 0)
         pose = swmr.integrate(pose, res.nu[0], model.tau)
+
+
+def run_paper(model: Model, ref: np.ndarray, runs: int, fig: Figures) -> None:
+    for _ in range(runs):
+        run(model, ref, "reference", fig)
+
+
+def run_stops(model: Model, ref: np.ndarray, fig: Figures) -> None:
+    run(model, ref, "rest", fig)
 
 
 def describe(name: str, fig: Figures, budget: float | None) -> str:

@@ -263,15 +263,7 @@ class Planner:
         t0 = time.perf_counter()
         m = self.model
         deadline = None if m.time_budget_ms is None else t0 + 1e-3 * m.time_budget_ms
-        pose = np.asarray(pose, dtype=float)
-        reference = np.asarray(reference, dtype=float)
-        if pose.shape != (3,) or reference.shape != (m.K + 1, 3):
-            raise StateError(
-                f"pose must have shape (3,) and reference ({m.K + 1}, 3), got {pose.shape} "
-                f"and {reference.shape}; pass x, y, psi and the horizon's K+1 reference poses"
-            )
-        if not (np.isfinite(pose).all() and np.isfinite(reference).all()):
-            raise StateError("pose or reference is not finite; pass finite x, y, psi values")
+        pose, reference = check_window(pose, reference, m.K)
         if measured is not None:
             self._measure(measured)
         pose = self._unwrap(pose, reference)
@@ -357,6 +349,24 @@ class Planner:
             positions=m.positions,
             over_budget=over,
         )
+
+
+def check_window(pose: object, reference: object, K: int) -> tuple[Array, Array]:
+    """A pose (3,) and a reference window (K+1, 3) as finite float arrays.
+
+    Raises:
+        StateError: a wrong shape or a value that is not finite.
+    """
+    p = np.asarray(pose, dtype=float)
+    r = np.asarray(reference, dtype=float)
+    if p.shape != (3,) or r.shape != (K + 1, 3):
+        raise StateError(
+            f"pose must have shape (3,) and reference ({K + 1}, 3), got {p.shape} "
+            f"and {r.shape}; pass x, y, psi and the horizon's K+1 reference poses"
+        )
+    if not (np.isfinite(p).all() and np.isfinite(r).all()):
+        raise StateError("pose or reference is not finite; pass finite x, y, psi values")
+    return p, r
 
 
 def _vector(value: object, size: int, name: str) -> Array:

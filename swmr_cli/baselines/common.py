@@ -267,16 +267,7 @@ class BaselineState:
 
     @staticmethod
     def check_inputs(model: Model, pose: Array, reference: Array) -> tuple[Array, Array]:
-        """pose (3,) and reference (K+1, 3) as float arrays."""
-        from ..errors import StateError
+        """pose (3,) and reference (K+1, 3) as float arrays, checked as the planner does."""
+        from ..planner import check_window
 
-        p = np.asarray(pose, dtype=float)
-        r = np.asarray(reference, dtype=float)
-        if p.shape != (3,) or r.shape != (model.K + 1, 3):
-            raise StateError(
-                f"pose must have shape (3,) and reference ({model.K + 1}, 3), got {p.shape} "
-                f"and {r.shape}; pass x, y, psi and the horizon's K+1 reference poses"
-            )
-        if not (np.isfinite(p).all() and np.isfinite(r).all()):
-            raise StateError("pose or reference is not finite; pass finite x, y, psi values")
-        return p, r
+        return check_window(pose, reference, model.K)
