@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import json
 import math
 import os
 import platform
@@ -539,6 +540,22 @@ def report(
     if scaling is not None:
         doc["scaling"] = scaling
     return doc
+
+
+def json_text(doc: dict[str, Any]) -> str:
+    """The document as JSON text with every non-finite number written as null (JSON has no
+    NaN or infinity: a method that diverged has no metric, rather than an invalid file)."""
+
+    def clean(value: Any) -> Any:
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items()}
+        if isinstance(value, list | tuple):
+            return [clean(v) for v in value]
+        return value
+
+    return json.dumps(clean(doc), indent=1, allow_nan=False) + "\n"
 
 
 def _is(value: object, types: tuple[type, ...]) -> bool:

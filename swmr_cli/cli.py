@@ -1081,7 +1081,7 @@ def bench_cmd(
         doc = bench.report(outcomes, scenario, notes, grown)
         files = []
         if output is not None:
-            files.append((output, json.dumps(doc, indent=1) + "\n"))
+            files.append((output, bench.json_text(doc)))
         if markdown_path is not None:
             files.append((markdown_path, bench.markdown(doc, outcomes)))
         atomic_write_all(files)

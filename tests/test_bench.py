@@ -220,3 +220,16 @@ def test_bad_options_exit_2(short_ref: Path, tmp_path: Path, args: list[str], ne
     assert code == 2, text
     assert len(text.strip().splitlines()) == 1 and needle in text
     assert not out.exists()
+
+
+def test_bench_json_never_holds_a_non_finite_number() -> None:
+    import json as _json
+    import math as _math
+
+    from swmr_cli import bench as _bench
+
+    doc = {"results": [{"metric": _math.nan, "max_ms": _math.inf, "step_ms": [1.0, -_math.inf]}]}
+    text = _bench.json_text(doc)
+    back = _json.loads(text)
+    assert back["results"][0] == {"metric": None, "max_ms": None, "step_ms": [1.0, None]}
+    assert "NaN" not in text and "Infinity" not in text
