@@ -195,6 +195,12 @@ class Planner:
         return self._state.angles
 
     @property
+    def heading(self) -> float | None:
+        """The last pose's yaw, unwrapped (continuous over the run) [rad]; None before the
+        first step (and after a reset)."""
+        return self._psi
+
+    @property
     def signs(self) -> Array:
         """Roll direction of every wheel along its angle (+1 forward, -1 backward)."""
         return self._state.signs

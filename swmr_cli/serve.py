@@ -175,6 +175,22 @@ def _validate(doc: Any, wheels: int, horizon: int, with_reference: bool) -> Requ
     return Request(t=t, pose=pose, velocity=v, angles=a, reference=ref)
 
 
+def continued(reference: Array, heading: float | None) -> Array:
+    """A request's reference window with its yaw made continuous (a client may send it wrapped
+    to (-pi, pi], as odometry does): unwrapped along the window, then shifted by a multiple of
+    2 pi to the nearest of the planner's last heading (of its own first pose, at the start).
+    A window that already continues the run is returned unchanged, bit for bit."""
+    psi = reference[:, 2]
+    jumps = bool(np.any(np.abs(np.diff(psi)) > math.pi))
+    anchor = float(psi[0]) if heading is None else heading
+    turns = round((anchor - float(psi[0])) / (2.0 * math.pi))
+    if not jumps and turns == 0:
+        return reference
+    out = reference.copy()
+    out[:, 2] = (np.unwrap(psi) if jumps else psi) + 2.0 * math.pi * turns
+    return out
+
+
 def window_index(t: float, t0: float, tau: float, last: int) -> int:
     """Step k = round((t - t0) / tau) of a reference starting at t0, clamped to 0..last."""
     x = (t - t0) / tau + 0.5  # may overflow to +-inf for a finite but huge t
@@ -215,7 +231,7 @@ class Server:
         """Run one planner step for a validated request."""
         m = self.model
         if req.reference is not None:
-            ref = req.reference
+            ref = continued(req.reference, self.planner.heading)
         else:
             assert self.samples is not None
             s = self.samples

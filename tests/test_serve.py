@@ -298,3 +298,46 @@ def test_bad_layout_or_reference_exit_2_with_one_line(tmp_path: Path) -> None:
     bad.write_text("t,x,y,psi\n0,0,0,nan\n1,1,0,0\n")
     code, text = run("serve", str(LAYOUT), "--ref", str(bad))
     assert code == 2 and "ref.csv" in text and "Traceback" not in text
+
+
+def test_wrapped_reference_windows_are_continued() -> None:
+    """A client that sends its reference windows (and poses) with yaw wrapped to (-pi, pi],
+    as odometry does, gets the commands of one that sends them unwrapped: the paper reference
+    spins through several turns."""
+    import math
+
+    import swmr_cli as swmr
+    from swmr_cli.serve import Server as InProcess
+
+    model = swmr.load_layout(LAYOUT)
+    ref = swmr.resample(swmr.read_reference(REF), model.tau)
+    plain, wrapped = InProcess(model), InProcess(model)
+    pose = ref[0, 1:4].copy()
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    velocity = [c * nu0[0] + s * nu0[1], -s * nu0[0] + c * nu0[1], nu0[2]]
+    wraps = 0
+    for k in range(ref.shape[0] - 1):  # psi passes pi at about k = 70
+        win = swmr.window(ref, k, model.K)
+        wrapped_win = win.copy()
+        wrapped_win[:, 2] = [math.remainder(p, 2 * math.pi) for p in win[:, 2]]
+        wraps += int(np.any(np.abs(np.diff(wrapped_win[:, 2])) > math.pi))
+        wrapped_pose = [pose[0], pose[1], math.remainder(pose[2], 2 * math.pi)]
+        a = plain.plan(_request(k, list(pose), velocity, win))
+        b = wrapped.plan(_request(k, wrapped_pose, velocity, wrapped_win))
+        np.testing.assert_allclose(a["command"], b["command"], rtol=0, atol=1e-6)
+        velocity = a["command"]
+        pose = swmr.integrate(pose, np.array(velocity), model.tau)
+    assert wraps > 0  # some windows did straddle the wrap
+
+
+def _request(k: int, pose: list[float], velocity: list[float], win: np.ndarray) -> Any:
+    from swmr_cli.serve import Request
+
+    return Request(
+        t=0.01 * k,
+        pose=np.array(pose),
+        velocity=np.array(velocity),
+        angles=None,
+        reference=np.array(win),
+    )
