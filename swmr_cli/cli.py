@@ -32,7 +32,7 @@ from .planio import (
     writable_target,
 )
 from .reference import read_reference, resample, unwrap_psi
-from .simulate import PlanRow, Rows, Simulation, blocks, closed_loop, collect
+from .simulate import PlanRow, Rows, Simulation, blocks, closed_loop, collect, start_state
 from .status import First, Status
 from .summary import (
     BINDING_USE,
@@ -1033,6 +1033,11 @@ def bench_cmd(
         for target, _ in written:
             if not is_stdout(target):
                 writable_target(target)  # a device, FIFO or socket is refused before the runs
+        try:  # a start state that breaks a limit is refused before any note is printed
+            start_state(model, samples, start.value)
+        except SwmrError as e:
+            e.source = e.source or (str(ref) if e.field == "--start" else str(layout))
+            raise
         for note in notes:
             err.print(f"note: {escape(note)}", highlight=False, soft_wrap=True)
         with Progress(

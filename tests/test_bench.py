@@ -233,3 +233,18 @@ def test_bench_json_never_holds_a_non_finite_number() -> None:
     back = _json.loads(text)
     assert back["results"][0] == {"metric": None, "max_ms": None, "step_ms": [1.0, None]}
     assert "NaN" not in text and "Infinity" not in text
+
+
+def test_bench_refuses_an_infeasible_start_in_one_line(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from swmr_cli.cli import app
+
+    fast = tmp_path / "fast.csv"
+    fast.write_text("t,x,y,psi\n0,0,0,0\n0.02,1,0,0\n0.04,2,0,0\n0.5,2,0,0\n")
+    layout = Path(__file__).resolve().parents[1] / "layouts" / "rover6.toml"
+    res = CliRunner().invoke(app, ["bench", str(layout), "--ref", str(fast)])
+    assert res.exit_code == 2
+    lines = [line for line in res.output.splitlines() if line.strip()]
+    # rover6's acceleration limit makes the baselines skip with a note; no note may come first
+    assert len(lines) == 1 and "--start" in lines[0], res.output
