@@ -135,3 +135,15 @@ def _fuzz_profiles() -> None:
 
 
 _fuzz_profiles()
+
+
+@pytest.fixture(scope="session")
+def plans(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The paper scenario planned by ``swmr plan`` once per session, as CSV and as JSON."""
+    folder = tmp_path_factory.mktemp("plans")
+    out = {}
+    for kind in ("csv", "json"):
+        out[kind] = folder / f"p.{kind}"
+        code, text = run_cli("plan", str(LAYOUT), "--ref", str(REF), "-o", str(out[kind]), "-q")
+        assert code == 0, text
+    return out

@@ -14,20 +14,10 @@ import pytest
 from swmr_cli.audit import load_plan
 from swmr_cli.registry import describe_all
 
-from .conftest import LAYOUT, REF, ROOT, read_plan, run_cli
+from .conftest import LAYOUT, ROOT, read_plan, run_cli
 
 TRI = ROOT / "layouts" / "tri.toml"
 
-
-@pytest.fixture(scope="module")
-def plans(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    folder = tmp_path_factory.mktemp("report")
-    out = {}
-    for kind in ("csv", "json"):
-        out[kind] = folder / f"p.{kind}"
-        code, text = run_cli("plan", str(LAYOUT), "--ref", str(REF), "-o", str(out[kind]), "-q")
-        assert code == 0, text
-    return out
 
 
 def _write(path: Path, cols: dict[str, np.ndarray], names: list[str]) -> Path:

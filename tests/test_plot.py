@@ -48,16 +48,6 @@ def pdf_size(path: Path) -> tuple[float, float]:
     return float(m.group(1)), float(m.group(2))
 
 
-@pytest.fixture(scope="module")
-def plans(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    folder = tmp_path_factory.mktemp("plot")
-    out = {}
-    for kind in ("csv", "json"):
-        out[kind] = folder / f"p.{kind}"
-        code, text = run_cli("plan", str(LAYOUT), "--ref", str(REF), "-o", str(out[kind]), "-q")
-        assert code == 0, text
-    return out
-
 
 @pytest.fixture(scope="module")
 def bumped(plans: dict[str, Path]) -> Path:
