@@ -121,6 +121,9 @@ class Structure:
         plugin_block: The constraint terms' entries of A alone, as (positions in
             ``A.data``, columns, rows counted in zero, nonneg, soc order), so that the small
             problems read them without slicing A.
+        tangent_pos: With ``contraction = "cone"``: positions in ``A.data`` of every tangent
+            cone's t row, (2N(K-1), 6), columns nu^(k-1) then nu^k; else empty.
+        tangent_maps: [H_n | R_j H_n] for j = 1, 2 and every wheel, shape (2, N, 2, 6).
     """
 
     K: int
@@ -153,6 +156,8 @@ class Structure:
     plugin_rows: tuple[tuple[int, int], tuple[int, int], tuple[int, int]]
     plugin_soc_dims: tuple[int, ...]
     plugin_block: tuple[np.ndarray, np.ndarray, np.ndarray]
+    tangent_pos: np.ndarray
+    tangent_maps: Array
 
 
 @dataclass(frozen=True)
@@ -378,7 +383,27 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     if m_zero:
         cones.append(ConeSpec(ConeKind.ZERO, m_zero))
     cones.append(ConeSpec(ConeKind.NONNEG, m_nonneg))
-    if K > 1:
+    R_pair = steer_rotations(model.delta * (1.0 - SOLVER_TIGHTEN))
+    RH = np.stack(R_pair)[:, None] @ H[None]  # R_j H_n, (2, N, 2, 3)
+    tangent_idx = np.zeros((0, 6), dtype=np.int64)
+    if K > 1 and model.contraction == "cone":
+        # cone index (j, k, n) with k = 2..K; its rows: t = e'(a + R_j b), then a - R_j b (2)
+        jj, kk, nn = np.meshgrid(np.arange(2), np.arange(2, K + 1), np.arange(N), indexing="ij")
+        base = ball_row0 + 3 * np.arange(jj.size).reshape(jj.shape)
+        both = np.concatenate([3 * (kk[..., None] - 2), 3 * (kk[..., None] - 1)], axis=-1)
+        cols6 = (both[..., :, None] + np.arange(3)).reshape(*jj.shape, 6)
+        tangent_idx = add(
+            np.broadcast_to(base[..., None], cols6.shape), cols6, np.zeros(cols6.shape)
+        ).reshape(-1, 6)
+        r = base[..., None, None] + 1 + np.arange(2)[:, None] + np.zeros(3, dtype=int)
+        for step, entries in ((kk - 1, -H[nn]), (kk, RH[jj, nn])):
+            c = 3 * (step[..., None, None] - 1) + np.arange(3) + np.zeros((2, 1), dtype=int)
+            add(r, c, entries)
+        ncones = jj.size
+        b_parts.append(np.zeros(3 * ncones))
+        row += 3 * ncones
+        cones.extend([ConeSpec(ConeKind.SOC, 3)] * ncones)
+    elif K > 1:
         # ball index (j, k, n) with k = 2..K; its rows: t, a(2), b(2)
         jj, kk, nn = np.meshgrid(np.arange(2), np.arange(2, K + 1), np.arange(N), indexing="ij")
         base = ball_row0 + 5 * np.arange(jj.size).reshape(jj.shape)
@@ -435,8 +460,8 @@ def build_structure(model: Model, h: Horizon) -> Structure:
     stacked_M = sp.vstack([sq.expr.M for sq in squares] or [sp.csr_array((0, n))], format="csr")
     stacked_w = np.concatenate(weights) if weights else np.zeros(0)
     q_map = 2.0 * (stacked_M.T @ sp.diags_array(stacked_w))
-    R_pair = steer_rotations(model.delta * (1.0 - SOLVER_TIGHTEN))
-    ball_map = _ball_map(model, R_pair)
+    cone_mode = model.contraction == "cone"
+    ball_map = _ball_map(model, R_pair) if not cone_mode else np.zeros((0, 3 * K))
     csc_pos = np.empty_like(perm)
     csc_pos[perm] = np.arange(perm.size)  # assembly position -> CSC position
 
@@ -477,7 +502,9 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         cost_w=stacked_w,
         q_map=_fast(q_map),
         ball_map=ball_map,
-        ball_count=2 * N * (K - 1),
+        ball_count=0 if cone_mode else 2 * N * (K - 1),
+        tangent_pos=csc_pos[tangent_idx],
+        tangent_maps=np.concatenate([H[None].repeat(2, axis=0), RH], axis=-1),
         varying=varying,
         rotations=R_pair,
         plugin_rows=((3 * K, m_zero), plugin_nonneg, (soc_start, m)),
@@ -654,6 +681,33 @@ def iteration_data(
         balls[:, 0] = np.hypot(wr[0::4], wr[1::4])
     q = step.q - s.prox_map @ flat
     return b, q
+
+
+def iteration_matrix(s: Structure, step: StepData, nu_hat: Array) -> Array | None:
+    """Values of A for the tangent cones about ``nu_hat`` (None with the ball contraction,
+    whose A never changes within a period).
+
+    The steering cone a' R_j b >= 0 of eq. (12) is ||a - R_j b|| <= ||a + R_j b||; the right
+    side is convex, so its linearisation e'(a + R_j b), e = w / ||w||, w = a_hat + R_j b_hat,
+    is a lower bound and ||a - R_j b|| <= e'(a + R_j b) is a convex subset of the cone that
+    holds at the iterate and is tangent to the cone's boundary there. Unlike Prop. 1's ball
+    (the subset of points within ||w|| of w), it does not bound the step.
+    """
+    if not s.tangent_pos.size:
+        return None
+    G = s.tangent_maps  # (2, N, 2, 6)
+    X = np.concatenate([nu_hat[:-1], nu_hat[1:]], axis=1)  # (nu_hat^(k-1), nu_hat^k), (K-1, 6)
+    w = np.einsum("jnab,kb->jkna", G, X)
+    norm = np.hypot(w[..., 0], w[..., 1])
+    # a wheel at rest at both steps: any unit e gives a convex subset of the cone holding 0
+    flat = norm <= 1e-12
+    e = w / np.where(flat, 1.0, norm)[..., None]
+    if flat.any():
+        e[flat] = (1.0, 0.0)
+    coef = np.einsum("jkna,jnab->jknb", e, G)
+    A_data = step.A_data.copy()
+    A_data[s.tangent_pos] = -coef.reshape(-1, 6)
+    return A_data
 
 
 def complete(model: Model, step: StepData, nu: Array) -> Array:

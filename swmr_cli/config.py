@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, model_validator
 
@@ -107,6 +107,14 @@ class PlannerSettings(Strict):
         tolerance: Stop iterating when ||u_(m+1) - u_(m)|| falls below this.
         time_budget_ms: Wall-clock budget per control period [ms]; the best feasible iterate so
             far is returned when it runs out (anytime property of Theorem 2).
+        contraction: Convex subset of the steering cones for steps 2..K in each subproblem:
+            ``ball`` (Prop. 1) or ``cone`` (the second-order cone tangent at the iterate,
+            which does not bound the step); see the README's "Converging faster".
+        step_extension: Longest step tried along each accepted answer's direction, in units
+            of that answer's step (the exact minimiser of g on the ray, if the exact check
+            passes there); 1 turns it off.
+        cost_tolerance: Stop iterating when an iteration lowered g by less than this
+            fraction of g (0: only ``tolerance`` and ``max_iterations`` stop).
     """
 
     tau: PositiveFloat = 0.01
@@ -116,6 +124,9 @@ class PlannerSettings(Strict):
     rho: PositiveFloat = 0.01
     tolerance: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] = 1e-6
     time_budget_ms: PositiveFloat | None = None
+    contraction: Literal["ball", "cone"] = "ball"
+    step_extension: Annotated[float, Field(ge=1.0, le=100.0, allow_inf_nan=False)] = 4.0
+    cost_tolerance: Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)] = 1e-4
 
 
 class Initial(Strict):

@@ -47,6 +47,10 @@ class Model:
         constraint_refs: Per constraint term, (field in the file, "plugin 'x' from dist v"),
             so errors found later while compiling still name their origin.
         cost_refs: The same for the cost terms.
+        contraction: Convex inner approximation of the steering cones for k >= 2: ``cone``
+            (a second-order cone tangent at the iterate) or ``ball`` (Prop. 1's ball).
+        step_extension: Longest step tried along an accepted answer's direction (1: none).
+        cost_tolerance: Stop when an iteration lowers g by less than this fraction of g.
     """
 
     name: str
@@ -66,6 +70,9 @@ class Model:
     initial_angles: Array | None
     constraint_refs: tuple[tuple[str, str], ...] = ()
     cost_refs: tuple[tuple[str, str], ...] = ()
+    contraction: str = "ball"
+    step_extension: float = 4.0
+    cost_tolerance: float = 1e-4
 
     @property
     def N(self) -> int:
@@ -269,6 +276,9 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         max_iterations=p.max_iterations,
         tolerance=p.tolerance,
         time_budget_ms=p.time_budget_ms,
+        contraction=p.contraction,
+        step_extension=p.step_extension,
+        cost_tolerance=p.cost_tolerance,
         costs=costs,  # type: ignore[arg-type]
         constraints=constraints,  # type: ignore[arg-type]
         initial_velocity=np.array(config.initial.velocity, dtype=float),

@@ -17,6 +17,7 @@ from .compile import (
     conic_program,
     cost_value,
     iteration_data,
+    iteration_matrix,
     predicted_poses,
 )
 from .errors import SolverError
@@ -230,6 +231,50 @@ def terms_satisfied(
     return True
 
 
+#: Points tried on the ray beyond an accepted answer: t*, then halfway back to 1 each time.
+EXTENSION_TRIES = 6
+
+
+def _extended(
+    model: Model,
+    step: StepData,
+    directions: Array,
+    nu_hat: Array,
+    g_hat: float,
+    cand: Array,
+    g_c: float,
+    deadline: float | None,
+) -> tuple[Array, float]:
+    """The best point found beyond ``cand`` on the ray from ``nu_hat`` through it.
+
+    g is a convex quadratic along the ray (the errors are affine in nu), so two values and
+    g_hat give its minimiser t* exactly; t* is tried, then halfway back to 1, up to
+    :data:`EXTENSION_TRIES` points, and a point is taken only if it lowers g further and
+    passes the exact check of P^K (so the iterate stays strictly feasible and g falls). The
+    contracted set bounds the solver's step; P^K often allows more along the same direction.
+    No try starts within half of :data:`POST_SOLVE_RESERVE` of the deadline.
+    """
+    d = cand - nu_hat
+    g2 = cost_value(step, complete(model, step, nu_hat + 2.0 * d))
+    curv = 0.5 * (g2 - 2.0 * g_c + g_hat)
+    slope = g_c - g_hat - curv
+    if not curv > 0.0:
+        return cand, g_c
+    t_star = min(-slope / (2.0 * curv), model.step_extension)
+    t = t_star
+    for _ in range(EXTENSION_TRIES):
+        if t <= 1.0 + 1e-3:
+            break
+        if deadline is not None and time.perf_counter() >= deadline - 0.5 * POST_SOLVE_RESERVE:
+            break
+        nu_t = nu_hat + t * d
+        g_t = cost_value(step, complete(model, step, nu_t))
+        if g_t < g_c and is_feasible(model, step, directions, nu_t):
+            return nu_t, g_t
+        t = 0.5 * (1.0 + t)
+    return cand, g_c
+
+
 def algorithm1(
     model: Model,
     structure: Structure,
@@ -274,6 +319,9 @@ def algorithm1(
                 outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
                 break
         b, q = iteration_data(model, structure, step, nu_hat)
+        A_iter = iteration_matrix(structure, step, nu_hat)
+        if A_iter is not None:
+            A_pending = A_iter
         try:
             result = solver.solve(A_pending, b, q, limit)
         except SolverError:
@@ -314,6 +362,8 @@ def algorithm1(
                 trace.append(IterationRecord(kept, nu_new.copy(), kept, g_hat, g_new, g_hat, 0.0))
             break
         cand, g_c, t_len = accepted
+        if t_len == 1.0 and model.step_extension > 1.0:
+            cand, g_c = _extended(model, step, directions, nu_hat, g_hat, cand, g_c, deadline)
         d = cand - nu_hat
         du = d.copy()
         du[1:] -= d[:-1]  # u-space step: u^k = nu^k - nu^(k-1), nu^0 fixed
@@ -324,11 +374,12 @@ def algorithm1(
                 nu_hat.copy(), nu_new.copy(), cand.copy(), g_hat, g_new, g_c, size
             )
             trace.append(record)
+        gained = g_hat - g_c
         nu_hat, g_hat = cand, g_c
         history.append(g_hat)
         if t_len < 1.0:
             outcome, detail = Outcome.BACKOFF, None
-        if size <= model.tolerance:
+        if size <= model.tolerance or gained <= model.cost_tolerance * g_hat:
             outcome, detail = Outcome.CONVERGED, None
             break
         if t_len == 1.0:

@@ -351,7 +351,8 @@ def test_the_budget_counts_every_solve(
     clock = _Clock()
     for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
         monkeypatch.setattr(module, "time", clock)
-    model = imoro.with_settings(max_iterations=3, time_budget_ms=1.0)
+    # cost_tolerance 0: every iteration runs until the budget stops it
+    model = imoro.with_settings(max_iterations=3, time_budget_ms=1.0, cost_tolerance=0.0)
     backend = _Slow(clock, cost=0.6e-3, honour=honour)
     ref = swmr.resample(paper_bezier(), model.tau)
     nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau

@@ -218,14 +218,15 @@ def test_ipopt_metric_near_proposed(imoro, paper, proposed_metrics) -> None:  # 
     assert ipopt == pytest.approx(proposed_metrics[3], rel=0.01)
 
 
-def test_cvxpy_is_the_same_subproblem(imoro, paper, proposed_metrics) -> None:  # type: ignore[no-untyped-def]
-    """CVXPY + Clarabel on the subproblem (17): metric (21) within 0.05 % of proposed at each
-    iteration count."""
+def test_cvxpy_is_the_same_subproblem(imoro, paper) -> None:  # type: ignore[no-untyped-def]
+    """CVXPY + Clarabel on the subproblem (17): metric (21) within 0.05 % of proposed running
+    the paper's Algorithm 1 (no step extension, no cost tolerance) at each iteration count."""
     make = _cvxpy()
     for it in (1, 3):
-        model = imoro.with_settings(max_iterations=it)
+        model = imoro.with_settings(max_iterations=it, step_extension=1.0, cost_tolerance=0.0)
         sim = simulate(model, paper[:31], "reference", make_planner=make)
-        assert sim.metric(Q, R) == pytest.approx(proposed_metrics[it], rel=5e-4)
+        own = simulate(model, paper[:31], "reference").metric(Q, R)
+        assert sim.metric(Q, R) == pytest.approx(own, rel=5e-4)
 
 
 def test_elmpc_breaks_the_linearised_speed_limit(imoro, paper) -> None:  # type: ignore[no-untyped-def]

@@ -564,7 +564,8 @@ def test_swmr_plugins_loads_only_named_distributions(monkeypatch: pytest.MonkeyP
     names = {f.name: f.distribution for f in find("swmr.constraints")}
     assert names["fake_speed"] == "swmr-fakespeed" and names["aaa_first"] == "zzz-swmr-first"
     assert names["wheel_speed"] == "swmr"  # built-ins always load
-    left = {f.name for f in skipped("swmr.constraints")}
+    # swmr-keepout, the real example plugin, may be installed in a developer's environment
+    left = {f.name for f in skipped("swmr.constraints") if f.distribution != "swmr-keepout"}
     assert left == set(FAKE_CONSTRAINTS) - {"fake_speed", "aaa_first"} | {"twin"}
     assert not left & set(names)
     assert "fake_triangle" in {f.name for f in find("swmr.layouts")}

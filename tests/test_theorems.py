@@ -145,7 +145,16 @@ def unconstrained_minimiser(nu0, pose0, ref) -> np.ndarray:
 
 
 def make_model(positions, vmax, **planner):
-    settings = {"tau": TAU, "horizon": K, "max_iterations": 3, "rho": 0.01, "tolerance": 1e-6}
+    # cost_tolerance 0: the iterations run to max_iterations or the step tolerance, as the
+    # theorems are stated
+    settings = {
+        "tau": TAU,
+        "horizon": K,
+        "max_iterations": 3,
+        "rho": 0.01,
+        "tolerance": 1e-6,
+        "cost_tolerance": 0.0,
+    }
     settings.update(planner)
     data = {
         "robot": {
@@ -609,3 +618,146 @@ def test_redirect_equals_a_fresh_build() -> None:
     assert np.array_equal(moved.A_data, fresh.A_data)
     assert np.array_equal(moved.b, fresh.b) and np.array_equal(moved.q, fresh.q)
     assert not np.array_equal(moved.A_data, build_step(m, s, h, d1).A_data)
+
+
+# --------------------------------------------------------------------------------------------
+# 6. Faster convergence (issue 12): the tangent-cone contraction and the step extension keep
+#    every property above
+# --------------------------------------------------------------------------------------------
+
+VARIANTS = {
+    "cone": {"contraction": "cone"},
+    "cone-no-extension": {"contraction": "cone", "step_extension": 1.0},
+    "ball-no-extension": {"step_extension": 1.0},
+}
+
+
+def variant_run(seed, tight, variant, max_iterations=30, tolerance=1e-9, rho=0.01):
+    pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+    m = make_model(
+        pos, vmax, max_iterations=max_iterations, tolerance=tolerance, rho=rho, **VARIANTS[variant]
+    )
+    trace: list = []
+    res = Planner(m, nu0).step(pose0, ref, trace=trace)
+    return m, res, trace
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+@pytest.mark.parametrize(("seed", "tight", "rho"), CASES[::2], ids=CASE_IDS[::2])
+def test_variants_keep_feasibility_descent_and_monotone_cost(seed, tight, rho, variant):
+    pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+    _m, res, trace = variant_run(seed, tight, variant, rho=rho)
+    assert trace, res.status
+    for i, rec in enumerate(trace):
+        assert check_pk(nu0, rec.nu_next, pos, vmax) == [], f"iteration {i}"
+        assert rec.cost_next <= rec.cost_hat
+        if rec.nu_solver is None:
+            continue
+        # Theorem 1.2 for the raw answer: u_hat lies in the (convex) contracted set
+        g_hat = own_cost(nu0, rec.nu_hat, pose0, ref)
+        g_s = own_cost(nu0, rec.nu_solver, pose0, ref)
+        du = increments(nu0, rec.nu_hat) - increments(nu0, rec.nu_solver)
+        assert 2.0 * rho * float(du @ du) <= g_hat - g_s + 1e-6 * g_hat + 1e-12, f"iteration {i}"
+    h = np.asarray(res.history)
+    assert np.all(np.diff(h) <= 0.0) and h[-1] < h[0]
+    assert h[-1] == pytest.approx(own_cost(nu0, res.nu[1:], pose0, ref), rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("seed", "tight"), KKT_CASES[:4], ids=[f"seed{s}" for s, _ in KKT_CASES[:4]]
+)
+def test_cone_contraction_limit_is_kkt_point_of_pk(seed, tight):
+    pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+    _m, res, _trace = variant_run(seed, tight, "cone", max_iterations=300, tolerance=1e-10)
+    nu = res.nu[1:]
+    assert check_pk(nu0, nu, pos, vmax) == []
+    resid, n_steer, _n_speed, comp = kkt_residual(nu0, nu, pos, vmax, pose0, ref)
+    assert n_steer >= 1
+    assert resid < 1e-3 and comp < 1e-3, (resid, comp)
+
+
+@pytest.mark.parametrize(("seed", "tight", "rho"), CASES, ids=CASE_IDS)
+def test_one_iteration_gains_from_the_extension_and_the_cone(seed, tight, rho):
+    """From the same first iterate, one iteration reaches a g no higher with the extension
+    than without, and the tangent cone (which does not bound the step) no higher than
+    Prop. 1's ball, up to solver noise."""
+    plain = variant_run(seed, tight, "ball-no-extension", max_iterations=1, rho=rho)[1].cost
+    cone = variant_run(seed, tight, "cone-no-extension", max_iterations=1, rho=rho)[1].cost
+    pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+    m = make_model(pos, vmax, max_iterations=1, rho=rho)  # the default: ball and extension
+    extended = Planner(m, nu0).step(pose0, ref).cost
+    assert extended <= plain * (1 + 1e-12)
+    assert cone <= plain * (1 + 1e-6)
+
+
+def test_extension_and_cone_pay_on_the_random_cases():
+    """Summed over the random cases, one iteration with the extension, and one with the cone,
+    close a clear share of the gap to the converged g that the plain ball leaves."""
+    gaps: dict[str, list[float]] = {"ball-no-extension": [], "default": [], "cone": []}
+    for seed, tight, rho in CASES:
+        best = variant_run(seed, tight, "ball-no-extension", max_iterations=300, rho=rho)[1].cost
+        g0 = variant_run(seed, tight, "ball-no-extension", max_iterations=1, rho=rho)[1].history[0]
+        for name in gaps:
+            pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+            settings = {} if name == "default" else VARIANTS[name]
+            m = make_model(pos, vmax, max_iterations=1, rho=rho, **settings)
+            g1 = Planner(m, nu0).step(pose0, ref).cost
+            gaps[name].append(max(g1 - best, 0.0) / (g0 - best))
+    plain = sum(gaps["ball-no-extension"])
+    assert sum(gaps["default"]) < 0.9 * plain, gaps
+    assert sum(gaps["cone"]) < 0.5 * plain, gaps
+
+
+def test_tangent_cone_rows_are_inside_the_steering_cone() -> None:
+    """The t row of every tangent cone about an iterate: the iterate satisfies the cone, and
+    random points of the cone satisfy a' R_j b >= 0 (eq. 12), the cone about the solver's
+    tightened delta."""
+    from swmr_cli.compile import SOLVER_TIGHTEN, iteration_matrix
+    from swmr_cli.kinematics import steer_rotations
+
+    rng = np.random.default_rng(5)
+    pos = random_layout(rng, 4)
+    m = make_model(pos, 5.0, contraction="cone")
+    nu0 = np.array([0.8, 0.3, 1.0])
+    pose0, ref = np.zeros(3), np.zeros((m.K + 1, 3))
+    h = horizon_for(m, nu0, pose0, ref)
+    s = build_structure(m, h)
+    step = build_step(m, s, h, Planner(m, nu0)._state.directions(None))
+    nu_hat = np.tile(nu0, (m.K, 1)) + 0.01 * rng.normal(size=(m.K, 3))
+    A_data = iteration_matrix(s, step, nu_hat)
+    assert A_data is not None
+    A = s.A.copy()
+    A.data = A_data
+    R = steer_rotations(m.delta * (1.0 - SOLVER_TIGHTEN))
+    rows = s.ball_row0 + np.arange(3 * s.tangent_pos.shape[0])
+    cones = A[rows].toarray().reshape(-1, 3, A.shape[1])  # slacks are -A x (b = 0 here)
+
+    def slack(x):
+        return -(cones @ x)  # (cones, 3)
+
+    x_hat = np.r_[nu_hat.ravel(), np.zeros(3 * m.K)]
+    sl = slack(x_hat)
+    assert np.all(sl[:, 0] >= np.hypot(sl[:, 1], sl[:, 2]) - 1e-12)
+    found = 0
+    for _ in range(400):
+        nu = nu_hat + rng.normal(scale=0.5, size=nu_hat.shape)
+        sl = slack(np.r_[nu.ravel(), np.zeros(3 * m.K)])
+        inside = sl[:, 0] >= np.hypot(sl[:, 1], sl[:, 2])
+        idx = np.flatnonzero(inside)
+        found += idx.size
+        for c in idx:  # cone c is (j, k, n) in that order
+            j, rest = divmod(int(c), (m.K - 1) * m.N)
+            k, n = divmod(rest, m.N)
+            a, b = m.H[n] @ nu[k], m.H[n] @ nu[k + 1]
+            assert a @ R[j] @ b >= -1e-12
+    assert found > 100  # the check ran on many points of the cones
+
+
+def test_cost_tolerance_stops_when_an_iteration_gains_little():
+    pos, nu0, pose0, ref, vmax = make_case(0, False)
+    lax = make_model(pos, vmax, max_iterations=30, tolerance=0.0, cost_tolerance=0.5)
+    strict = make_model(pos, vmax, max_iterations=30, tolerance=0.0, cost_tolerance=0.0)
+    a, b = Planner(lax, nu0).step(pose0, ref), Planner(strict, nu0).step(pose0, ref)
+    assert a.status.endswith("converged") and a.iterations < b.iterations
+    h = np.asarray(a.history)  # stopped at the first iteration that gained under half of g
+    assert np.all(h[:-2] - h[1:-1] > 0.5 * h[1:-1]) and h[-2] - h[-1] <= 0.5 * h[-1]
