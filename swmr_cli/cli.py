@@ -20,6 +20,7 @@ from rich.table import Table
 from . import __version__
 from .config import Config, load_config
 from .errors import ConfigError, PluginError, ReferenceFileError, SwmrError
+from .explain import binding_lines, sensitivity
 from .model import Model, build_model
 from .planio import (
     PlanWriter,
@@ -174,13 +175,15 @@ def _naming(rows: Iterator[PlanRow], layout: str) -> Iterator[PlanRow]:
 
 
 @contextmanager
-def _progress(quiet: bool, total: int) -> Iterator[Callable[[int, int], None] | None]:
+def _progress(
+    quiet: bool, total: int, label: str = "planning"
+) -> Iterator[Callable[[int, int], None] | None]:
     """A progress bar on stderr (none with --quiet), as a (done, total) callback."""
     if quiet:
         yield None
         return
     with Progress(
-        TextColumn("planning"),
+        TextColumn(label),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
@@ -199,6 +202,7 @@ class _Stops:
         self.first: int | None = None
         self.periods = 0  # planned periods (row 0 is the start)
         self.failed = 0  # periods in which the solver failed or nothing was feasible
+        self.limits: dict[str, int] = {}  # per limit named by an infeasible status, periods
 
     def add(self, rows: Rows) -> None:
         for k, s in zip(rows.k.tolist(), rows.status, strict=True):
@@ -210,6 +214,13 @@ class _Stops:
             if not parsed.feasible_command:
                 self.count += 1
                 self.first = k if self.first is None else self.first
+                for name in parsed.limits:
+                    self.limits[name] = self.limits.get(name, 0) + 1
+
+    def named(self) -> str:
+        """The limits that made periods infeasible, with their counts, most first."""
+        ranked = sorted(self.limits.items(), key=lambda kv: (-kv[1], kv[0]))
+        return ", ".join(f"{name} in {n}" for name, n in ranked)
 
     @property
     def mostly_failed(self) -> bool:
@@ -264,6 +275,14 @@ def plan(
         bool, typer.Option("--strict", help="Exit 1 when the --max-error warning is printed.")
     ] = False,
     no_unwrap: Annotated[bool, typer.Option("--no-unwrap", help=_NO_UNWRAP_HELP)] = False,
+    explain: Annotated[
+        bool,
+        typer.Option(
+            "--explain",
+            help="Re-plan once per binding limit with it relaxed 10 % and report what that "
+            "buys (one extra closed-loop run per binding limit; no extra files).",
+        ),
+    ] = False,
 ) -> None:
     """Plan a closed-loop run of LAYOUT along a reference and write the plan.
 
@@ -313,6 +332,8 @@ def plan(
                         acc.add(block)
                         stops.add(block)
                     figures = acc.result()
+                    if explain:
+                        _explain(model, figures, samples, start.value, sources, make_planner, quiet)
                     header = _header(config, model, start.value, ref, figures)
                     header["method"] = method.value
                     w.commit(header)
@@ -321,6 +342,8 @@ def plan(
                 acc.add(sim.rows())
                 stops.add(sim.rows())
                 figures = acc.result()
+                if explain:
+                    _explain(model, figures, samples, start.value, sources, make_planner, quiet)
                 files = [(output, _interop_text(kind, config, model, sim, output, interop))]
                 if predictions:
                     files.append((predictions_path(output), predictions_csv(sim)))
@@ -335,14 +358,17 @@ def plan(
         for name, value in summary_rows(figures):
             table.add_row(name, value)
         shown.print(table)
+        for line in binding_lines(figures):
+            shown.print(line, highlight=False, soft_wrap=True, markup=False)
     off = _tracking_warning(figures, acc.binding(), max_error)
     if off:
         err.print(f"[bold yellow]warning:[/] {escape(off)}", highlight=False, soft_wrap=True)
     if stops.count:
+        why = f"; made infeasible by {escape(stops.named())}" if stops.limits else ""
         err.print(
             f"[bold red]warning:[/] {stops.count} step(s) had no feasible command (first: "
-            f"k = {stops.first}); the planner commanded a stop there and the plan breaks a "
-            f"limit: run swmr check {escape(str(layout))} {escape(str(output))}",
+            f"k = {stops.first}{why}); the planner commanded a stop there and the plan breaks "
+            f"a limit: run swmr check {escape(str(layout))} {escape(str(output))}",
             highlight=False,
             soft_wrap=True,
         )
@@ -358,6 +384,25 @@ def plan(
         raise typer.Exit(code=1)
     if off and strict:
         raise typer.Exit(code=1)
+
+
+def _explain(
+    model: Model,
+    figures: dict[str, Any],
+    samples: np.ndarray,
+    start: str,
+    sources: tuple[str, str],
+    make_planner: Any,
+    quiet: bool,
+) -> None:
+    """``--explain``: the sensitivity runs, filling the binding table of ``figures``."""
+    runs = sum(1 for t in figures["binding"]["terms"] if t["active"])
+
+    def rows(relaxed: Model) -> Iterator[PlanRow]:
+        return _closed_loop(relaxed, samples, start, sources, make_planner=make_planner)
+
+    with _progress(quiet or not runs, runs, "explaining") as progress:
+        sensitivity(model, figures, rows, progress=progress)
 
 
 _NO_UNWRAP_HELP = "Keep the reference's psi as written (a jump above pi is then a fast turn)."

@@ -201,6 +201,25 @@ def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> b
     return terms_satisfied(model, step, nu, CHECK_TIGHTEN, Z)
 
 
+def broken_limits(model: Model, step: StepData, directions: Array, nu: Array) -> list[str]:
+    """What :func:`is_feasible` finds broken at velocities nu^1..nu^K, itemised: the
+    evaluation names (``steering_rate`` for the steering cones), in the order checked.
+
+    Slow next to :func:`is_feasible` (every term is evaluated); for reports, e.g. the term
+    named in an ``infeasible`` period's status.
+    """
+    names = []
+    if not is_feasible(model.with_settings(constraints=()), step, directions, nu):
+        names.append("steering_rate")
+    Z = (nu @ model.wheel_map).reshape(nu.shape[0], model.N, 2)
+    traj = _prediction(model, step, nu, Z)
+    for t in range(len(model.constraints)):
+        for ev in model.evaluate(t, traj):
+            if not np.max(ev.used) <= ev.limit - CHECK_TIGHTEN * abs(ev.limit):
+                names.append(ev.name)
+    return names
+
+
 def terms_satisfied(
     model: Model, step: StepData, nu: Array, margin: float, Z: Array | None = None
 ) -> bool:

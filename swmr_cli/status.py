@@ -66,6 +66,29 @@ class Status:
         return Status(First(parts[0]), Outcome(parts[1]), detail)
 
     @property
+    def limits(self) -> tuple[str, ...]:
+        """For an ``infeasible`` period, the limits that made it so (term names, e.g.
+        ``keepout``, ``acceleration``, ``steering_rate``); empty otherwise.
+
+        The detail of an ``infeasible`` status is ``<limit>[+<limit>...][/<solver failure>]``,
+        e.g. ``infeasible:stop:keepout+acceleration`` or ``infeasible:stop:wheel_speed/raised``.
+        """
+        if self.first is not First.INFEASIBLE or self.detail is None:
+            return ()
+        names = self.detail.partition("/")[0]
+        return tuple(names.split("+")) if names else ()
+
+    @property
+    def failure(self) -> str | None:
+        """The solver failure named in the detail: the whole detail of ``solver_failed``, the
+        part after ``/`` of ``infeasible`` (None when there is none)."""
+        if self.outcome is Outcome.SOLVER_FAILED:
+            return self.detail
+        if self.first is First.INFEASIBLE and self.detail is not None and "/" in self.detail:
+            return self.detail.partition("/")[2]
+        return None
+
+    @property
     def failed(self) -> bool:
         """No feasible command existed, or the solver failed in the period."""
         return self.first is First.INFEASIBLE or self.outcome is Outcome.SOLVER_FAILED

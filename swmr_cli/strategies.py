@@ -26,6 +26,7 @@ from .solve import (
     CHECK_TIGHTEN,
     SOLVER_TOLERANCE,
     Solution,
+    broken_limits,
     is_feasible,
     terms_satisfied,
     unusable_reason,
@@ -189,10 +190,28 @@ def first_iterate(p: Period) -> Start:
         if start is not None:
             return start
     # Nothing feasible (e.g. a keep-out the last prediction missed): command a stop, as an
-    # emergency stop would, and flag the row.
+    # emergency stop would, and flag the row with the limits that made it so.
     # A solver failure on the way is named: the stop may not be the limits' fault.
     why = p.failures[0] if p.failures else None
-    return Start(First.INFEASIBLE, np.zeros((p.model.K, 3)), None, None, Outcome.STOP, why)
+    stop = np.zeros((p.model.K, 3))
+    held = np.repeat(p.state.nu0[None], p.model.K, axis=0)
+    broken = infeasible_detail(_broken(p, held) + _broken(p, stop), why)
+    return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)
+
+
+def _broken(p: Period, plan: Array) -> list[str]:
+    """The limits (term names) a plan held from the current state breaks, in check order."""
+    s = p.state
+    directions = s.directions(None if s.all_moving else s.wheels(plan[0]))
+    names = broken_limits(p.model, p.step_for(directions), directions, plan)
+    return [n.split("[")[0].split(".")[0] for n in names]
+
+
+def infeasible_detail(limits: list[str], failure: str | None) -> str:
+    """The detail of an ``infeasible`` status: the limits that made the period infeasible,
+    ``+``-joined without repeats, then ``/<solver failure>`` when one happened on the way."""
+    names = "+".join(dict.fromkeys(limits))
+    return names if failure is None else f"{names}/{failure}"
 
 
 def _candidate_start(p: Period, first: First, cand: Array) -> Start | None:
@@ -275,7 +294,8 @@ def from_rest(p: Period) -> Start:
 
     def stay(outcome: Outcome, detail: str | None = None) -> Start:
         if not is_feasible(m, step, directions, stop):
-            return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, detail)
+            broken = infeasible_detail(_broken(p, stop), detail)
+            return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)
         return Start(First.REST, stop, step, directions, outcome, detail)
 
     g_rest = cost_value(step, complete(m, step, stop))
@@ -305,7 +325,8 @@ def from_rest(p: Period) -> Start:
     init = None if drive is None or fit < DRIVE_FIT else scaled_hold(p, drive, step, directions)
     if init is None:
         if not is_feasible(m, step, directions, stop):
-            return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, why)
+            broken = infeasible_detail(_broken(p, stop), why)
+            return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)
         # a drive problem that failed (not one that was only worse) is named
         failed = why is not None and why not in ("primal_infeasible", "dual_infeasible")
         return turn_in_place(p, z_t, why if failed else None)

@@ -95,12 +95,16 @@ class Evaluation:
         used: Value per row, shape (T,).
         limit: The bound the value must not exceed.
         unit: Unit of ``used`` and ``limit``, for reports.
+        wheel: The wheel this check is about, or None (a check of the whole robot); optional,
+            it labels the rows in the explanation of what limits a plan (``swmr plan``'s
+            binding limits), which otherwise names them by ``name``.
     """
 
     name: str
     used: Array
     limit: float
     unit: str = ""
+    wheel: str | None = None
 
 
 class ConstraintTerm(ABC):
@@ -129,6 +133,15 @@ class ConstraintTerm(ABC):
     @abstractmethod
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         """Evaluate the constraint on every row of ``traj``."""
+
+    def relaxed(self, factor: float) -> ConstraintTerm | None:
+        """A copy of this term with its limits ``factor`` times as loose (``factor`` > 1), or
+        None when it has no limit to scale (the default: ``swmr plan --explain`` then reports
+        the term as one it cannot relax).
+
+        Optional: a plugin that overrides it lets ``--explain`` measure what relaxing it buys.
+        """
+        return None
 
     def satisfied(self, traj: Trajectory, margin: float) -> bool:
         """Whether every row meets every evaluation with a relative margin:

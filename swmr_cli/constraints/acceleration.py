@@ -41,6 +41,11 @@ class Acceleration(ConstraintTerm):
         c[1:4] = -h.nu0  # rows t, u^1 of the first cone
         return [Cone("soc", Affine(block.expr.M, c), block.dim)]
 
+    def relaxed(self, factor: float) -> Acceleration:
+        """The same term with ``max`` times ``factor``."""
+        options = self.options.model_copy(update={"max": self.options.max * factor})
+        return Acceleration(options, self.positions, self.wheel_names)
+
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         acc = np.linalg.norm(traj.u, axis=1) / traj.tau
         return [Evaluation("acceleration", acc, self.options.max, "m/s^2|rad/s^2")]

@@ -54,6 +54,12 @@ class ChassisVelocity(ConstraintTerm):
             out.append(nonneg(Affine.vstack([e + o.angular for e in w])))
         return out
 
+    def relaxed(self, factor: float) -> ChassisVelocity:
+        """The same term with every limit given times ``factor``."""
+        o = self.options
+        scaled = {k: None if v is None else v * factor for k, v in o.model_dump().items()}
+        return ChassisVelocity(o.model_copy(update=scaled), self.positions, self.wheel_names)
+
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         o = self.options
         nu = traj.nu

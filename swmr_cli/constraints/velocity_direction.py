@@ -55,4 +55,5 @@ class VelocityDirection(ConstraintTerm):
 
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         z = traj.wheels()[:, self.index]
-        return [Evaluation(f"velocity_direction[{self.options.wheel}]", -(z @ self.beta), 0.0)]
+        name = self.options.wheel
+        return [Evaluation(f"velocity_direction[{name}]", -(z @ self.beta), 0.0, "", name)]

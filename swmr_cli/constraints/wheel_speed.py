@@ -34,6 +34,11 @@ class WheelSpeed(ConstraintTerm):
             soc_batch([soc(limit, h.wheel(n, k)) for k in range(1, h.K + 1) for n in range(h.N)])
         ]
 
+    def relaxed(self, factor: float) -> WheelSpeed:
+        """The same term with ``max`` times ``factor``."""
+        options = self.options.model_copy(update={"max": self.options.max * factor})
+        return WheelSpeed(options, self.positions, self.wheel_names)
+
     def satisfied(self, traj: Trajectory, margin: float) -> bool:
         """All wheels at once, on the same numbers as :meth:`evaluate`."""
         z = traj.wheels()
@@ -45,6 +50,6 @@ class WheelSpeed(ConstraintTerm):
         z = traj.wheels()
         speed = np.hypot(z[..., 0], z[..., 1])
         return [
-            Evaluation(f"wheel_speed[{name}]", speed[:, n], self.options.max, "m/s")
+            Evaluation(f"wheel_speed[{name}]", speed[:, n], self.options.max, "m/s", name)
             for n, name in enumerate(self.wheel_names)
         ]
