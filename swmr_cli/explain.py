@@ -125,7 +125,8 @@ def binding_lines(summary: dict[str, Any], top: int = TOP) -> list[str]:
         e = t["limits"][0]
         where = ""
         if e["wheel"] is not None:
-            where = f" at wheel {e['wheel']}"
+            tied = [x["wheel"] for x in t["limits"] if x["active"] == e["active"]]
+            where = f" at wheel {e['wheel']}" if len(tied) == 1 else f" at wheels {', '.join(tied)}"
         elif e["label"] is not None and len(t["limits"]) > 1:
             where = f" at {e['name']}"
         text = f"{t['term']} binds{where} in {_pct(e['share'])} of periods"

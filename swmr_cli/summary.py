@@ -236,7 +236,7 @@ class BindingTable:
             )
             term["limits"].append(entry)
         for term in terms.values():
-            term["limits"].sort(key=lambda e: (-e["active"], e["name"]))
+            term["limits"].sort(key=lambda e: -e["active"])  # stable: layout order on ties
         order = sorted(
             terms.values(), key=lambda t: (-t["limits"][0]["active"], -t["active"], t["term"])
         )

@@ -30,6 +30,7 @@ from swmr_cli.model import build_model
 from swmr_cli.reference import paper_bezier, resample
 from swmr_cli.registry import describe, describe_all, find, load, resolve
 from swmr_cli.simulate import simulate
+from swmr_cli.status import Status
 from swmr_cli.terms import ConstraintTerm, LayoutTerm
 
 from .conftest import ROOT, read_plan
@@ -755,5 +756,39 @@ def test_plan_without_feasible_command_warns_and_exits_1(keepout: None, tmp_path
     assert "no feasible command" in res.output and "swmr check" in res.output
     status = read_plan(out)["status"]
     assert "infeasible" in {s.split(":")[0] for s in status}
+    # each such period names what made it so: holding on runs into the wall, stopping at once
+    # breaks the rover's acceleration limit
+    named = [Status.parse(s).limits for s in status if s.startswith("infeasible")]
+    assert named and all(set(n) == {"keepout", "acceleration"} for n in named), named
+    flat = " ".join(res.output.split())
+    assert f"made infeasible by acceleration in {len(named)}, keepout in {len(named)}" in flat
     res = runner.invoke(app, ["check", str(layout), str(out)], env=WIDE)
     assert res.exit_code == 1  # the stop it had to command breaks the acceleration limit
+
+
+def test_a_keepout_wall_binds_where_the_reference_runs_into_it(
+    keepout: None, tmp_path: Path
+) -> None:
+    """A 0.5 m/s line along x toward a wall at x = 0.6 m: the reference reaches the wall at
+    t = 1.2 s, and the robot is held against it from then to the end (2 s): 40 % of periods.
+    The plugin has no relaxed(): --explain says it cannot relax it, and measures the rest."""
+    ref = tmp_path / "line.csv"
+    res = runner.invoke(app, ["ref", "line", "--length", "1", "--duration", "2", "-o", str(ref)])
+    assert res.exit_code == 0, res.output
+    path = _layout(tmp_path, '[[constraints]]\ntype = "keepout"\nhalf_planes = [[1.0, 0.0, 0.6]]\n')
+    out = tmp_path / "plan.json"
+    args = ["plan", str(path), "--ref", str(ref), "-o", str(out), "--explain"]
+    res = runner.invoke(app, args, env=WIDE)
+    assert res.exit_code == 0, res.output
+    table = json.loads(out.read_text())["header"]["summary"]["binding"]
+    wall = table["terms"][0]
+    assert wall["term"] == "keepout" and wall["constraint"] == 1
+    assert [e["label"] for e in wall["limits"]] == ["0"] and wall["limits"][0]["wheel"] is None
+    assert wall["share"] == pytest.approx(0.4, abs=0.03)
+    assert wall["mostly"][0] == pytest.approx(1.2, abs=0.03) and wall["mostly"][1] == 2.0
+    assert wall["relaxed"]["relaxable"] is False
+    flat = " ".join(res.output.split())
+    assert "keepout binds in 40 % of periods, mostly 1.2" in flat
+    assert "it cannot be relaxed: the term defines no relaxed()" in flat
+    res = runner.invoke(app, ["check", str(path), str(out)], env=WIDE)
+    assert res.exit_code == 0, res.output
