@@ -110,9 +110,9 @@ def _span(mostly: list[float] | None) -> str:
 def binding_lines(summary: dict[str, Any], top: int = TOP) -> list[str]:
     """The top binding limits in words, as ``swmr plan`` prints them after its table.
 
-    E.g. "steering_rate binds at wheel fr in 10 % of periods (any wheel: 19 %), mostly
-    0.47-0.56 s; relaxing it 10 % lowers metric (21) by 4.1 % and the max position error by
-    2.0 % (0.088 -> 0.086 m)".
+    E.g. "wheel_speed binds at wheel fl in 10 % of periods, mostly 0.94-1.00 s; relaxing it
+    10 % lowers metric (21) by 2.2 % and lowers the max position error by 19.7 % (0.0891 ->
+    0.0716 m)" (the paper scenario; the relaxed part with ``--explain`` only).
     """
     table = summary.get("binding")
     if table is None:
@@ -152,7 +152,7 @@ def _relaxed_words(r: dict[str, Any], summary: dict[str, Any]) -> str:
     ec = r["position_error_max_change"]
     e0, e1 = summary["position_error"]["max"], r["position_error_max"]
     if ec is not None:
-        parts.append(_by(ec, "the max position error", f" ({e0:.3f} -> {e1:.3f} m)"))
+        parts.append(_by(ec, "the max position error", f" ({e0:.4f} -> {e1:.4f} m)"))
     return f"relaxing it {pct} " + (" and ".join(parts) if parts else "changes nothing measured")
 
 
