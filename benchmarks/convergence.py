@@ -1,11 +1,14 @@
 """Convergence per period: proposed at 1, 2 and 3 iterations against IPOPT on P^K, same closed loop.
 
-Run: python benchmarks/convergence.py [--repeat 2] [--cases square,paper] [--markdown FILE]
+Run: python benchmarks/convergence.py [--repeat 2] [--cases paper,rover6-square] [--markdown FILE]
 
-Every case starts on its reference (``--start reference``) and runs every method through the same
-closed loop (``swmr bench``'s machinery: one untimed run per method, then ``--repeat`` timed rounds
-in a shuffled order). Printed per case and method: metric (21), max position error, median step
-time, executed violations (from the audit of ``swmr check``), and the ratios to IPOPT.
+Every case starts on its reference (``--start reference``) and runs every row through the same
+closed loop (``swmr bench``'s machinery: one untimed run per row, then ``--repeat`` timed rounds
+in a shuffled order). Rows: ``proposed`` (the defaults) at 1, 2, 3 iterations, ``paper`` (the
+paper's Algorithm 1, as the planner was before issue 12) and ``cone`` (the tangent-cone
+contraction) at 1 and 3, and ``ipopt`` on P^K. Printed per row: metric (21), max position
+error, median step time, executed violations (the audit of ``swmr check``; IPOPT's plans break
+limits on sharp corners, where its metric is then no reference), and the ratios to IPOPT.
 """
 
 from __future__ import annotations
@@ -15,15 +18,17 @@ import platform
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
-from swmr_cli.bench import Outcome, run_bench
+from swmr_cli.bench import Config, Outcome, evaluate, measure, planner_factory
 from swmr_cli.config import load_config
 from swmr_cli.generators import generate
 from swmr_cli.model import Model, build_model
 from swmr_cli.reference import resample
+from swmr_cli.simulate import Simulation, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -105,10 +110,40 @@ def cases() -> list[Case]:
     ]
 
 
+#: The planner's variants, as ``[planner]`` settings: today's defaults, the paper's Algorithm 1
+#: (Prop. 1's ball, no step extension, no cost tolerance) and the tangent-cone contraction.
+VARIANTS: dict[str, dict[str, object]] = {
+    "proposed": {},
+    "paper": {"contraction": "ball", "step_extension": 1.0, "cost_tolerance": 0.0},
+    "cone": {"contraction": "cone"},
+}
+
+
+def configurations(iterations: list[int]) -> list[tuple[Config, dict[str, object]]]:
+    """(bench row, planner settings) of every row of a case, IPOPT last."""
+    out: list[tuple[Config, dict[str, object]]] = []
+    for name, settings in VARIANTS.items():
+        for it in iterations if name == "proposed" else [1, 3]:
+            out.append((Config(name, it), {**settings, "max_iterations": it}))
+    out.append((Config("ipopt", None), {}))
+    return out
+
+
 def run_case(case: Case, iterations: list[int], repeat: int) -> list[Outcome]:
+    """Every row of one case through the same closed loop, timed in shuffled rounds."""
     model = case.make_model()
     samples = resample(case.reference(), model.tau)
-    return run_bench(model, samples, "reference", ["proposed", "ipopt"], iterations, repeat)
+    rows = configurations(iterations)
+    runs: dict[Config, Callable[[], Simulation]] = {}
+    for config, settings in rows:
+        if config.method == "ipopt":
+            make = planner_factory("ipopt")
+            runs[config] = partial(simulate, model, samples, "reference", make_planner=make)
+        else:
+            variant = model.with_settings(**settings)
+            runs[config] = partial(simulate, variant, samples, "reference")
+    first, times = measure(runs, repeat)
+    return [evaluate(model, c, first[c], times[c]) for c, _ in rows]
 
 
 def rows(name: str, outcomes: list[Outcome]) -> list[list[str]]:

@@ -251,7 +251,46 @@ def terms_satisfied(
 
 
 #: Points tried on the ray beyond an accepted answer: t*, then halfway back to 1 each time.
-EXTENSION_TRIES = 6
+EXTENSION_TRIES = 3
+
+
+def _steering_reach(model: Model, directions: Array, nu_hat: Array, cand: Array) -> float:
+    """The largest T >= 1 such that every steering product of eq. (12), with the check's
+    margin, stays >= 0 from ``cand`` (t = 1) to T on the ray nu_hat + t (cand - nu_hat).
+
+    Each product (R_i a(t))' b(t) is a quadratic in t (a, b are affine in t; a is fixed at
+    step 1), so its first root beyond 1 is exact; inf when no product turns negative.
+    """
+    RR = _check_rotations_stacked(model.delta)
+    K, N = nu_hat.shape[0], model.N
+    Z0 = (cand @ model.wheel_map).reshape(K, N, 2)  # at t = 1
+    DZ = ((cand - nu_hat) @ model.wheel_map).reshape(K, N, 2)
+    P0 = np.concatenate([directions[None], Z0[:-1]])
+    PD = np.concatenate([np.zeros((1, N, 2)), DZ[:-1]])
+    A0 = (P0 @ RR).reshape(K, N, 2, 2)
+    A1 = (PD @ RR).reshape(K, N, 2, 2)
+    # p(1 + s) = c0 + c1 s + c2 s^2 for s >= 0
+    c0 = np.einsum("knix,knx->kni", A0, Z0)
+    c1 = np.einsum("knix,knx->kni", A0, DZ) + np.einsum("knix,knx->kni", A1, Z0)
+    c2 = np.einsum("knix,knx->kni", A1, DZ)
+    disc = c1 * c1 - 4.0 * c2 * c0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.sqrt(np.maximum(disc, 0.0))
+        # both roots of the quadratic, and the root of the linear case; s > 0 only
+        cands = np.stack([(-c1 - root) / (2.0 * c2), (-c1 + root) / (2.0 * c2), -c0 / c1], axis=-1)
+    real = np.stack([disc >= 0.0, disc >= 0.0, c2 == 0.0], axis=-1) & (cands > 0.0)
+    quadratic = np.stack([c2 != 0.0, c2 != 0.0, c2 == 0.0], axis=-1)
+    hits = np.where(real & quadratic & np.isfinite(cands), cands, np.inf)
+    # a wheel that stays stopped along the ray (solver noise at the centre of rotation) is
+    # stopped for the exact check too (see _only_stopped_fail): its products do not limit
+    still = (np.hypot(DZ[..., 0], DZ[..., 1]) <= STOP_SPEED) & (
+        np.hypot(PD[..., 0], PD[..., 1]) <= STOP_SPEED
+    )
+    stopped = (np.hypot(Z0[..., 0], Z0[..., 1]) <= STOP_SPEED) | (
+        np.hypot(P0[..., 0], P0[..., 1]) <= STOP_SPEED
+    )
+    hits[still & stopped] = np.inf
+    return 1.0 + float(hits.min(initial=np.inf))
 
 
 def _extended(
@@ -267,9 +306,10 @@ def _extended(
     """The best point found beyond ``cand`` on the ray from ``nu_hat`` through it.
 
     g is a convex quadratic along the ray (the errors are affine in nu), so two values and
-    g_hat give its minimiser t* exactly; t* is tried, then halfway back to 1, up to
-    :data:`EXTENSION_TRIES` points, and a point is taken only if it lowers g further and
-    passes the exact check of P^K (so the iterate stays strictly feasible and g falls). The
+    g_hat give its minimiser t* exactly. The first try is t*, or just short of where the ray
+    leaves a steering cone if that comes first; then halfway back to 1, up to
+    :data:`EXTENSION_TRIES` points. A point is taken only if it lowers g further and passes
+    the exact check of P^K (so the iterate stays strictly feasible and g falls). The
     contracted set bounds the solver's step; P^K often allows more along the same direction.
     No try starts within half of :data:`POST_SOLVE_RESERVE` of the deadline.
     """
@@ -280,7 +320,10 @@ def _extended(
     if not curv > 0.0:
         return cand, g_c
     t_star = min(-slope / (2.0 * curv), model.step_extension)
-    t = t_star
+    if t_star <= 1.0 + 1e-3:
+        return cand, g_c
+    # most tries used to fail on a steering cone: stop short of the first one the ray leaves
+    t = min(t_star, 1.0 + 0.999 * (_steering_reach(model, directions, nu_hat, cand) - 1.0))
     for _ in range(EXTENSION_TRIES):
         if t <= 1.0 + 1e-3:
             break

@@ -761,3 +761,45 @@ def test_cost_tolerance_stops_when_an_iteration_gains_little():
     assert a.status.endswith("converged") and a.iterations < b.iterations
     h = np.asarray(a.history)  # stopped at the first iteration that gained under half of g
     assert np.all(h[:-2] - h[1:-1] > 0.5 * h[1:-1]) and h[-2] - h[-1] <= 0.5 * h[-1]
+
+
+def lowest_product(m, dirs, nu_hat, cand, t: float) -> float:
+    """The least steering product of eq. (12) (check margin) at nu_hat + t (cand - nu_hat)."""
+    from swmr_cli.solve import _check_rotations_stacked
+
+    RR = _check_rotations_stacked(m.delta)
+    nu = nu_hat + t * (cand - nu_hat)
+    Z = (nu @ m.wheel_map).reshape(m.K, m.N, 2)
+    prev = np.concatenate([dirs[None], Z[:-1]])
+    Rab = (prev @ RR).reshape(m.K, m.N, 2, 2) * Z[:, :, None, :]
+    return float((Rab[..., 0] + Rab[..., 1]).min())
+
+
+def test_steering_reach_is_where_the_ray_leaves_a_cone() -> None:
+    """_steering_reach: every steering product of eq. (12) stays >= 0 on [1, T] along the ray,
+    and one turns negative just beyond T (random layouts and rays through feasible plans)."""
+    from swmr_cli.solve import _steering_reach
+
+    rng = np.random.default_rng(11)
+    finite = 0
+    for trial in range(40):
+        pos, nu0, _pose0, _ref, vmax = make_case(trial % 10, False)
+        m = make_model(pos, vmax)
+        dirs = Planner(m, nu0)._state.directions(None)
+        nu_hat = np.tile(nu0, (m.K, 1))
+        cand = nu_hat + 0.01 * rng.normal(size=nu_hat.shape)
+        if not is_feasible(m, step_for(m, nu0), dirs, cand):
+            continue
+        T = _steering_reach(m, dirs, nu_hat, cand)
+        for t in np.linspace(1.0, min(T, 50.0), 25)[:-1]:
+            assert lowest_product(m, dirs, nu_hat, cand, float(t)) >= -1e-12, (trial, t, T)
+        if np.isfinite(T):
+            finite += 1
+            assert lowest_product(m, dirs, nu_hat, cand, T * (1 + 1e-6) + 1e-6) < 0.0
+    assert finite >= 10
+
+
+def step_for(m, nu0):
+    h = horizon_for(m, nu0, np.zeros(3), np.zeros((m.K + 1, 3)))
+    s = build_structure(m, h)
+    return build_step(m, s, h, Planner(m, nu0)._state.directions(None))
