@@ -115,6 +115,9 @@ class PlannerSettings(Strict):
             passes there); 1 turns it off.
         cost_tolerance: Stop iterating when an iteration lowered g by less than this
             fraction of g (0: only ``tolerance`` and ``max_iterations`` stop).
+        solver_tolerance: The subproblems' gap and feasibility tolerance in the solver (every
+            answer is checked exactly and backed off anyway; a looser one takes fewer
+            interior-point iterations).
     """
 
     tau: PositiveFloat = 0.01
@@ -127,6 +130,7 @@ class PlannerSettings(Strict):
     contraction: Literal["ball", "cone"] = "ball"
     step_extension: Annotated[float, Field(ge=1.0, le=100.0, allow_inf_nan=False)] = 4.0
     cost_tolerance: Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)] = 1e-4
+    solver_tolerance: Annotated[float, Field(ge=1e-10, le=1e-2, allow_inf_nan=False)] = 1e-6
 
 
 class Initial(Strict):

@@ -51,6 +51,7 @@ class Model:
             (a second-order cone tangent at the iterate) or ``ball`` (Prop. 1's ball).
         step_extension: Longest step tried along an accepted answer's direction (1: none).
         cost_tolerance: Stop when an iteration lowers g by less than this fraction of g.
+        solver_tolerance: Gap and feasibility tolerance of the subproblems' solver.
     """
 
     name: str
@@ -73,6 +74,7 @@ class Model:
     contraction: str = "ball"
     step_extension: float = 4.0
     cost_tolerance: float = 1e-4
+    solver_tolerance: float = 1e-6
 
     @property
     def N(self) -> int:
@@ -279,6 +281,7 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         contraction=p.contraction,
         step_extension=p.step_extension,
         cost_tolerance=p.cost_tolerance,
+        solver_tolerance=p.solver_tolerance,
         costs=costs,  # type: ignore[arg-type]
         constraints=constraints,  # type: ignore[arg-type]
         initial_velocity=np.array(config.initial.velocity, dtype=float),

@@ -14,7 +14,7 @@ from .compile import Structure, build_structure, horizon_for
 from .errors import StateError
 from .kinematics import STOP_SPEED, next_angles, signed_speeds, wheel_velocities, wrap_half_pi
 from .model import Model
-from .solve import IterationRecord, Solution, SubproblemSolver, algorithm1
+from .solve import IterationRecord, Solution, SubproblemSolver, algorithm1, subproblem_options
 from .status import Status, status
 from .strategies import Period, WheelState, first_iterate, price_stop
 from .terms import Array
@@ -140,7 +140,11 @@ class Planner:
         self.reset(nu0, angles)
         h = horizon_for(model, self.nu0, np.zeros(3), np.zeros((model.K + 1, 3)))
         self._structure: Structure = build_structure(model, h)
-        self._solver = SubproblemSolver(self._structure, self.backend)
+        self._solver = self._new_solver()
+
+    def _new_solver(self) -> SubproblemSolver:
+        options = subproblem_options(self.model.solver_tolerance)
+        return SubproblemSolver(self._structure, self.backend, options=options)
 
     def warm_up(self) -> None:
         """Run the step's code paths once on a made-up motion, then return to the start state.
@@ -182,7 +186,7 @@ class Planner:
         self._state = WheelState(m, v.copy(), a, np.where(signed_speeds(z0, a) < 0, -1.0, 1.0))
         self._psi: float | None = None  # the last pose's yaw, to unwrap the next one
         if hasattr(self, "_structure"):  # a new solver session: a reset replays a fresh start
-            self._solver = SubproblemSolver(self._structure, self.backend)
+            self._solver = self._new_solver()
 
     @property
     def nu0(self) -> Array:

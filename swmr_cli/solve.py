@@ -37,14 +37,21 @@ BACKOFF = (1.0, 1.0 - 1e-6, 1.0 - 1e-4, 1.0 - 1e-2, 0.9, 0.5, 0.25, 0.1)
 #: iteration (exact check, backoff, bookkeeping) [s].
 POST_SOLVE_RESERVE = 1e-4
 
-#: Settings of the planner's subproblems. Every answer is re-checked exactly in float64 and
-#: backed off if needed, so the KKT refinement need not go to 1e-13: 1e-8 keeps the same
-#: interior-point iterations and answer on the paper scenario and saves about a fifth of the
-#: solve time; a 1e-6 duality gap saves an iteration or two. No presolve: the pattern must
-#: stay fixed for ``update``.
-SUBPROBLEM_OPTIONS = SolverOptions(
-    tolerance=SOLVER_TOLERANCE, refinement_tolerance=1e-8, presolve=False
-)
+
+def subproblem_options(tolerance: float = SOLVER_TOLERANCE) -> SolverOptions:
+    """Settings of the planner's subproblems, with gap and feasibility ``tolerance``.
+
+    Every answer is re-checked exactly in float64 and backed off if needed, so the KKT
+    refinement need not go to 1e-13: 1e-8 keeps the same interior-point iterations and answer
+    on the paper scenario and saves about a fifth of the solve time. The layout's
+    ``[planner] solver_tolerance`` (default 1e-6; the README measures 1e-4) sets the rest.
+    No presolve: the pattern must stay fixed for ``update``.
+    """
+    return SolverOptions(tolerance=tolerance, refinement_tolerance=1e-8, presolve=False)
+
+
+#: The subproblem settings at :data:`SOLVER_TOLERANCE`.
+SUBPROBLEM_OPTIONS = subproblem_options()
 
 
 @dataclass
@@ -104,12 +111,20 @@ class SubproblemSolver:
         structure: The compiled pattern.
         backend: The solver backend.
         reuse: False sets the backend up again for every solve (a benchmark baseline).
+        options: The backend's settings (see :func:`subproblem_options`).
     """
 
-    def __init__(self, structure: Structure, backend: Backend, reuse: bool = True):
+    def __init__(
+        self,
+        structure: Structure,
+        backend: Backend,
+        reuse: bool = True,
+        options: SolverOptions = SUBPROBLEM_OPTIONS,
+    ):
         self.structure = structure
         self.backend = backend
         self.reuse = reuse
+        self.options = options
         self._session: SolverSession | None = None
         self._A_data: Array | None = None
 
@@ -131,7 +146,7 @@ class SubproblemSolver:
             if self._session is None or not self.reuse:
                 assert self._A_data is not None, "the first solve needs the values of A"
                 program = conic_program(self.structure, self._A_data, b, q)
-                self._session = self.backend.setup(program, SUBPROBLEM_OPTIONS)
+                self._session = self.backend.setup(program, self.options)
             else:
                 self._session.update(A_data=A_data, b=b, q=q)
             result = self._session.solve(time_limit)

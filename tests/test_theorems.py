@@ -145,8 +145,11 @@ def unconstrained_minimiser(nu0, pose0, ref) -> np.ndarray:
 
 
 def make_model(positions, vmax, **planner):
-    # cost_tolerance 0: the iterations run to max_iterations or the step tolerance, as the
-    # theorems are stated
+    # The theorems are about the exact subproblem solution S(u_hat) and Algorithm 1 as stated:
+    # the solver runs at 1e-6 (a solver_tolerance of 1e-4 leaves near the fixed point a raw
+    # answer up to ~1e-6 g above the descent bound; what the planner promises at that setting
+    # is tested in test_loose_solver_keeps_every_iterate_feasible_and_g_monotone), and
+    # cost_tolerance 0 runs the iterations to max_iterations or the step tolerance.
     settings = {
         "tau": TAU,
         "horizon": K,
@@ -154,6 +157,7 @@ def make_model(positions, vmax, **planner):
         "rho": 0.01,
         "tolerance": 1e-6,
         "cost_tolerance": 0.0,
+        "solver_tolerance": 1e-6,
     }
     settings.update(planner)
     data = {
@@ -803,3 +807,21 @@ def step_for(m, nu0):
     h = horizon_for(m, nu0, np.zeros(3), np.zeros((m.K + 1, 3)))
     s = build_structure(m, h)
     return build_step(m, s, h, Planner(m, nu0)._state.directions(None))
+
+
+@pytest.mark.parametrize(("seed", "tight", "rho"), CASES, ids=CASE_IDS)
+def test_loose_solver_keeps_every_iterate_feasible_and_g_monotone(seed, tight, rho):
+    """With a loose solver (solver_tolerance 1e-4) and the default step extension and cost
+    tolerance, every iterate is feasible for P^K and g never increases, as promised."""
+    pos, nu0, pose0, ref, vmax = make_case(seed, tight)
+    data = make_model(pos, vmax, rho=rho, max_iterations=30)
+    m = data.with_settings(solver_tolerance=1e-4, cost_tolerance=1e-4)
+    trace: list = []
+    res = Planner(m, nu0).step(pose0, ref, trace=trace)
+    assert trace, res.status
+    for i, rec in enumerate(trace):
+        assert check_pk(nu0, rec.nu_next, pos, vmax) == [], f"iteration {i}"
+        assert rec.cost_next <= rec.cost_hat
+    h = np.asarray(res.history)
+    assert np.all(np.diff(h) <= 0.0) and h[-1] < h[0]
+    assert h[-1] == pytest.approx(own_cost(nu0, res.nu[1:], pose0, ref), rel=1e-12)
