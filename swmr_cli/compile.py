@@ -98,6 +98,10 @@ class Structure:
         rot_idx: Positions in ``coo_vals`` of the rotation entries of the dynamics, (K-1, 4).
         step1_idx: Positions in ``coo_vals`` of the step-1 half-plane rows, (2N, 3).
         rot_pos, step1_pos: The same entries as positions in ``A.data`` (CSC order).
+        dyn_om_pos: With the exact prediction, positions in ``A.data`` of the x, y rows of
+            e^k (k = 2..K) at omega^(k-1) (the arc factor's slope), shape (K-1, 2); else
+            empty. Compiled as explicit zeros, refreshed every iteration.
+        dyn_psi_pos: The same at the heading error e^(k-1)_psi (the rotation's slope).
         step1_maps: R_j' H_n for j = 1, 2 and every wheel, shape (2N, 2, 3).
         step1_row0: First row of the step-1 block.
         ball_row0: First row of the ball block.
@@ -139,6 +143,8 @@ class Structure:
     step1_idx: np.ndarray
     rot_pos: np.ndarray
     step1_pos: np.ndarray
+    dyn_om_pos: np.ndarray
+    dyn_psi_pos: np.ndarray
     step1_maps: Array
     step1_row0: int
     ball_row0: int
@@ -193,7 +199,9 @@ def horizon_for(
     model: Model, nu0: Array, pose0: Array, reference: Array, turn_rates: Array | None = None
 ) -> Horizon:
     """Handles of one horizon (reference has K+1 rows: xi_r at t_0..t_K)."""
-    return Horizon(model.K, model.tau, model.positions, nu0, pose0, reference, turn_rates)
+    return Horizon(
+        model.K, model.tau, model.positions, nu0, pose0, reference, turn_rates, model.plant
+    )
 
 
 def _blocks(cones: list[Cone] | tuple[Cone, ...], n: int) -> list[Block]:
@@ -239,6 +247,7 @@ def _perturbed(h: Horizon) -> Horizon:
         h.pose0 + rng.normal(size=3),
         h.reference + rng.normal(size=h.reference.shape),
         None if h.turn_rates is None else h.turn_rates + rng.normal(size=h.turn_rates.shape),
+        h.plant,
     )
 
 
@@ -343,6 +352,15 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         add(r[:, 2], nu_prev[:, 0] + 2, -model.tau * np.ones(K - 1))
     else:
         rot_idx = np.zeros((0, 4), dtype=np.int64)
+    dyn_om_idx = dyn_psi_idx = np.zeros((0, 2), dtype=np.int64)
+    if K > 1 and model.prediction == "exact":
+        # the linearised exact step also moves x, y with omega^(k-1) and e^(k-1)_psi; the
+        # entries are in the pattern from the start (values set per iteration)
+        xy = eq_rows[1:, :2]
+        zeros = np.zeros((K - 1, 2))
+        dyn_om_idx = add(xy, np.repeat(nu_prev + 2, 2, axis=1), zeros).reshape(K - 1, 2)
+        psi_prev = 3 * K + 3 * (k[1:, None] - 1) + 2
+        dyn_psi_idx = add(xy, np.repeat(psi_prev, 2, axis=1), zeros).reshape(K - 1, 2)
     b_parts.append(np.zeros(3 * K))
     row += 3 * K
     m_zero = 3 * K
@@ -491,6 +509,8 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         step1_idx=step1_idx,
         rot_pos=csc_pos[rot_idx],
         step1_pos=csc_pos[step1_idx],
+        dyn_om_pos=csc_pos[dyn_om_idx],
+        dyn_psi_pos=csc_pos[dyn_psi_idx],
         step1_maps=np.concatenate([R_pair[0].T @ model.H, R_pair[1].T @ model.H]),
         step1_row0=step1_row0,
         ball_row0=ball_row0,
@@ -586,7 +606,9 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
     ref = h.reference
     b[: 3 * K] = (ref[:-1] - ref[1:]).ravel()
     b[:3] = h.pose0 - ref[1]
-    b[:3] += motion.displacement(psi0, h.nu0, tau)
+    # the first move is nu^0's, known: the exact prediction takes the plant's own
+    plant = model.plant if model.prediction == "exact" else "euler"
+    b[:3] += motion.displacement(psi0, h.nu0, tau, plant)
     for t, metas in s.varying:
         blocks = _term_blocks_one(model, t, h)
         if len(blocks) != len(metas):
@@ -659,21 +681,57 @@ def _term_blocks_one(model: Model, t: int, h: Horizon) -> list[Block]:
     return blocks
 
 
+def relinearise(model: Model, s: Structure, step: StepData, nu_hat: Array) -> tuple[Array, Array]:
+    """A's values and b of the exact prediction's dynamics, linearised about ``nu_hat``.
+
+    e^k = e^(k-1) + F(psi^(k-1), nu^(k-1)) - (xi_r^k - xi_r^(k-1)), F the plant's pose change
+    (:func:`swmr_cli.motion.linearised_moves`) and psi^(k-1) = psi_r^(k-1) + e^(k-1)_psi, is
+    replaced by its first-order expansion about the iterate's headings and velocities: the
+    subproblem stays a convex program, and at ``nu_hat`` its errors are the exact ones of
+    :func:`complete`.
+
+    Returns:
+        (A_data, b): b with the dynamics rows set (the balls are filled by
+        :func:`iteration_data`).
+    """
+    K, tau = model.K, model.tau
+    A_data = step.A_data.copy()
+    b = step.b.copy()
+    if K < 2:
+        return A_data, b
+    h = step.horizon
+    nus = np.concatenate([h.nu0[None], nu_hat[:-1]])  # nu^0..nu^(K-1)
+    headings = h.pose0[2] + tau * np.concatenate([[0.0], np.cumsum(nus[:-1, 2])])
+    _, J_v, J_om, J_psi = motion.linearised_moves(headings[1:], nus[1:], tau, model.plant)
+    A_data[s.rot_pos] = -J_v.reshape(K - 1, 4)
+    A_data[s.dyn_om_pos] = -J_om
+    A_data[s.dyn_psi_pos] = -J_psi
+    ref = h.reference
+    # rows e^2..e^K, x and y: F_hat - J_v v_hat = 0, so what stays of the expansion's
+    # constant is -J_om omega_hat + J_psi (psi_r^(k-1) - psi_hat^(k-1))
+    xy = (ref[1:-1, :2] - ref[2:, :2]) - J_om * nus[1:, 2:3]
+    xy += J_psi * (ref[1:-1, 2:3] - headings[1:, None])
+    b[3 : 3 * K].reshape(K - 1, 3)[:, :2] = xy
+    return A_data, b
+
+
 def iteration_data(
-    model: Model, s: Structure, step: StepData, nu_hat: Array
+    model: Model, s: Structure, step: StepData, nu_hat: Array, b_base: Array | None = None
 ) -> tuple[Array, Array]:
     """b and q of the contracted subproblem Q^K(u_hat) of eq. (17).
 
     Args:
         nu_hat: The current iterate as velocities nu_hat^1..nu_hat^K, shape (K, 3).
+        b_base: b with everything but the balls filled, if not ``step.b`` (the exact
+            prediction's, from :func:`relinearise`; it is written in place).
 
     Returns:
         (b, q) for Clarabel.
     """
     flat = nu_hat.ravel()
-    b = step.b
+    b = step.b if b_base is None else b_base
     if s.ball_count:
-        b = b.copy()
+        b = b.copy() if b_base is None else b
         wr = s.ball_map @ flat  # per ball: -w (2), -R' w (2)
         row0, count = s.ball_row0, s.ball_count
         balls = b[row0 : row0 + 5 * count].reshape(count, 5)
@@ -711,17 +769,31 @@ def iteration_matrix(s: Structure, step: StepData, nu_hat: Array) -> Array | Non
 
 
 def complete(model: Model, step: StepData, nu: Array) -> Array:
-    """The full decision vector for velocities nu^1..nu^K with exact errors of eq. (19)."""
-    nus = np.concatenate([step.horizon.nu0[None], nu[:-1]])  # nu^0..nu^(K-1)
-    e = step.e_offset + np.add.accumulate(nus @ step.move, axis=0)
+    """The full decision vector for velocities nu^1..nu^K with the exact errors of the
+    prediction: eq. (19) (``first_order``), or the plant's integrator along the plan's own
+    headings (``exact``; then g of this vector is the cost being minimised)."""
+    h = step.horizon
+    nus = np.concatenate([h.nu0[None], nu[:-1]])  # nu^0..nu^(K-1)
+    if model.prediction == "exact":
+        e = motion.rollout(h.pose0, nus, model.tau, model.plant) - h.reference[1:]
+    else:
+        e = step.e_offset + np.add.accumulate(nus @ step.move, axis=0)
     return np.concatenate([nu.ravel(), e.ravel()])
 
 
 def predicted_poses(step: StepData, nu: Array) -> Array:
-    """xi^1..xi^K for velocities nu^1..nu^K, as the pose handles give them, shape (K, 3)."""
-    nus = np.concatenate([step.horizon.nu0[None], nu[:-1]])
-    moves = np.einsum("lij,lj->li", step.horizon.pose_steps(), nus)
-    return np.asarray(step.horizon.pose0 + np.cumsum(moves, axis=0))
+    """xi^1..xi^K for velocities nu^1..nu^K at the pose handles' headings, shape (K, 3).
+
+    With the ``exact`` plant each period's arc is the plan's own (the handles take it at the
+    scheduled turn rate), so xi^1 and xi^2 are the poses the plant reaches.
+    """
+    h = step.horizon
+    nus = np.concatenate([h.nu0[None], nu[:-1]])
+    if h.plant == "exact" and h.turn_rates is not None:
+        moves = motion.moves(h.headings(), nus, h.tau, h.plant)
+    else:
+        moves = np.einsum("lij,lj->li", h.pose_steps(), nus)
+    return np.asarray(h.pose0 + np.cumsum(moves, axis=0))
 
 
 def cost_value(step: StepData, x: Array) -> float:

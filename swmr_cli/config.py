@@ -118,6 +118,10 @@ class PlannerSettings(Strict):
         solver_tolerance: The subproblems' gap and feasibility tolerance in the solver (every
             answer is checked exactly and backed off anyway; a looser one takes fewer
             interior-point iterations).
+        prediction: The tracking cost's pose prediction: ``first_order`` (eq. 19, the heading
+            frozen at psi(t_0)) or ``exact`` (the plant's integrator along the iterate's
+            headings, re-linearised every iteration); the default was chosen by measurement
+            (README, "Exact SE(2) motion").
     """
 
     tau: PositiveFloat = 0.01
@@ -131,6 +135,7 @@ class PlannerSettings(Strict):
     step_extension: Annotated[float, Field(ge=1.0, le=100.0, allow_inf_nan=False)] = 4.0
     cost_tolerance: Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)] = 1e-4
     solver_tolerance: Annotated[float, Field(ge=1e-10, le=1e-2, allow_inf_nan=False)] = 1e-6
+    prediction: Literal["first_order", "exact"] = "first_order"
 
 
 class Initial(Strict):

@@ -174,6 +174,9 @@ class Horizon:
         turn_rates: Angular velocities omega-hat^l, l = 0..K-1, that schedule the headings at
             which nu^l moves the robot in the pose handles (see :meth:`headings`); None holds
             psi_0 throughout, as eq. (19) does [rad/s].
+        plant: The integrator the pose handles follow (:data:`swmr_cli.motion.PLANTS`):
+            ``euler`` (eq. 19's step along the scheduled heading) or ``exact`` (the SE(2)
+            exponential at the scheduled heading and turn rate).
     """
 
     K: int
@@ -183,6 +186,7 @@ class Horizon:
     pose0: Array
     reference: Array
     turn_rates: Array | None = None
+    plant: str = "euler"
 
     @property
     def n(self) -> int:
@@ -216,8 +220,10 @@ class Horizon:
 
         xi^k = xi_0 + tau * sum_{l<k} Rot(psi-hat^l) nu^l, with the headings of :meth:`headings`
         (the planner schedules them from its current plan; for k <= 2 this is exactly the
-        forward-Euler motion the simulation uses, since nu^0 and omega^0 are known). With
-        ``turn_rates`` None this is eq. (19).
+        motion of the plant's integrator, since nu^0 and omega^0 are known; with the ``exact``
+        plant each step is the SE(2) exponential's map at the scheduled turn rate, so xi^1 is
+        exact and xi^2 is exact when omega^1 is the scheduled one). With ``turn_rates`` None
+        this is eq. (19).
         The tracking cost keeps eq. (19) through :meth:`errors`.
         """
         cached: Affine | None = self.__dict__.get("_poses")
@@ -231,10 +237,11 @@ class Horizon:
         return motion.scheduled_headings(float(self.pose0[2]), self.turn_rates, self.K, self.tau)
 
     def pose_steps(self) -> Array:
-        """tau * Rot(psi-hat^l) for l = 0..K-1, shape (K, 3, 3) (see :meth:`poses`)."""
+        """tau * Rot(psi-hat^l) (times V(omega-hat^l tau) with the exact plant) for
+        l = 0..K-1, shape (K, 3, 3) (see :meth:`poses`)."""
         cached: Array | None = self.__dict__.get("_pose_steps")
         if cached is None:
-            cached = motion.step_maps(self.headings(), self.tau)
+            cached = motion.step_maps(self.headings(), self.tau, self.turn_rates, self.plant)
             self.__dict__["_pose_steps"] = cached
         return cached
 

@@ -52,6 +52,12 @@ class Model:
         step_extension: Longest step tried along an accepted answer's direction (1: none).
         cost_tolerance: Stop when an iteration lowers g by less than this fraction of g.
         solver_tolerance: Gap and feasibility tolerance of the subproblems' solver.
+        plant: The integrator the robot's motion follows (:data:`swmr_cli.motion.PLANTS`):
+            ``exact`` (the SE(2) exponential, what a rigid chassis holding a twist does) or
+            ``euler`` (the paper's simulation); the closed loop moves by it and the pose
+            handles of the constraint terms follow it.
+        prediction: The tracking cost's prediction, ``first_order`` (eq. 19) or ``exact``
+            (the plant's integrator, linearised about every iterate).
     """
 
     name: str
@@ -75,6 +81,8 @@ class Model:
     step_extension: float = 4.0
     cost_tolerance: float = 1e-4
     solver_tolerance: float = 1e-6
+    plant: str = "exact"
+    prediction: str = "first_order"
 
     @property
     def N(self) -> int:
@@ -288,4 +296,5 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         initial_angles=None if angles is None else np.array(angles, dtype=float),
         constraint_refs=constraint_refs,
         cost_refs=cost_refs,
+        prediction=p.prediction,
     )

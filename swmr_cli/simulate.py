@@ -280,7 +280,7 @@ def _rows(
     yield _row(model, 0, samples[0], pose, nu, angles, zeros, None, START)
     for k in range(T):
         res = planner.step(pose, window(samples, k, model.K), trace=trace)
-        pose = integrate(pose, nu, model.tau)
+        pose = integrate(pose, nu, model.tau, model.plant)
         nu = np.array(res.nu[1], dtype=float)
         rates = (res.angles - angles) / model.tau
         angles = np.array(res.angles, dtype=float)

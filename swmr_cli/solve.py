@@ -19,6 +19,7 @@ from .compile import (
     iteration_data,
     iteration_matrix,
     predicted_poses,
+    relinearise,
 )
 from .errors import SolverError
 from .kinematics import STOP_SPEED, steer_rotations
@@ -369,7 +370,9 @@ def algorithm1(
     increases (Theorem 2.2): a solver answer that misses either is shortened along the segment
     from the previous iterate (the contracted set is convex and contains it) or rejected. A
     solver that raises or answers nothing usable ends the iterations; the last accepted
-    iterate stands (``solver_failed``).
+    iterate stands (``solver_failed``). With the ``exact`` prediction g is the cost of the
+    plant's integrator along each candidate's own headings (:func:`complete`); every
+    subproblem is its linearisation about the current iterate (:func:`relinearise`).
 
     Args:
         nu_init: Strictly feasible first iterate nu^1..nu^K, shape (K, 3).
@@ -388,6 +391,7 @@ def algorithm1(
     iterations = 0
     ipm = 0
     A_pending: Array | None = step.A_data
+    exact = model.prediction == "exact"
     for _ in range(model.max_iterations):
         limit = None
         if deadline is not None:
@@ -395,8 +399,16 @@ def algorithm1(
             if limit <= 0.0:
                 outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
                 break
-        b, q = iteration_data(model, structure, step, nu_hat)
+        if exact:  # the dynamics re-linearised about this iterate (A's values change)
+            A_lin, b_base = relinearise(model, structure, step, nu_hat)
+            b, q = iteration_data(model, structure, step, nu_hat, b_base)
+        else:
+            b, q = iteration_data(model, structure, step, nu_hat)
         A_iter = iteration_matrix(structure, step, nu_hat)
+        if exact:
+            if A_iter is not None:  # the tangent cones' entries too
+                A_lin[structure.tangent_pos] = A_iter[structure.tangent_pos]
+            A_iter = A_lin
         if A_iter is not None:
             A_pending = A_iter
         try:
