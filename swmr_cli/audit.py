@@ -471,12 +471,16 @@ class Report:
         tolerance: Relative slack allowed on limit checks (``--tolerance``).
         checks: Every check, grouped by check then wheel in layout order.
         notes: Things the audit could not check or that look suspicious, one line each.
+        integrator: Which motion the plan's poses follow: ``exact`` (the SE(2) exponential),
+            ``euler`` (forward Euler, eq. 19), ``either`` (no row turns, so both agree) or
+            None (no pose columns, or poses the pose check does not apply to).
     """
 
     plan: str
     tolerance: float
     checks: list[CheckResult]
     notes: tuple[str, ...] = ()
+    integrator: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -524,6 +528,7 @@ class Report:
             "tolerance": self.tolerance,
             "checks": [c.to_dict() for c in self.checks],
             "notes": list(self.notes),
+            "integrator": self.integrator,
         }
 
     def rows(self, full: bool = False, every: bool = True) -> list[tuple[str, ...]]:
@@ -672,6 +677,54 @@ def euler_poses(nu: Array, dt: Array, start: Sequence[float] = (0.0, 0.0, 0.0)) 
     return poses
 
 
+def _arc(t: Array) -> tuple[Array, Array]:
+    """sin t / t and (1 - cos t) / t, by their series near t = 0."""
+    small = np.abs(t) < 1e-4
+    safe = np.where(small, 1.0, t)
+    half = np.sin(0.5 * safe)
+    a = np.where(small, 1.0 - t * t / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 * t - t**3 / 24.0, 2.0 * half * half / safe)
+    return a, b
+
+
+def step_misses(poses: Array, nu: Array, dt: Array, integrator: str) -> Array:
+    """Per row k >= 1, how far pose k is from pose k-1 moved by nu^(k-1) over dt [m | rad].
+
+    Args:
+        integrator: ``euler`` (forward Euler) or ``exact`` (the SE(2) exponential: the
+            chassis moves along an arc, Rot(psi) V(omega dt) (vx, vy) dt, with
+            V(t) = [[sin t / t, -(1 - cos t) / t], [(1 - cos t) / t, sin t / t]]).
+    """
+    x, y, psi = poses[:, 0], poses[:, 1], poses[:, 2]
+    vx, vy, om = nu[:-1, 0], nu[:-1, 1], nu[:-1, 2]
+    if integrator == "exact":
+        a, b = _arc(om * dt)
+        vx, vy = a * vx - b * vy, b * vx + a * vy
+    c, s = np.cos(psi[:-1]), np.sin(psi[:-1])
+    ex = x[:-1] + dt * (c * vx - s * vy) - x[1:]
+    ey = y[:-1] + dt * (s * vx + c * vy) - y[1:]
+    epsi = wrap(psi[:-1] + dt * om - psi[1:], 2 * math.pi)
+    return np.asarray(np.max(np.abs(np.column_stack([ex, ey, epsi])), axis=1))
+
+
+def exact_poses(nu: Array, dt: Array, start: Sequence[float] = (0.0, 0.0, 0.0)) -> Array:
+    """World poses by the SE(2) exponential, each velocity held for its step (as
+    :func:`euler_poses`)."""
+    poses = np.empty((nu.shape[0], 3))
+    pose = np.asarray(start, dtype=float)
+    for i in range(nu.shape[0]):
+        poses[i] = pose
+        if i < dt.size:
+            h = float(dt[i])
+            vx, vy, om = (float(v) for v in nu[i])
+            a_, b_ = _arc(np.asarray(om * h))
+            a, b = float(a_), float(b_)
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            bx, by = a * vx - b * vy, b * vx + a * vy
+            pose = pose + np.array([h * (c * bx - s * by), h * (s * bx + c * by), h * om])
+    return poses
+
+
 def _split_name(name: str, wheels: Sequence[str]) -> tuple[str, str | None]:
     """``"wheel_speed[fl]"`` -> ``("wheel_speed", "fl")`` when ``fl`` is a wheel."""
     m = re.fullmatch(r"(.*)\[([^\[\]]*)\]", name)
@@ -761,11 +814,13 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
     - every constraint term of the layout, through its ``evaluate`` on all rows, row 0
       included: used <= limit*(1 + tolerance) (for limit 0, used <= tolerance). The terms see
       nu from the columns, u_k = nu_k - nu_(k-1) with u_0 = 0 (the velocity before the plan is
-      unknown), the pose columns (else poses integrated from 0 by :func:`euler_poses`) and
+      unknown), the pose columns (else poses integrated from 0 by :func:`exact_poses` when
+      the JSON header records plant exact, by :func:`euler_poses` otherwise) and
       tau = the mean step of the plan's t.
-    - ``pose`` (x, y and psi columns): every pose follows from the previous row by the forward
-      Euler step within ``POSE_ATOL`` [m, rad] (psi compared modulo 2*pi); a violation is
-      reported at the ``k`` of the pose that does not follow.
+    - ``pose`` (x, y and psi columns): every pose follows from the previous row within
+      ``POSE_ATOL`` [m, rad] (psi compared modulo 2*pi) by the integrator that reproduces the
+      poses better, forward Euler or the SE(2) exponential (``Report.integrator`` and a note
+      say which); a violation is reported at the ``k`` of the pose that does not follow.
 
     Args:
         model: The layout's model (``wheel_names``, ``positions``, ``steer_rate``, ``tau``,
@@ -867,7 +922,9 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
     else:
         if any(c in cols for c in POSE):
             notes.append("only some of x, y, psi are columns; pose not checked")
-        poses = euler_poses(nu, dt)
+        # integrated with the plant the header records (swmr's JSON plans), else Euler
+        plant = plan.header.get("plant")
+        poses = exact_poses(nu, dt) if plant == "exact" else euler_poses(nu, dt)
     tau = float(np.mean(dt)) if dt.size else float(model.tau)
     if dt.size and float(np.ptp(dt)) > 1e-6 * tau:
         notes.append(f"steps of t vary ({dt.min():.6g} to {dt.max():.6g} s); terms see mean tau")
@@ -892,13 +949,9 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
             terms.append(_summarise(check, wheel, k, used, limit, bound, ev.unit))
 
     pose: list[CheckResult] = []
+    integrator: str | None = None
     if has_pose and plan.pose_check:
-        x, y, psi = poses[:, 0], poses[:, 1], poses[:, 2]
-        c, s = np.cos(psi[:-1]), np.sin(psi[:-1])
-        ex = x[:-1] + dt * (c * vx[:-1] - s * vy[:-1]) - x[1:]
-        ey = y[:-1] + dt * (s * vx[:-1] + c * vy[:-1]) - y[1:]
-        epsi = wrap(psi[:-1] + dt * om[:-1] - psi[1:], 2 * math.pi)
-        miss = np.max(np.abs(np.column_stack([ex, ey, epsi])), axis=1)
+        integrator, miss = _recognise(poses, nu, dt, notes, plan.header.get("plant"))
         pose.append(_summarise("pose", None, k[1:], miss, POSE_ATOL, POSE_ATOL, "m|rad"))
 
     return Report(
@@ -906,4 +959,34 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
         tolerance=float(tolerance),
         checks=[*align, *rate_col, *steer, *terms, *pose],
         notes=tuple(notes),
+        integrator=integrator,
     )
+
+
+def _recognise(
+    poses: Array, nu: Array, dt: Array, notes: list[str], recorded: object
+) -> tuple[str, Array]:
+    """Which integrator the poses follow (the one that reproduces them better), and the
+    per-row misses of the pose check under it; says so in ``notes``."""
+    by = {name: step_misses(poses, nu, dt, name) for name in ("exact", "euler")}
+    worst = {name: float(np.max(m, initial=0.0)) for name, m in by.items()}
+    if np.array_equal(by["exact"], by["euler"]):
+        chosen, said = "either", "poses follow forward Euler and the SE(2) exponential alike"
+        miss = by["euler"]
+    else:
+        name = "exact" if worst["exact"] <= worst["euler"] else "euler"
+        other = "euler" if name == "exact" else "exact"
+        what = (
+            "the SE(2) exponential (plant exact)"
+            if name == "exact"
+            else ("forward Euler (plant euler, eq. 19)")
+        )
+        chosen, miss = name, by[name]
+        said = (
+            f"poses follow {what}: worst step miss {worst[name]:.3g} against "
+            f"{worst[other]:.3g} with {other}"
+        )
+    notes.append(said)
+    if recorded in ("exact", "euler") and chosen not in (recorded, "either"):
+        notes.append(f"the header records plant {recorded}, but the poses follow {chosen}")
+    return chosen, miss

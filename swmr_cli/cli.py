@@ -132,7 +132,9 @@ def _header(
             "rho": model.rho,
             "tolerance": model.tolerance,
             "time_budget_ms": model.time_budget_ms,
+            "prediction": model.prediction,
         },
+        "plant": model.plant,
         "cost": [
             c.model_dump()
             for c in (config.cost if isinstance(config.cost, list) else [config.cost])
@@ -283,6 +285,14 @@ def plan(
             "buys (one extra closed-loop run per binding limit; no extra files).",
         ),
     ] = False,
+    plant: Annotated[
+        str,
+        typer.Option(
+            "--plant",
+            help="How the simulated robot moves over a period: exact (the SE(2) exponential, an "
+            "arc) or euler (forward Euler, the paper's setting).",
+        ),
+    ] = "exact",
 ) -> None:
     """Plan a closed-loop run of LAYOUT along a reference and write the plan.
 
@@ -295,6 +305,7 @@ def plan(
     unwrapped: list[str] = []
     try:
         config, model = _load(layout)
+        model = model.with_settings(plant=_plant(plant))
         if iterations is not None:
             model = model.with_settings(max_iterations=iterations)
         if horizon is not None:
@@ -403,6 +414,15 @@ def _explain(
 
     with _progress(quiet or not runs, runs, "explaining") as progress:
         sensitivity(model, figures, rows, progress=progress)
+
+
+def _plant(value: str) -> str:
+    """The --plant value, checked (a bad one is a one-line error, exit 2)."""
+    from .motion import PLANTS
+
+    if value not in PLANTS:
+        raise ConfigError(f"{value!r} is not a plant; use exact or euler", field="--plant")
+    return value
 
 
 _NO_UNWRAP_HELP = "Keep the reference's psi as written (a jump above pi is then a fast turn)."
@@ -936,9 +956,7 @@ def init(
     ] = None,
     steer_rate: Annotated[
         float | None,
-        typer.Option(
-            "--steer-rate", min=0.0, help="--from-choreo: steering-rate limit \\[rad/s]."
-        ),
+        typer.Option("--steer-rate", min=0.0, help="--from-choreo: steering-rate limit \\[rad/s]."),
     ] = None,
 ) -> None:
     """Write a commented starter layout TOML."""
@@ -1031,6 +1049,14 @@ def bench_cmd(
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or table.")] = False,
     no_unwrap: Annotated[bool, typer.Option("--no-unwrap", help=_NO_UNWRAP_HELP)] = False,
+    plant: Annotated[
+        str,
+        typer.Option(
+            "--plant",
+            help="How the simulated robot moves over a period: exact (the SE(2) exponential, an "
+            "arc) or euler (forward Euler, the paper's setting).",
+        ),
+    ] = "exact",
 ) -> None:
     """Run the planner and the paper's baselines on one closed loop, timed side by side.
 
@@ -1044,6 +1070,7 @@ def bench_cmd(
     shown = err if piped else out  # with -o - the table goes to stderr
     try:
         config, model = _load(layout)
+        model = model.with_settings(plant=_plant(plant))
         counts = _int_list(iterations, "--iterations")
         chosen = None if methods is None else [m.strip() for m in methods.split(",") if m.strip()]
         try:
@@ -1114,6 +1141,8 @@ def bench_cmd(
             "reference": str(ref),
             "steps": int(samples.shape[0] - 1),
             "start": start.value,
+            "plant": model.plant,
+            "prediction": model.prediction,
             "tau": model.tau,
             "horizon": model.K,
             "rho": model.rho,
