@@ -472,7 +472,8 @@ class Report:
         checks: Every check, grouped by check then wheel in layout order.
         notes: Things the audit could not check or that look suspicious, one line each.
         integrator: Which motion the plan's poses follow: ``exact`` (the SE(2) exponential),
-            ``euler`` (forward Euler, eq. 19), ``either`` (no row turns, so both agree) or
+            ``euler`` (forward Euler, eq. 19), ``either`` (both within the pose tolerance, as
+            when no row turns) or
             None (no pose columns, or poses the pose check does not apply to).
     """
 
@@ -970,9 +971,9 @@ def _recognise(
     per-row misses of the pose check under it; says so in ``notes``."""
     by = {name: step_misses(poses, nu, dt, name) for name in ("exact", "euler")}
     worst = {name: float(np.max(m, initial=0.0)) for name, m in by.items()}
-    if np.array_equal(by["exact"], by["euler"]):
+    if max(worst.values()) <= POSE_ATOL:  # e.g. no row turns: the two agree
         chosen, said = "either", "poses follow forward Euler and the SE(2) exponential alike"
-        miss = by["euler"]
+        miss = np.maximum(by["euler"], by["exact"])
     else:
         name = "exact" if worst["exact"] <= worst["euler"] else "euler"
         other = "euler" if name == "exact" else "exact"
