@@ -23,7 +23,7 @@ from swmr_cli.reference import resample, window
 from swmr_cli.simulate import simulate, start_state
 from swmr_cli.terms import ConstraintTerm, Evaluation, Trajectory
 from tests.conftest import LAYOUT, REF, run_cli
-from tests.test_theorems import K, Q_W, R_W, TAU, make_case, make_model
+from tests.test_theorems import Q_W, R_W, TAU, K, make_case, make_model
 
 
 def wpilib_step(pose: np.ndarray, nu: np.ndarray, tau: float) -> np.ndarray:
@@ -53,8 +53,8 @@ def test_exponential_matches_wpilib() -> None:
 
 def test_exponential_is_euler_without_turning_and_differs_by_the_skew() -> None:
     pose, nu, tau = np.array([0.3, -0.2, 0.7]), np.array([1.5, 0.0, 0.0]), 0.01
-    assert np.array_equal(motion.integrate(pose, nu, tau, "exact"), pose + [*(
-        0.015 * np.array([math.cos(0.7), math.sin(0.7)])), 0.0])  # fmt: skip
+    ahead = np.array([0.015 * math.cos(0.7), 0.015 * math.sin(0.7), 0.0])
+    assert np.array_equal(motion.integrate(pose, nu, tau, "exact"), pose + ahead)
     # translating at 1.5 m/s while spinning at 6 rad/s: the arc's chord leans by half the
     # turn, 0.03 rad, so the Euler step drifts sideways by about 1.5 * 0.01 * 0.03 m
     spin = np.array([1.5, 0.0, 6.0])
@@ -287,13 +287,13 @@ def test_plan_header_records_plant_and_check_agrees(tmp_path: Path, plant: str) 
     header = json.loads(out.read_text())["header"]
     assert header["plant"] == plant
     assert header["planner"]["prediction"] == "first_order"
-    report = audit(Model_of(LAYOUT), load_plan(out))
+    report = audit(_layout_model(LAYOUT), load_plan(out))
     assert report.ok and report.integrator == plant
     code, text = run_cli("check", str(LAYOUT), str(out))
     assert code == 0 and f"plant {plant}" in text
 
 
-def Model_of(path: Path) -> Model:  # noqa: N802 - reads like a constructor
+def _layout_model(path: Path) -> Model:
     from swmr_cli import load_layout
 
     return load_layout(path)
