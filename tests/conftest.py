@@ -71,11 +71,22 @@ def audit_plan(
             problems.append(f"{name}: steering rate over the limit")
         if speed_max is not None and np.max(np.hypot(zx, zy)) > speed_max:
             problems.append(f"{name}: wheel speed over the limit")
-    # poses follow from the velocities (eq. 19, held over each period)
+    # poses follow from the velocities, each held over its period: by forward Euler (eq. 19)
+    # or along the arc of the SE(2) exponential (the exact plant, swmr plan's default)
     x, y, psi = cols["x"], cols["y"], cols["psi"]
-    ex = x[:-1] + tau * (np.cos(psi[:-1]) * vx[:-1] - np.sin(psi[:-1]) * vy[:-1])
-    ey = y[:-1] + tau * (np.sin(psi[:-1]) * vx[:-1] + np.cos(psi[:-1]) * vy[:-1])
-    if max(np.max(np.abs(ex - x[1:])), np.max(np.abs(ey - y[1:]))) > 1e-9:
+    t = tau * np.asarray(cols["omega"])[:-1]
+    safe = np.where(t == 0.0, 1e-300, t)  # sin t / t -> 1, (1 - cos t) / t -> 0
+    arcs = {
+        "euler": (np.ones_like(t), np.zeros_like(t)),
+        "exact": (np.sin(safe) / safe, (1 - np.cos(safe)) / safe),
+    }
+    misses = []
+    for a, b in arcs.values():
+        bx, by = a * vx[:-1] - b * vy[:-1], b * vx[:-1] + a * vy[:-1]
+        ex = x[:-1] + tau * (np.cos(psi[:-1]) * bx - np.sin(psi[:-1]) * by)
+        ey = y[:-1] + tau * (np.sin(psi[:-1]) * bx + np.cos(psi[:-1]) * by)
+        misses.append(max(np.max(np.abs(ex - x[1:])), np.max(np.abs(ey - y[1:]))))
+    if min(misses) > 1e-9:
         problems.append("poses do not follow from the velocities")
     return problems
 

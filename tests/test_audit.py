@@ -110,7 +110,11 @@ MINI_ROWS = [[0, 0.0, 1.0, 0.0, 0.0], [1, 0.01, 1.0, 0.0, 0.0], [2, 0.02, 1.0, 0
 def test_planner_plan_passes(imoro: Model, planned: PlanData) -> None:
     report = audit(imoro, planned)
     assert report.ok, report.rows()
-    assert report.notes == ()
+    # one note, naming the integrator of the planner's plant (the default: exact)
+    assert report.integrator == "exact"
+    assert [n.split(":")[0] for n in report.notes] == [
+        "poses follow the SE(2) exponential (plant exact)"
+    ]
     kinds = {c.check for c in report.checks}
     assert kinds == {"alignment", "rate_column", "steering_rate", "wheel_speed", "pose"}
     for check in ("alignment", "rate_column", "steering_rate", "wheel_speed"):

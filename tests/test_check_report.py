@@ -19,7 +19,6 @@ from .conftest import LAYOUT, ROOT, read_plan, run_cli
 TRI = ROOT / "layouts" / "tri.toml"
 
 
-
 def _write(path: Path, cols: dict[str, np.ndarray], names: list[str]) -> Path:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
@@ -57,7 +56,9 @@ def test_ok_line_first_then_nothing_but_notes(plans: dict[str, Path]) -> None:
     top = max(limits, key=lambda c: c["worst_percent"])
     assert m.group(2) == top["check"]
     assert float(m.group(3)) <= top["worst_percent"] < float(m.group(3)) + 1e-4
-    assert len(lines) == 1  # no failing row to list
+    # no failing row to list; only the note naming the integrator the poses follow
+    assert [line.split(":")[0] for line in lines[1:]] == ["note"]
+    assert "poses follow the SE(2) exponential (plant exact)" in lines[1]
 
 
 def _json(plan: Path, *extra: str, layout: Path = LAYOUT) -> tuple[int, dict[str, object]]:
@@ -222,4 +223,5 @@ def test_report_dict_matches_plain_listing(plans: dict[str, Path]) -> None:
     report = audit(model, load_plan(plans["csv"]))
     assert report.summary().startswith("OK: ")
     assert report.flagged_k() == []
-    assert report.plain().splitlines() == [report.summary()]
+    assert report.plain().splitlines() == [report.summary(), *(f"note: {n}" for n in report.notes)]
+    assert report.to_dict()["integrator"] == report.integrator == "exact"

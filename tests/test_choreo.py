@@ -252,9 +252,15 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """The paper scenario planned once, as a .traj and as a plan CSV (same run)."""
     d = tmp_path_factory.mktemp("traj")
     ref = ROOT / "examples" / "paper_bezier.csv"
-    code, text = run_cli("plan", str(LAYOUT), "--ref", str(ref), "-o", str(d / "p.traj"), "-q")
+    # the Euler plant: ChoreoLib's motion between samples is then the plan's, to rounding
+    euler = ("--plant", "euler")
+    code, text = run_cli(
+        "plan", str(LAYOUT), "--ref", str(ref), "-o", str(d / "p.traj"), "-q", *euler
+    )
     assert code == 0, text
-    code, text = run_cli("plan", str(LAYOUT), "--ref", str(ref), "-o", str(d / "p.csv"), "-q")
+    code, text = run_cli(
+        "plan", str(LAYOUT), "--ref", str(ref), "-o", str(d / "p.csv"), "-q", *euler
+    )
     assert code == 0, text
     return d / "p.traj", d / "p.csv"
 

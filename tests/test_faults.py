@@ -100,9 +100,7 @@ def test_a_blocking_solver_overruns_the_budget_and_says_so(imoro: Model) -> None
         pose = swmr.integrate(pose, res.nu[0], model.tau)
 
 
-def test_a_solver_that_always_raises_is_named_in_every_period(
-    imoro: Model, tmp_path: Path
-) -> None:
+def test_a_solver_that_always_raises_is_named_in_every_period(imoro: Model, tmp_path: Path) -> None:
     backend = FaultBackend(default_backend(), lambda call: Fault.RAISE)
     sim = _run(imoro, backend, start="rest")
     check_simulation(imoro, sim, tmp_path / "plan.csv")

@@ -586,9 +586,9 @@ def test_swmr_plugins_skipped_are_not_imported_and_shown(
     assert res.exit_code == 0, res.output
     lines = {ln.split("\t")[1]: ln for ln in res.stdout.splitlines() if not ln.startswith("\t")}
     assert "broken:" not in lines["broken_import"]  # never imported, so never broken
-    assert "skipped: SWMR_PLUGINS='swmr-fakespeed' does not name swmr-broken" in lines[
-        "broken_import"
-    ]
+    assert (
+        "skipped: SWMR_PLUGINS='swmr-fakespeed' does not name swmr-broken" in lines["broken_import"]
+    )
     assert "skipped" not in lines["fake_speed"] and "skipped" not in lines["wheel_speed"]
     assert "fake_broken_mod" not in sys.modules
     doc = json.loads(CliRunner().invoke(app, ["plugins", "--json"]).stdout)

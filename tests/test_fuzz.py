@@ -340,9 +340,7 @@ REQUEST_CHANGES = ("valid", "missing", "value", "length", "extra", "nan", "huge"
 def requests(draw: st.DrawFn, N: int, K: int) -> str:
     """A request line: a valid one changed in one way, or raw garbage."""
     doc: dict[str, Any] = valid_request(N, K)
-    how = draw(
-        st.sampled_from(REQUEST_CHANGES)
-    )
+    how = draw(st.sampled_from(REQUEST_CHANGES))
     field = draw(st.sampled_from(["t", "pose", "reference"]))
     if how == "missing":
         del doc[field]

@@ -48,7 +48,6 @@ def pdf_size(path: Path) -> tuple[float, float]:
     return float(m.group(1)), float(m.group(2))
 
 
-
 @pytest.fixture(scope="module")
 def bumped(plans: dict[str, Path]) -> Path:
     """The CSV plan with wheel fl turned too fast at k = 40 (so swmr check flags it)."""

@@ -76,7 +76,8 @@ def plans(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[str, Model, Si
     d = tmp_path_factory.mktemp("oracle")
     for name, model in layouts().items():
         for i, ref in enumerate(references(model.tau)):
-            sim = simulate(model, ref, "rest")
+            # the Euler plant: ChoreoLib's motion between samples is then the plan's
+            sim = simulate(model.with_settings(plant="euler"), ref, "rest")
             check_simulation(model, sim, d / f"{name}{i}.csv")  # every plan here passes check
             out.append((name, model, sim))
     return out
