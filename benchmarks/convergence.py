@@ -34,8 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def layout(name: str, **planner: object) -> Model:
-    """A shipped layout with some ``[planner]`` / ``[limits]`` settings replaced, and only its
-    wheel_speed constraints (the IPOPT baseline honours no other term)."""
+    """A shipped layout with some ``[planner]`` / ``[limits]`` settings replaced, only its
+    wheel_speed constraints (the IPOPT baseline honours no other term), the Euler plant and
+    the first-order prediction."""
     cfg = load_config(ROOT / "layouts" / f"{name}.toml")
     data = cfg.model_dump(exclude_none=True)
     data["constraints"] = [c for c in data.get("constraints", []) if c["type"] == "wheel_speed"]
@@ -44,7 +45,9 @@ def layout(name: str, **planner: object) -> Model:
     data["limits"].update(limits)
     from swmr_cli.config import parse_config
 
-    return build_model(parse_config(data, name), name)
+    # P^K as the paper and IPOPT's baseline state it: eq. (19) on the Euler plant
+    model = build_model(parse_config(data, name), name)
+    return model.with_settings(plant="euler", prediction="first_order")
 
 
 @dataclass(frozen=True)

@@ -293,6 +293,14 @@ def plan(
             "arc) or euler (forward Euler, the paper's setting).",
         ),
     ] = "exact",
+    prediction: Annotated[
+        str | None,
+        typer.Option(
+            "--prediction",
+            help="Override planner.prediction: exact (the plant's arcs along the plan's "
+            "headings) or first_order (eq. 19, the paper's).",
+        ),
+    ] = None,
 ) -> None:
     """Plan a closed-loop run of LAYOUT along a reference and write the plan.
 
@@ -306,6 +314,8 @@ def plan(
     try:
         config, model = _load(layout)
         model = model.with_settings(plant=_plant(plant))
+        if prediction is not None:
+            model = model.with_settings(prediction=_prediction(prediction))
         if iterations is not None:
             model = model.with_settings(max_iterations=iterations)
         if horizon is not None:
@@ -422,6 +432,15 @@ def _plant(value: str) -> str:
 
     if value not in PLANTS:
         raise ConfigError(f"{value!r} is not a plant; use exact or euler", field="--plant")
+    return value
+
+
+def _prediction(value: str) -> str:
+    """The --prediction value, checked (a bad one is a one-line error, exit 2)."""
+    if value not in ("exact", "first_order"):
+        raise ConfigError(
+            f"{value!r} is not a prediction; use exact or first_order", field="--prediction"
+        )
     return value
 
 
@@ -1057,6 +1076,14 @@ def bench_cmd(
             "arc) or euler (forward Euler, the paper's setting).",
         ),
     ] = "exact",
+    prediction: Annotated[
+        str | None,
+        typer.Option(
+            "--prediction",
+            help="Override planner.prediction: exact (the plant's arcs along the plan's "
+            "headings) or first_order (eq. 19, the paper's).",
+        ),
+    ] = None,
 ) -> None:
     """Run the planner and the paper's baselines on one closed loop, timed side by side.
 
@@ -1071,6 +1098,8 @@ def bench_cmd(
     try:
         config, model = _load(layout)
         model = model.with_settings(plant=_plant(plant))
+        if prediction is not None:
+            model = model.with_settings(prediction=_prediction(prediction))
         counts = _int_list(iterations, "--iterations")
         chosen = None if methods is None else [m.strip() for m in methods.split(",") if m.strip()]
         try:

@@ -135,7 +135,7 @@ class PlannerSettings(Strict):
     step_extension: Annotated[float, Field(ge=1.0, le=100.0, allow_inf_nan=False)] = 4.0
     cost_tolerance: Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)] = 1e-4
     solver_tolerance: Annotated[float, Field(ge=1e-10, le=1e-2, allow_inf_nan=False)] = 1e-6
-    prediction: Literal["first_order", "exact"] = "first_order"
+    prediction: Literal["first_order", "exact"] = "exact"
 
 
 class Initial(Strict):

@@ -82,7 +82,7 @@ class Model:
     cost_tolerance: float = 1e-4
     solver_tolerance: float = 1e-6
     plant: str = "exact"
-    prediction: str = "first_order"
+    prediction: str = "exact"
 
     @property
     def N(self) -> int:

@@ -383,7 +383,11 @@ def hold_basis(K: int) -> Array:
 
 
 def plan_map(model: Model, step: StepData, basis: Array) -> tuple[Array, Array]:
-    """x0, T with ``complete(sum_j theta_j basis_j) = x0 + T theta`` (complete is affine).
+    """x0, T with ``complete(sum_j theta_j basis_j) = x0 + T theta``.
+
+    Exact with the first-order prediction (complete is affine); with the exact one it is the
+    first-order map about the exact prediction of standing still, so the small problems
+    optimise an approximation of g there (their plans are checked exactly all the same).
 
     Args:
         basis: Velocity plans nu^1..nu^K, shape (J, K, 3).

@@ -194,8 +194,13 @@ def test_elmpc_plan_refuses_other_terms(tmp_path: Path) -> None:
 @pytest.fixture(scope="module")
 def proposed_metrics(imoro, paper) -> dict[int, float]:  # type: ignore[no-untyped-def]
     """Metric (21) of proposed at 1 and 3 iterations on the paper scenario's first 0.3 s."""
+    # the baselines solve P^K with eq. (19): proposed with the same prediction
     return {
-        it: simulate(imoro.with_settings(max_iterations=it), paper[:31], "reference").metric(Q, R)
+        it: simulate(
+            imoro.with_settings(max_iterations=it, prediction="first_order"),
+            paper[:31],
+            "reference",
+        ).metric(Q, R)
         for it in (1, 3)
     }
 
@@ -223,7 +228,9 @@ def test_cvxpy_is_the_same_subproblem(imoro, paper) -> None:  # type: ignore[no-
     the paper's Algorithm 1 (no step extension, no cost tolerance) at each iteration count."""
     make = _cvxpy()
     for it in (1, 3):
-        model = imoro.with_settings(max_iterations=it, step_extension=1.0, cost_tolerance=0.0)
+        model = imoro.with_settings(
+            max_iterations=it, step_extension=1.0, cost_tolerance=0.0, prediction="first_order"
+        )
         sim = simulate(model, paper[:31], "reference", make_planner=make)
         own = simulate(model, paper[:31], "reference").metric(Q, R)
         assert sim.metric(Q, R) == pytest.approx(own, rel=5e-4)

@@ -286,7 +286,7 @@ def test_plan_header_records_plant_and_check_agrees(tmp_path: Path, plant: str) 
     assert code == 0, text
     header = json.loads(out.read_text())["header"]
     assert header["plant"] == plant
-    assert header["planner"]["prediction"] == "first_order"
+    assert header["planner"]["prediction"] == "exact"
     report = audit(_layout_model(LAYOUT), load_plan(out))
     assert report.ok and report.integrator == plant
     code, text = run_cli("check", str(LAYOUT), str(out))
@@ -324,3 +324,19 @@ def test_bad_prediction_is_one_line(tmp_path: Path) -> None:
     assert code == 2
     lines = out.strip().splitlines()
     assert len(lines) == 1 and "planner.prediction" in lines[0]
+
+
+def test_prediction_flag_overrides_the_layout(tmp_path: Path) -> None:
+    out = tmp_path / "p.json"
+    code, text = run_cli(
+        "plan", str(LAYOUT), "--ref", str(REF), "-q", "-o", str(out), "--start", "reference",
+        "--plant", "euler", "--prediction", "first_order",
+    )  # fmt: skip
+    assert code == 0, text
+    assert json.loads(out.read_text())["header"]["planner"]["prediction"] == "first_order"
+    code, text = run_cli(
+        "plan", str(LAYOUT), "--ref", str(REF), "-q", "-o", str(tmp_path / "q.csv"),
+        "--prediction", "second_order",
+    )  # fmt: skip
+    assert code == 2 and len(text.strip().splitlines()) == 1 and "--prediction" in text
+    assert not (tmp_path / "q.csv").exists()

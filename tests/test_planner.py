@@ -299,6 +299,7 @@ def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
     from swmr_cli.reference import window
     from swmr_cli.strategies import hold_basis, plan_map
 
+    imoro = imoro.with_settings(prediction="first_order")  # complete() is affine with eq. (19)
     ref = resample(paper_bezier(), imoro.tau)
     planner = Planner(imoro, np.array([0.7, -0.2, 1.1]))
     planner.step(ref[0, 1:4], window(ref, 0, imoro.K))

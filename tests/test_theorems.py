@@ -158,6 +158,7 @@ def make_model(positions, vmax, **planner):
         "tolerance": 1e-6,
         "cost_tolerance": 0.0,
         "solver_tolerance": 1e-6,
+        "prediction": "first_order",  # eq. (19): the cost the theorems and own_cost are about
     }
     settings.update(planner)
     data = {
