@@ -274,39 +274,42 @@ def _steering_reach(model: Model, directions: Array, nu_hat: Array, cand: Array)
     """The largest T >= 1 such that every steering product of eq. (12), with the check's
     margin, stays >= 0 from ``cand`` (t = 1) to T on the ray nu_hat + t (cand - nu_hat).
 
-    Each product (R_i a(t))' b(t) is a quadratic in t (a, b are affine in t; a is fixed at
-    step 1), so its first root beyond 1 is exact; inf when no product turns negative.
+    Each product (R_i a(t))' b(t) is a quadratic c0 + c1 s + c2 s^2 in s = t - 1 (a, b are
+    affine in t; a is fixed at step 1) with c0 >= 0, whose first root s > 0, where there is
+    one, is 2 c0 / (-c1 + sqrt(c1^2 - 4 c2 c0)) (the denominator is then > 0); inf when no
+    product turns negative.
     """
     RR = _check_rotations_stacked(model.delta)
     K, N = nu_hat.shape[0], model.N
-    Z0 = (cand @ model.wheel_map).reshape(K, N, 2)  # at t = 1
-    DZ = ((cand - nu_hat) @ model.wheel_map).reshape(K, N, 2)
-    P0 = np.concatenate([directions[None], Z0[:-1]])
-    PD = np.concatenate([np.zeros((1, N, 2)), DZ[:-1]])
-    A0 = (P0 @ RR).reshape(K, N, 2, 2)
-    A1 = (PD @ RR).reshape(K, N, 2, 2)
-    # p(1 + s) = c0 + c1 s + c2 s^2 for s >= 0
-    c0 = np.einsum("knix,knx->kni", A0, Z0)
-    c1 = np.einsum("knix,knx->kni", A0, DZ) + np.einsum("knix,knx->kni", A1, Z0)
-    c2 = np.einsum("knix,knx->kni", A1, DZ)
+    W = model.wheel_map
+    Z0 = cand @ W  # (K, 2N), at t = 1
+    DZ = (cand - nu_hat) @ W
+    P0 = np.empty_like(Z0)
+    P0[0] = directions.ravel()
+    P0[1:] = Z0[:-1]
+    PD = np.zeros_like(DZ)
+    PD[1:] = DZ[:-1]
+    # rows (k, n), columns (i, xy): R_i a for both rotations of eq. (12)
+    A0 = (P0.reshape(-1, 2) @ RR).reshape(-1, 2, 2)
+    A1 = (PD.reshape(-1, 2) @ RR).reshape(-1, 2, 2)
+    z0, dz = Z0.reshape(-1, 1, 2), DZ.reshape(-1, 1, 2)
+    c0 = (A0 * z0).sum(axis=2)
+    c1 = (A0 * dz + A1 * z0).sum(axis=2)
+    c2 = (A1 * dz).sum(axis=2)
     disc = c1 * c1 - 4.0 * c2 * c0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        root = np.sqrt(np.maximum(disc, 0.0))
-        # both roots of the quadratic, and the root of the linear case; s > 0 only
-        cands = np.stack([(-c1 - root) / (2.0 * c2), (-c1 + root) / (2.0 * c2), -c0 / c1], axis=-1)
-    real = np.stack([disc >= 0.0, disc >= 0.0, c2 == 0.0], axis=-1) & (cands > 0.0)
-    quadratic = np.stack([c2 != 0.0, c2 != 0.0, c2 == 0.0], axis=-1)
-    hits = np.where(real & quadratic & np.isfinite(cands), cands, np.inf)
+    den = np.sqrt(np.abs(disc)) - c1
+    hit = (disc >= 0.0) & (den > 0.0)
+    if not hit.any():
+        return math.inf
     # a wheel that stays stopped along the ray (solver noise at the centre of rotation) is
     # stopped for the exact check too (see _only_stopped_fail): its products do not limit
-    still = (np.hypot(DZ[..., 0], DZ[..., 1]) <= STOP_SPEED) & (
-        np.hypot(PD[..., 0], PD[..., 1]) <= STOP_SPEED
-    )
-    stopped = (np.hypot(Z0[..., 0], Z0[..., 1]) <= STOP_SPEED) | (
-        np.hypot(P0[..., 0], P0[..., 1]) <= STOP_SPEED
-    )
-    hits[still & stopped] = np.inf
-    return 1.0 + float(hits.min(initial=np.inf))
+    still = (np.abs(Z0) + np.abs(DZ)).reshape(K, N, 2).max(axis=2) <= STOP_SPEED
+    if still.any():
+        still[1:] |= still[:-1]
+        hit &= ~still.reshape(-1, 1)
+        if not hit.any():
+            return math.inf
+    return 1.0 + float((2.0 * c0[hit] / den[hit]).min())
 
 
 def _extended(
@@ -322,10 +325,11 @@ def _extended(
     """The best point found beyond ``cand`` on the ray from ``nu_hat`` through it.
 
     g is a convex quadratic along the ray (the errors are affine in nu), so two values and
-    g_hat give its minimiser t* exactly. The first try is t*, or just short of where the ray
-    leaves a steering cone if that comes first; then halfway back to 1, up to
-    :data:`EXTENSION_TRIES` points. A point is taken only if it lowers g further and passes
-    the exact check of P^K (so the iterate stays strictly feasible and g falls). The
+    g_hat give its minimiser t* exactly. The first try is t*; after a miss, halfway back to 1
+    or just short of where the ray leaves a steering cone if that comes first, then halfway
+    back to 1 again, up to :data:`EXTENSION_TRIES` points. A point is taken only if it lowers
+    g further and passes the exact check of P^K (so the iterate stays strictly feasible and g
+    falls). The
     contracted set bounds the solver's step; P^K often allows more along the same direction.
     No try starts within half of :data:`POST_SOLVE_RESERVE` of the deadline.
     """
@@ -338,9 +342,8 @@ def _extended(
     t_star = min(-slope / (2.0 * curv), model.step_extension)
     if t_star <= 1.0 + 1e-3:
         return cand, g_c
-    # most tries used to fail on a steering cone: stop short of the first one the ray leaves
-    t = min(t_star, 1.0 + 0.999 * (_steering_reach(model, directions, nu_hat, cand) - 1.0))
-    for _ in range(EXTENSION_TRIES):
+    t = t_star
+    for attempt in range(EXTENSION_TRIES):
         if t <= 1.0 + 1e-3:
             break
         if deadline is not None and time.perf_counter() >= deadline - 0.5 * POST_SOLVE_RESERVE:
@@ -349,7 +352,13 @@ def _extended(
         g_t = cost_value(step, complete(model, step, nu_t))
         if g_t < g_c and is_feasible(model, step, directions, nu_t):
             return nu_t, g_t
-        t = 0.5 * (1.0 + t)
+        if attempt == 0:
+            # t* misses: most misses are a steering cone, so stop short of the first one the
+            # ray leaves (tried first only after a miss: t* passes in most periods)
+            reach = _steering_reach(model, directions, nu_hat, cand)
+            t = min(0.5 * (1.0 + t), 1.0 + 0.999 * (reach - 1.0))
+        else:
+            t = 0.5 * (1.0 + t)
     return cand, g_c
 
 
