@@ -34,6 +34,10 @@ _EVEN_FACT = np.array([math.factorial(2 * i + 2) for i in range(9)], dtype=float
 def arc(t: Array | float) -> tuple[Array, Array]:
     """The entries of V(t): a = sin t / t and b = (1 - cos t) / t (V = [[a, -b], [b, a]]).
 
+    Both are evaluated in closed form, exact to rounding for every t != 0: sin t / t has no
+    cancellation and 1 - cos t = 2 sin^2(t/2); t = 0 gives their limits 1 and 0. (A series
+    is not needed here, and costs several times as much; :func:`arc_slope` keeps one.)
+
     Args:
         t: Heading change over the period, omega * tau [rad] (any shape).
 
@@ -41,17 +45,14 @@ def arc(t: Array | float) -> tuple[Array, Array]:
         (a, b), each of the shape of ``t``.
     """
     t = np.asarray(t, dtype=float)
-    t2 = t * t
-    small = np.abs(t) < _SERIES
-    # series: a = sum (-1)^i t^(2i) / (2i+1)!, b = sum (-1)^i t^(2i+1) / (2i+2)!
-    sign = (-1.0) ** np.arange(_ODD_FACT.size)
-    powers = t2[..., None] ** np.arange(_ODD_FACT.size)
-    a_s = (powers * (sign / _ODD_FACT)).sum(axis=-1)
-    b_s = t * (powers * (sign / _EVEN_FACT)).sum(axis=-1)
-    safe = np.where(small, 1.0, t)
+    zero = t == 0.0
+    safe = np.where(zero, 1.0, t) if zero.any() else t
     half = np.sin(0.5 * safe)
-    a = np.where(small, a_s, np.sin(safe) / safe)
-    b = np.where(small, b_s, 2.0 * half * half / safe)  # 1 - cos t = 2 sin^2(t/2): no cancellation
+    a = np.sin(safe) / safe
+    b = 2.0 * half * half / safe
+    if zero.any():
+        a = np.where(zero, 1.0, a)
+        b = np.where(zero, 0.0, b)
     return np.asarray(a), np.asarray(b)
 
 
