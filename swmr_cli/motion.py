@@ -46,11 +46,12 @@ def arc(t: Array | float) -> tuple[Array, Array]:
     """
     t = np.asarray(t, dtype=float)
     zero = t == 0.0
-    safe = np.where(zero, 1.0, t) if zero.any() else t
+    some = bool(zero.any())
+    safe = np.where(zero, 1.0, t) if some else t
     half = np.sin(0.5 * safe)
     a = np.sin(safe) / safe
     b = 2.0 * half * half / safe
-    if zero.any():
+    if some:
         a = np.where(zero, 1.0, a)
         b = np.where(zero, 0.0, b)
     return np.asarray(a), np.asarray(b)
@@ -135,7 +136,12 @@ def moves(headings: Array, nus: Array, tau: float, plant: str) -> Array:
     else:
         _check_plant(plant)
     c, s = np.cos(headings), np.sin(headings)
-    return np.asarray(tau * np.column_stack([c * vx - s * vy, s * vx + c * vy, om]))
+    out = np.empty((om.size, 3))  # tau * [c vx - s vy, s vx + c vy, om], one row a period
+    out[:, 0] = c * vx - s * vy
+    out[:, 1] = s * vx + c * vy
+    out[:, 2] = om
+    out *= tau
+    return out
 
 
 def rollout(pose0: Array, nus: Array, tau: float, plant: str) -> Array:
