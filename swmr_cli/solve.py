@@ -420,6 +420,11 @@ def algorithm1(
             A_iter = A_lin
         if A_iter is not None:
             A_pending = A_iter
+        if deadline is not None:  # what was built above counts against the budget too
+            limit = deadline - time.perf_counter() - POST_SOLVE_RESERVE
+            if limit <= 0.0:
+                outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
+                break
         try:
             result = solver.solve(A_pending, b, q, limit)
         except SolverError:
