@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import swmr_cli.planner as planner_mod
-from swmr_cli.backends import Backend
+from swmr_cli.backends import Backend, SolverOptions
 from swmr_cli.compile import Structure
 from swmr_cli.config import load_config, parse_config
 from swmr_cli.model import Model, build_model
@@ -105,8 +105,8 @@ def rebuilt(model: Model, samples: np.ndarray) -> Simulation:
     """Baseline: the same subproblems with Clarabel set up again for every solve."""
     original = planner_mod.SubproblemSolver
 
-    def fresh(s: Structure, backend: Backend) -> SubproblemSolver:
-        return SubproblemSolver(s, backend, reuse=False)
+    def fresh(s: Structure, backend: Backend, options: SolverOptions) -> SubproblemSolver:
+        return SubproblemSolver(s, backend, reuse=False, options=options)
 
     setattr(planner_mod, "SubproblemSolver", fresh)  # noqa: B010
     try:
@@ -126,15 +126,30 @@ def main() -> None:
 
     one = base.with_settings(max_iterations=1)
     three = base.with_settings(max_iterations=3)
+    # the paper's setting (Euler plant, eq. 19), and in it the paper's Algorithm 1 as well
+    setting = {"plant": "euler", "prediction": "first_order"}
+    paper_one = one.with_settings(**setting)
+    paper_alg = paper_one.with_settings(step_extension=1.0, cost_tolerance=0.0)
     paper = measure(
         {
             "one": lambda: simulate(one, samples, "reference"),
             "rebuilt": lambda: rebuilt(one, samples),
             "three": lambda: simulate(three, samples, "reference"),
+            "paper-one": lambda: simulate(paper_one, samples, "reference"),
+            "paper-alg": lambda: simulate(paper_alg, samples, "reference"),
         },
         args.repeats,
     )
     f1, fr, f3 = paper["one"], paper["rebuilt"], paper["three"]
+    for name, label in (
+        ("paper-one", "paper's setting (--plant euler --prediction first_order)"),
+        ("paper-alg", "paper's setting and Algorithm 1 (no extension, no cost tolerance)"),
+    ):
+        f = paper[name]
+        print(
+            f"{label}, 1 iteration: median step {f.median_step:.3f} ms, Clarabel "
+            f"{f.median_solver:.3f} ms, outside Clarabel {100 * f.outside:.1f}%"
+        )
     print(
         f"paper scenario, 1 iteration: median step {f1.median_step:.3f} ms, "
         f"Clarabel {f1.median_solver:.3f} ms, outside Clarabel {100 * f1.outside:.1f}% "

@@ -24,11 +24,6 @@ PLANTS: tuple[str, ...] = ("exact", "euler")
 #: ``exact`` (the plant's integrator along the iterate's headings, linearised per iteration).
 PREDICTIONS: tuple[str, ...] = ("first_order", "exact")
 
-#: Below this |omega * tau| the arc factors are evaluated by their Taylor series [rad].
-_SERIES = 0.5
-#: Odd factorials 1!, 3!, ..., 17! for the series.
-_ODD_FACT = np.array([math.factorial(2 * i + 1) for i in range(9)], dtype=float)
-_EVEN_FACT = np.array([math.factorial(2 * i + 2) for i in range(9)], dtype=float)
 
 
 def arc(t: Array | float) -> tuple[Array, Array]:
@@ -57,22 +52,32 @@ def arc(t: Array | float) -> tuple[Array, Array]:
     return np.asarray(a), np.asarray(b)
 
 
+#: Below this |t| the derivatives of the arc factor come from their series (the closed forms
+#: cancel: relative error about 1e-16 / t^2 there, 1e-13 at the switch).
+_SLOPE_SERIES = 0.05
+
+
 def arc_slope(t: Array | float) -> tuple[Array, Array]:
-    """Derivatives (da/dt, db/dt) of the entries of :func:`arc` [1/rad]."""
+    """Derivatives (da/dt, db/dt) of the entries of :func:`arc` [1/rad].
+
+    Closed forms (t cos t - sin t) / t^2 and (t sin t - (1 - cos t)) / t^2, and below
+    :data:`_SLOPE_SERIES` their series to t^7 and t^6 (truncation below 1e-16 there).
+    """
     t = np.asarray(t, dtype=float)
-    t2 = t * t
-    small = np.abs(t) < _SERIES
-    n = np.arange(1, _ODD_FACT.size)
-    sign = (-1.0) ** n
-    powers = t2[..., None] ** (n - 1)  # t^(2n-2)
-    # a' = sum_{n>=1} (-1)^n 2n t^(2n-1) / (2n+1)!;  b' = sum_{n>=0} (-1)^n (2n+1) t^(2n) / (2n+2)!
-    da_s = t * (powers * (sign * 2 * n / _ODD_FACT[1:])).sum(axis=-1)
-    m = np.arange(_EVEN_FACT.size)
-    db_s = ((t2[..., None] ** m) * ((-1.0) ** m * (2 * m + 1) / _EVEN_FACT)).sum(axis=-1)
-    safe = np.where(small, 1.0, t)
+    small = np.abs(t) < _SLOPE_SERIES
+    some = bool(small.any())
+    safe = np.where(small, 1.0, t) if some else t
     c, s = np.cos(safe), np.sin(safe)
-    da = np.where(small, da_s, (safe * c - s) / (safe * safe))
-    db = np.where(small, db_s, (safe * s - (1.0 - c)) / (safe * safe))
+    half = np.sin(0.5 * safe)
+    t2 = safe * safe
+    da = (safe * c - s) / t2
+    db = (safe * s - 2.0 * half * half) / t2
+    if some:
+        u = t * t
+        da_s = t * (-1.0 / 3.0 + u * (1.0 / 30.0 + u * (-1.0 / 840.0 + u / 45360.0)))
+        db_s = 0.5 + u * (-1.0 / 8.0 + u * (1.0 / 144.0 - u / 5760.0))
+        da = np.where(small, da_s, da)
+        db = np.where(small, db_s, db)
     return np.asarray(da), np.asarray(db)
 
 
@@ -154,31 +159,37 @@ def rollout(pose0: Array, nus: Array, tau: float, plant: str) -> Array:
 def linearised_moves(headings: Array, nus: Array, tau: float, plant: str) -> tuple[Array, ...]:
     """The x, y pose change of each period and its derivatives at (headings, nus).
 
+    F = tau Rot(psi) V(omega tau) (vx, vy); with Rot V = [[p, -q], [q, p]] / tau it is linear
+    in (vx, vy), J_om = tau^2 Rot V'(omega tau) (vx, vy), and d/dpsi Rot(psi) w = Rot(psi +
+    pi/2) w gives J_psi = (-F_y, F_x).
+
     Returns:
         (F, J_v, J_om, J_psi): F (L, 2) the change [m]; J_v (L, 2, 2) by (vx, vy) [s];
         J_om (L, 2) by omega [m s/rad]; J_psi (L, 2) by the heading [m/rad].
     """
     L = nus.shape[0]
     c, s = np.cos(headings), np.sin(headings)
-    Rot = np.empty((L, 2, 2))
-    Rot[:, 0, 0], Rot[:, 0, 1], Rot[:, 1, 0], Rot[:, 1, 1] = c, -s, s, c
-    v = nus[:, :2]
+    vx, vy = nus[:, 0], nus[:, 1]
+    J_om = np.zeros((L, 2))
     if plant == "exact":
         t = nus[:, 2] * tau
         a, b = arc(t)
         da, db = arc_slope(t)
-        V = np.empty((L, 2, 2))
-        V[:, 0, 0], V[:, 0, 1], V[:, 1, 0], V[:, 1, 1] = a, -b, b, a
-        dV = np.empty((L, 2, 2))
-        dV[:, 0, 0], dV[:, 0, 1], dV[:, 1, 0], dV[:, 1, 1] = da, -db, db, da
-        J_v = tau * Rot @ V
-        J_om = tau * tau * np.einsum("lij,ljk,lk->li", Rot, dV, v)
+        p, q = tau * (c * a - s * b), tau * (s * a + c * b)
+        dwx, dwy = da * vx - db * vy, db * vx + da * vy
+        J_om[:, 0] = c * dwx - s * dwy
+        J_om[:, 1] = s * dwx + c * dwy
+        J_om *= tau * tau
     else:
         _check_plant(plant)
-        J_v = tau * Rot
-        J_om = np.zeros((L, 2))
-    F = np.einsum("lij,lj->li", J_v, v)
-    J_psi = np.column_stack([-F[:, 1], F[:, 0]])  # d/dpsi Rot(psi) w = Rot(psi + pi/2) w
+        p, q = tau * c, tau * s
+    J_v = np.empty((L, 2, 2))
+    J_v[:, 0, 0], J_v[:, 0, 1], J_v[:, 1, 0], J_v[:, 1, 1] = p, -q, q, p
+    F = np.empty((L, 2))
+    F[:, 0] = p * vx - q * vy
+    F[:, 1] = q * vx + p * vy
+    J_psi = np.empty((L, 2))
+    J_psi[:, 0], J_psi[:, 1] = -F[:, 1], F[:, 0]
     return F, J_v, J_om, J_psi
 
 
