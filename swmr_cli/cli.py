@@ -104,7 +104,10 @@ def _fail(error: SwmrError) -> typer.Exit:
 
 def _load(layout: Path) -> tuple[Config, Model]:
     config = load_config(layout)
-    return config, build_model(config, str(layout))
+    model = build_model(config, str(layout))
+    for warning in model.warnings:  # one line each, before anything the command prints
+        err.print(f"[bold yellow]warning:[/] {escape(warning)}", highlight=False, soft_wrap=True)
+    return config, model
 
 
 def summary(model: Model, sim: Simulation) -> list[tuple[str, str]]:
@@ -853,7 +856,10 @@ def _ref_help(text: str, option: str) -> str:
 @app.command("ref")
 def ref_cmd(
     name: Annotated[
-        str, typer.Argument(help="Generator: paper-bezier, line, circle, lemniscate, polyline.")
+        str,
+        typer.Argument(
+            help="Generator: paper-bezier, line, circle, lemniscate, polyline, sweep."
+        ),
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="CSV file to write.")],
     duration: Annotated[
@@ -877,7 +883,14 @@ def ref_cmd(
         float | None, typer.Option(help=_ref_help("lemniscate: half-width \\[m].", "size"))
     ] = None,
     waypoints: Annotated[
-        str | None, typer.Option(help=_ref_help('polyline: "x0,y0;x1,y1;..." \\[m].', "waypoints"))
+        str | None,
+        typer.Option(
+            help=_ref_help(
+                'polyline: "x0,y0;x1,y1;..."; sweep: the ICR\'s start and end in the '
+                "chassis frame \\[m].",
+                "waypoints",
+            )
+        ),
     ] = None,
     speed: Annotated[
         float | None, typer.Option(help=_ref_help("polyline: speed \\[m/s].", "speed"))
@@ -895,7 +908,8 @@ def ref_cmd(
         ),
     ] = None,
     spin_rate: Annotated[
-        float | None, typer.Option(help=_ref_help("spinning: rate \\[rad/s].", "spin_rate"))
+        float | None,
+        typer.Option(help=_ref_help("spinning: rate; sweep: omega \\[rad/s].", "spin_rate")),
     ] = None,
 ) -> None:
     """Write a reference trajectory CSV (t,x,y,psi) that swmr plan --ref reads.

@@ -12,6 +12,9 @@ Row blocks, in the program's cone order:
 
 The ball of eq. (15) for a' R b >= 0 (a = H_n nu^(k-1), b = H_n nu^k) around (a_hat, b_hat) is
 ||[a - w; b - R' w]|| <= ||w|| with w = a_hat + R b_hat, so its A rows never change; only b does.
+With reversible wheels the branch s = +-1 of a wheel and step (the cone about s a) is the ball of
+(s a)' R b >= 0: ||[a - s w; b - R' w]|| <= ||w|| with w = s a_hat + R b_hat (|s| = 1), again
+only b; a step-1 half-plane takes the branch through the sign of its heading (A's step-1 rows).
 """
 
 from __future__ import annotations
@@ -117,6 +120,8 @@ class Structure:
             stacked constants of the squares.
         ball_map: Maps nu_hat^1..nu_hat^K to every ball's -(w, R' w), stacked (its b rows
             1..4; row 0 receives ||w||).
+        ball_prev_map: The part of ``ball_map`` from nu_hat^(k-1) alone, -(a_hat, R' a_hat)
+            per ball, so that a branch sign s gives w = s a_hat + R b_hat.
         ball_count: Number of balls.
         varying: For each time-varying constraint term: its index and its blocks' layouts.
         rotations: R_1, R_2 of eq. (12) with the solver's tightened delta.
@@ -156,6 +161,7 @@ class Structure:
     cost_w: Array
     q_map: Matrix
     ball_map: Matrix
+    ball_prev_map: Matrix
     ball_count: int
     varying: tuple[tuple[int, tuple[VaryingBlock, ...]], ...]
     rotations: tuple[Array, Array]
@@ -522,6 +528,7 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         cost_w=stacked_w,
         q_map=_fast(q_map),
         ball_map=ball_map,
+        ball_prev_map=_ball_map(model, R_pair, previous_only=True),
         ball_count=0 if cone_mode else 2 * N * (K - 1),
         tangent_pos=csc_pos[tangent_idx],
         tangent_maps=np.concatenate([H[None].repeat(2, axis=0), RH], axis=-1),
@@ -548,10 +555,13 @@ def _plugin_block(
     return pos, cols[pos].astype(np.int64), local[rows[pos]]
 
 
-def _ball_map(model: Model, rotations: tuple[Array, Array]) -> Matrix:
+def _ball_map(
+    model: Model, rotations: tuple[Array, Array], previous_only: bool = False
+) -> Matrix:
     """Linear map nu_hat -> -(w, R' w) of every ball, in ball order.
 
-    For ball (j, k, n): w = H_n nu_hat^(k-1) + R_j H_n nu_hat^k (eq. 15 expanded).
+    For ball (j, k, n): w = H_n nu_hat^(k-1) + R_j H_n nu_hat^k (eq. 15 expanded);
+    ``previous_only``: the first part alone, w = H_n nu_hat^(k-1).
     """
     K, N = model.K, model.N
     if K < 2:
@@ -565,9 +575,10 @@ def _ball_map(model: Model, rotations: tuple[Array, Array]) -> Matrix:
     M = np.zeros((2, K - 1, N, 4, K, 3))
     i = np.arange(K - 1)  # k - 2
     M[:, i, :, :2, i, :] = model.H[None, None]
-    M[:, i, :, :2, i + 1, :] = RH[None]
     M[:, i, :, 2:, i, :] = RtH[None]
-    M[:, i, :, 2:, i + 1, :] = RtRH[None]
+    if not previous_only:
+        M[:, i, :, :2, i + 1, :] = RH[None]
+        M[:, i, :, 2:, i + 1, :] = RtRH[None]
     return _fast(sp.csr_array(-M.reshape(-1, 3 * K)))
 
 
@@ -716,7 +727,12 @@ def relinearise(model: Model, s: Structure, step: StepData, nu_hat: Array) -> tu
 
 
 def iteration_data(
-    model: Model, s: Structure, step: StepData, nu_hat: Array, b_base: Array | None = None
+    model: Model,
+    s: Structure,
+    step: StepData,
+    nu_hat: Array,
+    b_base: Array | None = None,
+    signs: Array | None = None,
 ) -> tuple[Array, Array]:
     """b and q of the contracted subproblem Q^K(u_hat) of eq. (17).
 
@@ -724,6 +740,8 @@ def iteration_data(
         nu_hat: The current iterate as velocities nu_hat^1..nu_hat^K, shape (K, 3).
         b_base: b with everything but the balls filled, if not ``step.b`` (the exact
             prediction's, from :func:`relinearise`; it is written in place).
+        signs: Branch of every wheel at steps 2..K, shape (K-1, N): +1 the cone about
+            z_n^(k-1), -1 the cone about -z_n^(k-1) (reversible wheels); None: all +1.
 
     Returns:
         (b, q) for Clarabel.
@@ -735,8 +753,16 @@ def iteration_data(
         wr = s.ball_map @ flat  # per ball: -w (2), -R' w (2)
         row0, count = s.ball_row0, s.ball_count
         balls = b[row0 : row0 + 5 * count].reshape(count, 5)
-        balls[:, 1:] = wr.reshape(count, 4)
-        balls[:, 0] = np.hypot(wr[0::4], wr[1::4])
+        if signs is not None and np.any(signs < 0.0):
+            # w = s a_hat + R b_hat, and the a rows take -s w (see the module docstring)
+            sb = np.tile(np.asarray(signs, dtype=float).ravel(), 2)[:, None]  # balls (j, k, n)
+            W = wr.reshape(count, 4) + (sb - 1.0) * (s.ball_prev_map @ flat).reshape(count, 4)
+            balls[:, 1:3] = sb * W[:, :2]
+            balls[:, 3:] = W[:, 2:]
+            balls[:, 0] = np.hypot(W[:, 0], W[:, 1])
+        else:
+            balls[:, 1:] = wr.reshape(count, 4)
+            balls[:, 0] = np.hypot(wr[0::4], wr[1::4])
     q = step.q - s.prox_map @ flat
     return b, q
 

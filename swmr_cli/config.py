@@ -7,7 +7,15 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PositiveFloat,
+    StrictBool,
+    ValidationError,
+    model_validator,
+)
 
 from .errors import ConfigError
 
@@ -68,12 +76,17 @@ class Robot(Strict):
     Attributes:
         wheel_radius: Drive wheel radius [m], optional; ``swmr plan --format ros`` needs it to
             turn ground speeds into wheel angular speeds.
+        reversible: The drives roll both ways, so a wheel's next velocity may lie within delta
+            of either direction of its line (the cone about +a or about -a of eq. 12): it
+            reverses its drive instead of steering through pi. False: the directional cone
+            only (the paper's setting).
     """
 
     name: str = "robot"
     wheels: list[Wheel] | None = None
     layout: TermSpec | None = None
     wheel_radius: Annotated[float, Field(gt=0.0, le=1e3, allow_inf_nan=False)] | None = None
+    reversible: StrictBool = True  # TOML has booleans: "yes" or 1 is a mistake
 
     @model_validator(mode="after")
     def _wheels(self) -> Robot:

@@ -1,4 +1,4 @@
-"""Reference trajectory generators (line, circle, lemniscate, polyline, paper Bezier) and CSV."""
+"""Reference generators (line, circle, lemniscate, polyline, ICR sweep, paper Bezier) and CSV."""
 
 from __future__ import annotations
 
@@ -23,6 +23,7 @@ __all__ = [
     "line",
     "paper_bezier",
     "polyline",
+    "sweep",
     "to_csv_text",
 ]
 
@@ -374,6 +375,71 @@ def polyline(
     return _apply_heading(t, pos, vel, h, heading_value, spin_rate)
 
 
+#: Sub-steps per sample of the sweep's integration (trapezoid rule on the exact heading).
+_SWEEP_SUBSTEPS = 64
+
+
+def sweep(
+    waypoints: Sequence[tuple[float, float]] | Array | str = (
+        (-0.6275, -0.1675),
+        (-0.0275, -0.1675),
+    ),
+    spin_rate: float = 1.5,
+    duration: float = 1.5,
+    dt: float = DEFAULT_DT,
+    heading_value: float | None = None,
+) -> Array:
+    """A turn whose instantaneous centre of rotation (ICR) sweeps along a line in the chassis.
+
+    The robot turns at the constant rate omega = ``spin_rate`` about the point c(t) of the
+    chassis frame, which moves at constant speed from the first waypoint to the second: the
+    body velocity is (vx, vy) = (omega * c_y, -omega * c_x), integrated into world poses from
+    the origin. A wheel at d_n on that line has the velocity omega * (c_y - d_y, d_x - c_x),
+    which passes through zero as c crosses it and comes out reversed along the same line: the
+    case for reversing a drive instead of steering it through pi. The default sweeps 0.6 m
+    along the chassis x axis through the rear-right wheel of ``layouts/imoro.toml``
+    (-0.3275, -0.1675) m at 1.5 rad/s in 1.5 s.
+
+    Args:
+        waypoints: The ICR's start and end in the chassis frame (x forward, y left) [m]; two
+            distinct points, as for ``polyline``.
+        spin_rate: omega [rad/s], nonzero.
+        duration: Time for the sweep [s], > 0.
+        dt: Sample period [s], > 0.
+        heading_value: Initial heading [rad]; default 0.
+
+    Returns:
+        Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
+
+    Raises:
+        SwmrError: for an invalid option, ``field`` naming it.
+    """
+    P = _waypoints(waypoints)
+    if P.shape[0] != 2:
+        raise SwmrError(
+            f"the ICR moves along one line: give 2 points (start and end), got {P.shape[0]}",
+            field="waypoints",
+        )
+    omega = _number("spin_rate", spin_rate)
+    if omega == 0.0:
+        raise SwmrError("must be nonzero (the robot turns about the ICR)", field="spin_rate")
+    T = _positive("duration", duration, "s")
+    t = _time_grid(T, _positive("dt", dt, "s"))
+    psi0 = 0.0 if heading_value is None else _number("heading_value", heading_value)
+    # a fine grid between samples; the heading is exact, the position a trapezoid sum
+    fine = (t[:-1, None] + np.diff(t)[:, None] * np.linspace(0.0, 1.0, _SWEEP_SUBSTEPS + 1)[None])
+    s = np.concatenate([fine[:, :-1].ravel(), t[-1:]])
+    c = P[0] + (s / T)[:, None] * (P[1] - P[0])
+    psi = psi0 + omega * s
+    vx, vy = omega * c[:, 1], -omega * c[:, 0]
+    world = np.column_stack(
+        [np.cos(psi) * vx - np.sin(psi) * vy, np.sin(psi) * vx + np.cos(psi) * vy]
+    )
+    steps = 0.5 * (world[1:] + world[:-1]) * np.diff(s)[:, None]
+    pos = np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)])[::_SWEEP_SUBSTEPS]
+    return np.column_stack([t, pos, psi0 + omega * t]).astype(float)
+
+
 def paper_bezier(
     duration: float = 1.0,
     samples: int | None = None,
@@ -448,6 +514,7 @@ GENERATORS: dict[str, Callable[..., Array]] = {
     "circle": circle,
     "lemniscate": lemniscate,
     "polyline": polyline,
+    "sweep": sweep,
 }
 """Generator name (as the CLI spells it) -> function taking keyword options."""
 

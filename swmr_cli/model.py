@@ -58,6 +58,9 @@ class Model:
             handles of the constraint terms follow it.
         prediction: The tracking cost's prediction, ``first_order`` (eq. 19) or ``exact``
             (the plant's integrator, linearised about every iterate).
+        reversible: A wheel may take the cone about either direction of its line (eq. 12 on
+            the line, not the direction): it reverses its drive instead of steering through pi.
+        warnings: One line each about the layout that loads but may not be what was meant.
     """
 
     name: str
@@ -83,6 +86,8 @@ class Model:
     solver_tolerance: float = 1e-6
     plant: str = "exact"
     prediction: str = "exact"
+    reversible: bool = False
+    warnings: tuple[str, ...] = ()
 
     @property
     def N(self) -> int:
@@ -274,6 +279,16 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         (f, origin(c, "swmr.costs")) for c, f in zip(cost_specs, cost_fields, strict=True)
     )
     p = config.planner
+    warnings = []
+    # a chassis acceleration limit bounds every wheel's too (||H_n u|| <= ||H_n|| ||u||)
+    if config.robot.reversible and not any(
+        c.type in ("wheel_acceleration", "acceleration") for c in config.constraints
+    ):
+        warnings.append(
+            f"{source}: robot.reversible = true and no wheel_acceleration (or acceleration) "
+            "limit: a wheel could flip from +v to -v in one period; add a [[constraints]] "
+            'table with type = "wheel_acceleration" or set reversible = false'
+        )
     return Model(
         name=config.robot.name,
         wheel_names=names,
@@ -297,4 +312,6 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         constraint_refs=constraint_refs,
         cost_refs=cost_refs,
         prediction=p.prediction,
+        reversible=config.robot.reversible,
+        warnings=tuple(warnings),
     )

@@ -16,7 +16,7 @@ from .kinematics import STOP_SPEED, next_angles, signed_speeds, wheel_velocities
 from .model import Model
 from .solve import IterationRecord, Solution, SubproblemSolver, algorithm1, subproblem_options
 from .status import Status, status
-from .strategies import Period, WheelState, first_iterate, price_stop
+from .strategies import Period, WheelState, first_iterate, price_reversal, price_stop
 from .terms import Array
 
 
@@ -297,6 +297,9 @@ class Planner:
             deadline,
             trace,
         )
+        reversed_ = price_reversal(p, start, solution, self._solver)
+        if reversed_ is not None:
+            solution = reversed_
         stopped = price_stop(p, start, solution)
         if stopped is not None:
             solution = stopped

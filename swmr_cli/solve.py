@@ -19,7 +19,9 @@ from .compile import (
     iteration_data,
     iteration_matrix,
     predicted_poses,
+    redirect,
     relinearise,
+    step_directions_rows,
 )
 from .errors import SolverError
 from .kinematics import STOP_SPEED, steer_rotations
@@ -182,6 +184,19 @@ def _prediction(model: Model, step: StepData, nu: Array, Z: Array) -> Trajectory
     )
 
 
+def branch_signs(model: Model, directions: Array, nu: Array) -> Array:
+    """The branch each wheel takes at each step of a plan, shape (K, N): +1 where its velocity
+    lies on the side of the one before (for step 1: of its held heading), -1 where it reverses.
+
+    For a plan that meets the cones these are the cones it lies in (a feasible velocity in the
+    cone about s a has s a' b >= 0); a stopped end gives +1.
+    """
+    K, N = nu.shape[0], model.N
+    Z = (nu @ model.wheel_map).reshape(K, N, 2)
+    prev = np.concatenate([directions[None], Z[:-1]])
+    return np.where(np.einsum("kni,kni->kn", prev, Z) < 0.0, -1.0, 1.0)
+
+
 def _only_stopped_fail(products: Array, prev: Array, Z: Array) -> bool:
     """Every negative cone product belongs to a wheel at or below the stop speed at one end
     of its step: that wheel is stopped (it keeps its angle, as the angle update does), and a
@@ -198,6 +213,9 @@ def _only_stopped_fail(products: Array, prev: Array, Z: Array) -> bool:
 def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> bool:
     """Exact float64 check of P^K (eq. 14) at velocities nu^1..nu^K, with a tiny margin.
 
+    With reversible wheels (``model.reversible``) a step passes in the cone about either
+    direction of the wheel's line: both products >= 0, or both <= 0.
+
     Args:
         directions: Step-1 headings of the wheels (unit), shape (N, 2).
         nu: Velocities, shape (K, 3).
@@ -211,6 +229,8 @@ def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> b
     # (R_i a)' b >= 0 for i = 1, 2 (eq. 12), all wheels and steps at once
     Rab = (prev @ RR).reshape(K, N, 2, 2) * Z[:, :, None, :]  # (K, N, i, xy)
     products = Rab[..., 0] + Rab[..., 1]
+    if model.reversible:  # the cone about -a: both products <= 0; flip them to one test
+        products = np.where(np.all(products <= 0.0, axis=-1, keepdims=True), -products, products)
     lowest = np.minimum.reduce(products, axis=None)
     if not lowest >= 0.0 and not _only_stopped_fail(products, prev, Z):
         return False
@@ -401,6 +421,9 @@ def algorithm1(
     ipm = 0
     A_pending: Array | None = step.A_data
     exact = model.prediction == "exact"
+    # reversible wheels: every subproblem is built on the branches the iterate lies in (the
+    # union of the two cones is not convex); its step-1 rows follow the iterate's roll signs
+    first_signs = np.ones(model.N)
     for _ in range(model.max_iterations):
         limit = None
         if deadline is not None:
@@ -408,16 +431,28 @@ def algorithm1(
             if limit <= 0.0:
                 outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
                 break
+        later, heads = None, None
+        if model.reversible and model.contraction == "ball":  # the tangent cones: +a only
+            signs = branch_signs(model, directions, nu_hat)
+            later = signs[1:]
+            if np.any(signs[0] < 0.0):
+                heads = signs[0][:, None] * directions
+            if not np.array_equal(signs[0], first_signs):
+                first_signs = signs[0]
+                turned = redirect(model, structure, step, first_signs[:, None] * directions)
+                A_pending = turned.A_data
         if exact:  # the dynamics re-linearised about this iterate (A's values change)
             A_lin, b_base = relinearise(model, structure, step, nu_hat)
-            b, q = iteration_data(model, structure, step, nu_hat, b_base)
+            b, q = iteration_data(model, structure, step, nu_hat, b_base, later)
         else:
-            b, q = iteration_data(model, structure, step, nu_hat)
+            b, q = iteration_data(model, structure, step, nu_hat, signs=later)
         A_iter = iteration_matrix(structure, step, nu_hat)
         if exact:
             if A_iter is not None:  # the tangent cones' entries too
                 A_lin[structure.tangent_pos] = A_iter[structure.tangent_pos]
             A_iter = A_lin
+        if A_iter is not None and heads is not None:  # the iterate's roll signs at step 1
+            A_iter[structure.step1_pos] = -step_directions_rows(model, structure, heads)
         if A_iter is not None:
             A_pending = A_iter
         if deadline is not None:  # what was built above counts against the budget too

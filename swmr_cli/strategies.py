@@ -26,6 +26,8 @@ from .solve import (
     CHECK_TIGHTEN,
     SOLVER_TOLERANCE,
     Solution,
+    SubproblemSolver,
+    algorithm1,
     broken_limits,
     is_feasible,
     terms_satisfied,
@@ -46,6 +48,9 @@ SMALL_MARGIN = 1e-7
 FREE_MARGIN = 1e-6
 #: Largest cone violation, relative to 1 + max |b|, of a small problem's answer that is used.
 SMALL_ANSWER_TOLERANCE = 1e-4
+#: A reversible wheel's speed "passes near zero" in a plan when its slowest step is at most this
+#: fraction of its fastest (nu^0 included): then the plan with that wheel reversed is priced.
+REVERSE_NEAR = 0.5
 #: Statuses of a small problem whose answer is worth checking.
 _ANSWERED = (SolveStatus.SOLVED, SolveStatus.ALMOST_SOLVED, SolveStatus.MAX_TIME)
 
@@ -374,6 +379,93 @@ def price_stop(p: Period, start: Start, solution: Solution) -> Solution | None:
             history=[*solution.history, g_stop],
         )
     return None
+
+
+def reversed_tails(
+    model: Model, nu0: Array, nu: Array, directions: Array, reverse: np.ndarray, start: np.ndarray
+) -> Array:
+    """``nu`` with every wheel in ``reverse`` rolling backward from its step ``start`` on,
+    along the line it had before (the drive reverses, the angle is held), its speeds those
+    of its approach mirrored (the step before the reversal first, then the one before that,
+    ...; a velocity through zero at a steady rate has these speeds); the other wheels as
+    little changed as least squares allows.
+
+    Args:
+        nu0: The current velocity nu^0.
+        nu: Plan nu^1..nu^K, shape (K, 3).
+        directions: Step-1 headings (the line of a reversal at step 1), shape (N, 2).
+        reverse: Which wheels to reverse, shape (N,), bool.
+        start: Per wheel, the index (0 = nu^1) of its first reversed step, shape (N,).
+    """
+    out = np.array(nu, dtype=float)
+    H = model.H
+    K, N = nu.shape[0], model.N
+    Z = (np.concatenate([nu0[None], nu]) @ model.wheel_map).reshape(K + 1, N, 2)  # steps 0..K
+    speeds = np.hypot(Z[..., 0], Z[..., 1])
+    wheels = np.arange(N)
+    before = np.where((start == 0)[:, None], directions, Z[start, wheels])  # step start
+    line = before / np.maximum(np.hypot(before[:, 0], before[:, 1]), STOP_SPEED)[:, None]
+    for k in range(K):
+        sel = reverse & (start <= k)
+        if not sel.any():
+            continue
+        mirror = np.maximum(2 * start[sel] - k, 0)  # step start - 1 - (k - start), 0-based
+        target = -speeds[mirror, wheels[sel]][:, None] * line[sel]
+        Hs = H[sel].reshape(-1, 3)  # the wheels' rows of z = H nu, stacked
+        # the least-norm change of nu^k that takes those wheels to their targets
+        change = (target - Z[k + 1, sel]).ravel()
+        out[k] = nu[k] + np.linalg.lstsq(Hs, change, rcond=None)[0]
+    return out
+
+
+def price_reversal(
+    p: Period, start: Start, solution: Solution, solver: SubproblemSolver
+) -> Solution | None:
+    """The plan with the wheels whose speed passes near zero reversed, when it costs less.
+
+    Algorithm 1 keeps every wheel on the branch it started on (a wheel's velocity leaves the
+    cone about +a only through zero speed, where the contracted cones collapse), so a reversal
+    of the drive is priced as the stop is: every wheel whose speed in the plan falls to
+    :data:`REVERSE_NEAR` of its fastest (nu^0 included) rolls backward from its first such
+    step on, along the line it had before, at the same speeds (all of them together: one
+    decision for the whole robot, not module by module). When that plan passes the exact
+    check, Algorithm 1 runs from it on its own branches, and its answer is taken when it
+    lowers g by more than the solver's relative tolerance.
+
+    Returns:
+        The reversed plan as a solution (its g ends the history), or None to keep ``solution``.
+    """
+    m = p.model
+    if not m.reversible or m.contraction != "ball" or start.step is None or p.expired():
+        return None  # the tangent cones of contraction = cone are built about +a only
+    assert start.directions is not None
+    s = p.state
+    speeds = np.hypot(*np.moveaxis(s.wheels(solution.nu), -1, 0))  # (K, N)
+    fastest = np.maximum(speeds.max(axis=0), np.hypot(*s.wheels(s.nu0).T))
+    low = speeds <= REVERSE_NEAR * fastest
+    first = np.argmax(low, axis=0)  # the first slow step of each wheel
+    reverse = low.any(axis=0) & (fastest > STOP_SPEED)
+    if not reverse.any():
+        return None
+    centre = reversed_tails(m, s.nu0, solution.nu, start.directions, reverse, first)
+    if not is_feasible(m, start.step, start.directions, centre):
+        return None
+    # Algorithm 1 from a feasible plan: every iterate feasible, g non-increasing from there
+    alt = algorithm1(m, p.structure, start.step, solver, centre, start.directions, p.deadline)
+    # any gain beyond rounding is one (relative: g near the reference may be far below 1)
+    if not alt.cost < solution.cost - SOLVER_TOLERANCE * solution.cost:
+        return None
+    return replace(
+        solution,
+        nu=alt.nu,
+        cost=alt.cost,
+        iterations=solution.iterations + alt.iterations,
+        outcome=alt.outcome,
+        detail=alt.detail,
+        solver_ms=solution.solver_ms + alt.solver_ms,
+        history=[*solution.history, alt.cost],
+        solver_iterations=solution.solver_iterations + alt.solver_iterations,
+    )
 
 
 # -- the small problems ---------------------------------------------------------------------

@@ -227,7 +227,8 @@ def test_spinning_heading_slope_and_offset() -> None:
     assert default[0, 3] == 0.0
 
 
-@pytest.mark.parametrize("name", sorted(GENERATORS))
+# the sweep's heading is its motion (it turns at omega about the ICR): no heading profile
+@pytest.mark.parametrize("name", sorted(set(GENERATORS) - {"sweep"}))
 def test_fixed_heading_is_constant(name: str) -> None:
     r = generate(name, heading="fixed", heading_value=-1.2)
     assert np.all(r[:, 3] == -1.2)

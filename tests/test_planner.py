@@ -181,18 +181,26 @@ def test_roll_direction_state_follows_the_commands(seed: int) -> None:
     assert backward_seen > 10  # the backward roll is kept, not flipped at once
 
 
-def test_reversal_stops_then_rolls_backward(imoro: Model, tmp_path: Path) -> None:
-    """Back and forth along x: the robot stops at each turning point and drives back with its
-    wheels at the same angle (rolling backward), instead of creeping while it steers them
-    around by pi."""
+@pytest.mark.parametrize("reversible", [False, True])
+def test_reversal_stops_then_rolls_backward(
+    imoro: Model, tmp_path: Path, reversible: bool
+) -> None:
+    """Back and forth along x: the robot drives back with its wheels at the same angle
+    (rolling backward), instead of creeping while it steers them around by pi. With
+    directional cones only it stops at each turning point; with reversible wheels it reverses
+    the drives without a stop of the whole robot."""
+    from dataclasses import replace
+
     from swmr_cli.kinematics import signed_speeds
 
+    imoro = replace(imoro, reversible=reversible)
     t = np.arange(0.0, 1.5001, imoro.tau)
     s = 0.4 * np.sin(2 * np.pi * t / 1.5)
     ref = np.column_stack([t, s, np.zeros_like(t), np.zeros_like(t)])
     sim = simulate(imoro, ref, "reference")
     _no_violation(sim, imoro)
-    assert sum(st.endswith(":stop") for st in sim.status) >= 2  # one per turning point
+    stops = sum(st.endswith(":stop") for st in sim.status)
+    assert stops >= 2 if not reversible else stops == 0  # one per turning point, or none
     assert np.max(np.abs(sim.angles)) < 1e-9  # the wheels never steer
     speeds = signed_speeds(wheel_velocities(sim.nu, imoro.positions), sim.angles)
     assert speeds.min() < -1.0 and speeds.max() > 1.0  # they roll both ways
@@ -370,6 +378,7 @@ def test_a_wheel_at_the_centre_of_rotation_is_a_stopped_wheel(
                 {"name": f"w{i}", "position": [float(x), float(y)]}
                 for i, (x, y) in enumerate(wheels)
             ],
+            "reversible": imoro.reversible,  # the same cones as the robot it is compared with
         },
         "limits": {"steer_rate": imoro.steer_rate},
         "planner": {"tau": imoro.tau, "horizon": imoro.K, "max_iterations": 3},
