@@ -48,9 +48,10 @@ SMALL_MARGIN = 1e-7
 FREE_MARGIN = 1e-6
 #: Largest cone violation, relative to 1 + max |b|, of a small problem's answer that is used.
 SMALL_ANSWER_TOLERANCE = 1e-4
-#: A reversible wheel's speed "passes near zero" in a plan when its slowest step is at most this
-#: fraction of its fastest (nu^0 included): then the plan with that wheel reversed is priced.
-REVERSE_NEAR = 0.5
+#: A reversible wheel's speed "passes near zero" in a plan when it falls to this fraction of its
+#: fastest (nu^0 included); a plan with it reversed from its first such step on is priced for
+#: each fraction (the reversal's timing matters: the better plan of the two is taken).
+REVERSE_NEAR = (0.3, 0.5)
 #: Statuses of a small problem whose answer is worth checking.
 _ANSWERED = (SolveStatus.SOLVED, SolveStatus.ALMOST_SOLVED, SolveStatus.MAX_TIME)
 
@@ -425,11 +426,11 @@ def price_reversal(
 
     Algorithm 1 keeps every wheel on the branch it started on (a wheel's velocity leaves the
     cone about +a only through zero speed, where the contracted cones collapse), so a reversal
-    of the drive is priced as the stop is: every wheel whose speed in the plan falls to
-    :data:`REVERSE_NEAR` of its fastest (nu^0 included) rolls backward from its first such
-    step on, along the line it had before, at the same speeds (all of them together: one
+    of the drive is priced as the stop is: for each fraction of :data:`REVERSE_NEAR`, every
+    wheel whose speed in the plan falls to that fraction of its fastest (nu^0 included) rolls
+    backward from its first such step on (:func:`reversed_tails`; all of them together: one
     decision for the whole robot, not module by module). When that plan passes the exact
-    check, Algorithm 1 runs from it on its own branches, and its answer is taken when it
+    check, Algorithm 1 runs from it on its own branches; the best answer is taken when it
     lowers g by more than the solver's relative tolerance.
 
     Returns:
@@ -442,29 +443,38 @@ def price_reversal(
     s = p.state
     speeds = np.hypot(*np.moveaxis(s.wheels(solution.nu), -1, 0))  # (K, N)
     fastest = np.maximum(speeds.max(axis=0), np.hypot(*s.wheels(s.nu0).T))
-    low = speeds <= REVERSE_NEAR * fastest
-    first = np.argmax(low, axis=0)  # the first slow step of each wheel
-    reverse = low.any(axis=0) & (fastest > STOP_SPEED)
-    if not reverse.any():
-        return None
-    centre = reversed_tails(m, s.nu0, solution.nu, start.directions, reverse, first)
-    if not is_feasible(m, start.step, start.directions, centre):
-        return None
-    # Algorithm 1 from a feasible plan: every iterate feasible, g non-increasing from there
-    alt = algorithm1(m, p.structure, start.step, solver, centre, start.directions, p.deadline)
+    best: Solution | None = None
+    tried: list[np.ndarray] = []
+    runs: list[Solution] = []  # every run's subproblems and time count
+    for near in REVERSE_NEAR:
+        low = speeds <= near * fastest
+        first = np.argmax(low, axis=0)  # the first slow step of each wheel
+        reverse = low.any(axis=0) & (fastest > STOP_SPEED)
+        where = np.where(reverse, first, -1)
+        if not reverse.any() or any(np.array_equal(where, t) for t in tried):
+            continue
+        tried.append(where)
+        centre = reversed_tails(m, s.nu0, solution.nu, start.directions, reverse, first)
+        if not is_feasible(m, start.step, start.directions, centre):
+            continue
+        # Algorithm 1 from a feasible plan: every iterate feasible, g non-increasing from there
+        alt = algorithm1(m, p.structure, start.step, solver, centre, start.directions, p.deadline)
+        runs.append(alt)
+        if best is None or alt.cost < best.cost:
+            best = alt
     # any gain beyond rounding is one (relative: g near the reference may be far below 1)
-    if not alt.cost < solution.cost - SOLVER_TOLERANCE * solution.cost:
+    if best is None or not best.cost < solution.cost - SOLVER_TOLERANCE * solution.cost:
         return None
     return replace(
         solution,
-        nu=alt.nu,
-        cost=alt.cost,
-        iterations=solution.iterations + alt.iterations,
-        outcome=alt.outcome,
-        detail=alt.detail,
-        solver_ms=solution.solver_ms + alt.solver_ms,
-        history=[*solution.history, alt.cost],
-        solver_iterations=solution.solver_iterations + alt.solver_iterations,
+        nu=best.nu,
+        cost=best.cost,
+        iterations=solution.iterations + sum(r.iterations for r in runs),
+        outcome=best.outcome,
+        detail=best.detail,
+        solver_ms=solution.solver_ms + sum(r.solver_ms for r in runs),
+        history=[*solution.history, best.cost],
+        solver_iterations=solution.solver_iterations + sum(r.solver_iterations for r in runs),
     )
 
 
