@@ -1,12 +1,14 @@
 """Reversible wheels against directional cones: steering travel, metric (21), error, step time.
 
 Run: python benchmarks/reversible.py [--repeats 3] [--layout layouts/imoro_reversible.toml]
+    [--prediction first_order exact]
 
 Each scenario runs with ``[robot] reversible = true`` and ``false`` on the same layout (so both
 have the same limits, wheel_acceleration included), ``--start reference``, the closed loop of
-``swmr plan``. Steering travel is the sum of |angle change| per wheel over the run [rad]. Step
-times are medians over ``--repeats`` rounds, in a shuffled order per round, the first step of a
-run (which sets the solver up) left out.
+``swmr plan`` (its plant: the default, exact), for each ``[planner] prediction``. Steering
+travel is the sum of |angle change| per wheel over the run [rad]. Step times are medians over
+``--repeats`` rounds, in a shuffled order per round, the first step of a run (which sets the
+solver up) left out.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from swmr_cli.reference import resample
 from swmr_cli.simulate import Simulation, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
+PREDICTIONS = ("first_order", "exact")
 
 
 def back_and_forth(tau: float) -> np.ndarray:
@@ -64,34 +67,42 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--layout", default=str(ROOT / "layouts" / "imoro_reversible.toml"))
+    parser.add_argument(
+        "--prediction", nargs="+", default=["first_order", "exact"], choices=PREDICTIONS
+    )
     args = parser.parse_args()
     base = build_model(load_config(args.layout))
-    models = {flag: replace(base, reversible=flag) for flag in (False, True)}
+    models = {
+        (pred, flag): replace(base, reversible=flag, prediction=pred)
+        for pred in args.prediction
+        for flag in (False, True)
+    }
     refs = scenarios(base)
-    runs = [(name, flag) for name in refs for flag in (False, True)]
-    first = {key: simulate(models[key[1]], refs[key[0]], "reference") for key in runs}
-    times: dict[tuple[str, bool], list[float]] = {key: [] for key in runs}
+    runs = [(name, key) for name in refs for key in models]
+    first = {run: simulate(models[run[1]], refs[run[0]], "reference") for run in runs}
+    times: dict[tuple[str, tuple[str, bool]], list[float]] = {run: [] for run in runs}
     rng = random.Random(0)
     for _ in range(args.repeats):
         order = list(runs)
         rng.shuffle(order)
-        for key in order:
-            sim = simulate(models[key[1]], refs[key[0]], "reference")
-            times[key].extend(sim.solve_ms[2:].tolist())  # row 0 is the start, row 1 setup
+        for run in order:
+            sim = simulate(models[run[1]], refs[run[0]], "reference")
+            times[run].extend(sim.solve_ms[2:].tolist())  # row 0 is the start, row 1 setup
     print(f"# {platform.machine()}, python {platform.python_version()}, layout {args.layout}")
     print(f"# {args.repeats} rounds per configuration, shuffled; step times are medians")
     names = ", ".join(base.wheel_names)
     print(
-        f"| scenario | reversible | steering travel [rad] ({names}) | metric (21) | "
-        "max error [m] | stops | median step [ms] |"
+        f"| scenario | prediction | reversible | steering travel [rad] ({names}) | "
+        "metric (21) | max error [m] | stops | median step [ms] |"
     )
-    print("|---|---|---|---|---|---|---|")
-    for name, flag in runs:
-        f = figures(models[flag], first[(name, flag)])
+    print("|---|---|---|---|---|---|---|---|")
+    for name, (pred, flag) in runs:
+        f = figures(models[(pred, flag)], first[(name, (pred, flag))])
         travel = " / ".join(f"{v:.3f}" for v in f["travel"])  # type: ignore[attr-defined]
+        step = np.median(times[(name, (pred, flag))])
         print(
-            f"| {name} | {str(flag).lower()} | {travel} | {f['metric']:.5f} | "
-            f"{f['error']:.4f} | {f['stops']} | {np.median(times[(name, flag)]):.3f} |"
+            f"| {name} | {pred} | {str(flag).lower()} | {travel} | {f['metric']:.5f} | "
+            f"{f['error']:.4f} | {f['stops']} | {step:.3f} |"
         )
 
 

@@ -148,7 +148,7 @@ def test_signed_balls_contain_the_iterate_and_lie_in_its_branches(seed: int) -> 
     assert is_feasible(m, step, d, nu_hat)
     signs = branch_signs(m, d, nu_hat)
     assert np.any(signs[1:] < 0)
-    b, q = iteration_data(m, s, step, nu_hat, signs[1:])
+    b, q = iteration_data(m, s, step, nu_hat, signs=signs[1:])
     A = conic_program(s, step.A_data, b, q).A
     rows = slice(s.ball_row0, s.ball_row0 + 5 * s.ball_count)
 
