@@ -47,7 +47,13 @@ def model_of(
     constraints: list[dict[str, object]] | None = None,
     **planner: object,
 ) -> Model:
-    settings: dict[str, object] = {"tau": 0.01, "horizon": K, "max_iterations": 3}
+    # eq. (19)'s prediction, which the own cost of test_theorems computes (unless told)
+    settings: dict[str, object] = {
+        "tau": 0.01,
+        "horizon": K,
+        "max_iterations": 3,
+        "prediction": "first_order",
+    }
     settings.update(planner)
     doc = {
         "robot": {
@@ -175,15 +181,23 @@ def test_signed_balls_contain_the_iterate_and_lie_in_its_branches(seed: int) -> 
 REVERSAL_CASES = [(0, False), (1, True), (3, True), (4, False), (6, True), (9, False)]
 
 
+@pytest.mark.parametrize("prediction", ["first_order", "exact"])
 @pytest.mark.parametrize(("seed", "tight"), REVERSAL_CASES)
 def test_iterates_stay_feasible_and_g_never_increases_across_reversals(
-    seed: int, tight: bool
+    seed: int, tight: bool, prediction: str
 ) -> None:
     """Algorithm 1 from a plan whose wheels reverse inside the horizon, on random layouts:
     every accepted iterate meets the steering limit on the wheel's line (own check, true
-    delta) and the speed limit, g (own formula) never increases, and the reversals stay."""
+    delta) and the speed limit, g never increases (the own formula of eq. 19 for the
+    first-order prediction, the library's exact cost for the exact one), and the reversals
+    stay."""
     pos, nu0, pose0, ref, vmax = make_case(seed, tight)
-    m = model_of(pos, constraints=[{"type": "wheel_speed", "max": float(vmax)}], max_iterations=8)
+    m = model_of(
+        pos,
+        constraints=[{"type": "wheel_speed", "max": float(vmax)}],
+        max_iterations=8,
+        prediction=prediction,
+    )
     s, step, d = step_of(m, nu0, pose0, ref)
     rng = np.random.default_rng(seed + 7)
     nu_init = reversing_plan(nu0, rng)
@@ -194,14 +208,16 @@ def test_iterates_stay_feasible_and_g_never_increases_across_reversals(
     solver = SubproblemSolver(s, default_backend())
     sol = algorithm1(m, s, step, solver, nu_init, d, trace=trace)
     assert len(trace) >= 2
-    previous = own_cost(nu0, nu_init, pose0, ref)
+    first_order = prediction == "first_order"
+    previous = own_cost(nu0, nu_init, pose0, ref) if first_order else trace[0].cost_hat
     for rec in trace:
         pr = branch_products(nu0, rec.nu_next, pos)
         assert on_a_line(pr)
         assert np.all(np.linalg.norm(own_wheels(rec.nu_next, pos), axis=-1) <= vmax)
-        g = own_cost(nu0, rec.nu_next, pose0, ref)
+        g = own_cost(nu0, rec.nu_next, pose0, ref) if first_order else rec.cost_next
         assert g <= previous * (1 + 1e-12) + 1e-15
-        assert g == pytest.approx(rec.cost_next, rel=1e-9, abs=1e-12)
+        if first_order:
+            assert g == pytest.approx(rec.cost_next, rel=1e-9, abs=1e-12)
         previous = g
     assert sol.history == sorted(sol.history, reverse=True)
     assert np.any(branch_products(nu0, sol.nu, pos) < 0)  # some wheel still reverses
