@@ -91,7 +91,11 @@ def starter_layout(name: str, layout: str, **dims: float) -> str:
         "# Convex constraints (plugins of swmr.constraints), one [[constraints]] table each:\n"
         "# wheel_speed bounds every wheel's ground speed [m/s]; `swmr plugins` lists\n"
         "# chassis_velocity, acceleration, velocity_direction and any installed plugin.\n"
-        "[[constraints]]\n" + tomli_w.dumps({"type": "wheel_speed", "max": 3.0}),
+        "[[constraints]]\n" + tomli_w.dumps({"type": "wheel_speed", "max": 3.0}) + "\n",
+        "# wheel_acceleration bounds every wheel's change of velocity [m/s^2]: the wheels\n"
+        "# may reverse their drives instead of steering through pi ([robot] reversible, on\n"
+        "# by default), and this bounds how fast (+3 to -3 m/s in 0.2 s).\n"
+        "[[constraints]]\n" + tomli_w.dumps({"type": "wheel_acceleration", "max": 30.0}),
     ]
     text = "".join(parts)
     import tomllib
