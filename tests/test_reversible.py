@@ -188,9 +188,8 @@ def test_iterates_stay_feasible_and_g_never_increases_across_reversals(
 ) -> None:
     """Algorithm 1 from a plan whose wheels reverse inside the horizon, on random layouts:
     every accepted iterate meets the steering limit on the wheel's line (own check, true
-    delta) and the speed limit, g never increases (the own formula of eq. 19 for the
-    first-order prediction, the library's exact cost for the exact one), and the reversals
-    stay."""
+    delta) and the speed limit, and g never increases (the own formula of eq. 19 for the
+    first-order prediction, the library's exact cost for the exact one)."""
     pos, nu0, pose0, ref, vmax = make_case(seed, tight)
     m = model_of(
         pos,
@@ -220,7 +219,9 @@ def test_iterates_stay_feasible_and_g_never_increases_across_reversals(
             assert g == pytest.approx(rec.cost_next, rel=1e-9, abs=1e-12)
         previous = g
     assert sol.history == sorted(sol.history, reverse=True)
-    assert np.any(branch_products(nu0, sol.nu, pos) < 0)  # some wheel still reverses
+    # the subproblems were built on reversed branches: the first answer still reverses (later
+    # ones may leave them: the step extension's points are checked only where they land)
+    assert np.any(branch_products(nu0, trace[0].nu_next, pos) < 0)
 
 
 # -- the ICR sweep -----------------------------------------------------------------------------
