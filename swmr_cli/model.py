@@ -139,9 +139,25 @@ class Model:
         return evaluations
 
     def with_settings(self, **changes: object) -> Model:
-        """A copy with some settings replaced (e.g. ``K``, ``max_iterations``, ``rho``)."""
+        """A copy with some settings replaced (e.g. ``K``, ``max_iterations``, ``rho``).
+
+        Raises:
+            ConfigError: a ``prediction``, ``plant`` or ``contraction`` that does not exist.
+        """
         from dataclasses import replace
 
+        from .motion import PLANTS, PREDICTIONS
+
+        for name, allowed in (
+            ("prediction", PREDICTIONS),
+            ("plant", PLANTS),
+            ("contraction", ("ball", "cone")),
+        ):
+            if name in changes and changes[name] not in allowed:
+                raise ConfigError(
+                    f"{changes[name]!r} is not a {name}; use one of {', '.join(allowed)}",
+                    field=f"planner.{name}",
+                )
         return replace(self, **changes)  # type: ignore[arg-type]
 
 

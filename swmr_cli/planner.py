@@ -185,6 +185,7 @@ class Planner:
         a.flags.writeable = False
         self._state = WheelState(m, v.copy(), a, np.where(signed_speeds(z0, a) < 0, -1.0, 1.0))
         self._psi: float | None = None  # the last pose's yaw, to unwrap the next one
+        self._tail_s = 0.0  # recent time from Algorithm 1's end to the step's [s]
         if hasattr(self, "_structure"):  # a new solver session: a reset replays a fresh start
             self._solver = self._new_solver()
 
@@ -287,6 +288,8 @@ class Planner:
                 start.plan, None, status(start.first, start.final, detail), t0, start.angles
             )
         assert start.step is not None and start.directions is not None
+        # what follows Algorithm 1 (the reversal and stop pricing, the commit) counts too
+        until = None if deadline is None else deadline - self._tail_s
         solution = algorithm1(
             m,
             self._structure,
@@ -294,17 +297,21 @@ class Planner:
             self._solver,
             start.plan,
             start.directions,
-            deadline,
+            until,
             trace,
         )
-        reversed_ = price_reversal(p, start, solution, self._solver)
+        ended = time.perf_counter()
+        reversed_ = price_reversal(p, start, solution, self._solver, until)
         if reversed_ is not None:
             solution = reversed_
         stopped = price_stop(p, start, solution)
         if stopped is not None:
             solution = stopped
         text = status(start.first, solution.outcome, solution.detail)
-        return self._finish(solution.nu, solution, text, t0)
+        result = self._finish(solution.nu, solution, text, t0)
+        # the longest recent tail, decaying by a tenth a period
+        self._tail_s = max(time.perf_counter() - ended, 0.9 * self._tail_s)
+        return result
 
     def _finish(
         self,

@@ -128,6 +128,12 @@ class SubproblemSolver:
         self.backend = backend
         self.reuse = reuse
         self.options = options
+        #: The longest recent work after a solve in one iteration (backoff, exact checks,
+        #: step extension) [s], decaying by a tenth per iteration: the time kept back from
+        #: each subproblem's limit (at least :data:`POST_SOLVE_RESERVE`).
+        self.post_s = POST_SOLVE_RESERVE
+        #: The same for one exact check of a candidate (complete, g, is_feasible) [s].
+        self.check_s = 0.0
         self._session: SolverSession | None = None
         self._A_data: Array | None = None
 
@@ -286,6 +292,11 @@ def terms_satisfied(
     return True
 
 
+def _late(deadline: float | None, need: float) -> bool:
+    """Work taking ``need`` seconds [s] would not end before ``deadline`` (never without one)."""
+    return deadline is not None and time.perf_counter() + need >= deadline
+
+
 #: Points tried on the ray beyond an accepted answer: t*, then halfway back to 1 each time.
 EXTENSION_TRIES = 3
 
@@ -341,18 +352,24 @@ def _extended(
     cand: Array,
     g_c: float,
     deadline: float | None,
+    check_s: float = 0.0,
 ) -> tuple[Array, float]:
     """The best point found beyond ``cand`` on the ray from ``nu_hat`` through it.
 
-    g is a convex quadratic along the ray (the errors are affine in nu), so two values and
-    g_hat give its minimiser t* exactly. The first try is t*; after a miss, halfway back to 1
+    With the first-order prediction g is a convex quadratic along the ray (the errors are
+    affine in nu), so two values and g_hat give its minimiser t* exactly; with the exact
+    prediction it is nearly one (the fit is off by about 1e-4 relative at t = 4), so t* is an
+    estimate there. The first try is t*; after a miss, halfway back to 1
     or just short of where the ray leaves a steering cone if that comes first, then halfway
     back to 1 again, up to :data:`EXTENSION_TRIES` points. A point is taken only if it lowers
     g further and passes the exact check of P^K (so the iterate stays strictly feasible and g
     falls). The
     contracted set bounds the solver's step; P^K often allows more along the same direction.
-    No try starts within half of :data:`POST_SOLVE_RESERVE` of the deadline.
+    With a deadline, nothing starts that would not end before it: the estimate for one
+    check of a candidate is ``check_s`` [s], the fit costs about one.
     """
+    if _late(deadline, 2.0 * check_s):
+        return cand, g_c
     d = cand - nu_hat
     g2 = cost_value(step, complete(model, step, nu_hat + 2.0 * d))
     curv = 0.5 * (g2 - 2.0 * g_c + g_hat)
@@ -366,13 +383,15 @@ def _extended(
     for attempt in range(EXTENSION_TRIES):
         if t <= 1.0 + 1e-3:
             break
-        if deadline is not None and time.perf_counter() >= deadline - 0.5 * POST_SOLVE_RESERVE:
+        if _late(deadline, check_s):
             break
         nu_t = nu_hat + t * d
         g_t = cost_value(step, complete(model, step, nu_t))
         if g_t < g_c and is_feasible(model, step, directions, nu_t):
             return nu_t, g_t
         if attempt == 0:
+            if _late(deadline, 2.0 * check_s):
+                break
             # t* misses: most misses are a steering cone, so stop short of the first one the
             # ray leaves (tried first only after a miss: t* passes in most periods)
             reach = _steering_reach(model, directions, nu_hat, cand)
@@ -426,8 +445,9 @@ def algorithm1(
     first_signs = np.ones(model.N)
     for _ in range(model.max_iterations):
         limit = None
+        reserve = max(POST_SOLVE_RESERVE, solver.post_s)
         if deadline is not None:
-            limit = deadline - time.perf_counter() - POST_SOLVE_RESERVE
+            limit = deadline - time.perf_counter() - reserve
             if limit <= 0.0:
                 outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
                 break
@@ -456,7 +476,7 @@ def algorithm1(
         if A_iter is not None:
             A_pending = A_iter
         if deadline is not None:  # what was built above counts against the budget too
-            limit = deadline - time.perf_counter() - POST_SOLVE_RESERVE
+            limit = deadline - time.perf_counter() - reserve
             if limit <= 0.0:
                 outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
                 break
@@ -477,11 +497,17 @@ def algorithm1(
                 trace.append(IterationRecord(kept, None, kept, g_hat, None, g_hat, 0.0))
             break
         assert result.x is not None
+        solved_at = time.perf_counter()
         nu_new = result.x[: 3 * K].reshape(K, 3)
         g_new = float("nan")
         accepted = None
         descent_seen = False
+        cut = False
         for t_len in BACKOFF:
+            if t_len != 1.0 and _late(deadline, solver.check_s):
+                cut = True  # no time for another candidate: the last iterate stands
+                break
+            started = time.perf_counter()
             cand = nu_new if t_len == 1.0 else nu_hat + t_len * (nu_new - nu_hat)
             x_c = complete(model, step, cand)
             g_c = cost_value(step, x_c)
@@ -489,19 +515,28 @@ def algorithm1(
                 g_new = g_c
             if g_c <= g_hat:
                 descent_seen = True
-                if is_feasible(model, step, directions, cand):
+                ok = is_feasible(model, step, directions, cand)
+                solver.check_s = max(time.perf_counter() - started, 0.9 * solver.check_s)
+                if ok:
                     accepted = (cand, g_c, t_len)
                     break
         if accepted is None:
-            # no-descent: every step length raised g (the answer is at solver noise)
-            outcome, detail = Outcome.KEPT, "infeasible" if descent_seen else "no_descent"
+            solver.post_s = max(time.perf_counter() - solved_at, 0.9 * solver.post_s)
+            if cut:
+                outcome, detail = Outcome.TIME_BUDGET, None
+            else:  # no-descent: every step length raised g (the answer is at solver noise)
+                outcome, detail = Outcome.KEPT, "infeasible" if descent_seen else "no_descent"
             if trace is not None:
                 kept = nu_hat.copy()
                 trace.append(IterationRecord(kept, nu_new.copy(), kept, g_hat, g_new, g_hat, 0.0))
             break
         cand, g_c, t_len = accepted
-        if t_len == 1.0 and model.step_extension > 1.0:
-            cand, g_c = _extended(model, step, directions, nu_hat, g_hat, cand, g_c, deadline)
+        extend = model.step_extension > 1.0 and result.status is not SolveStatus.MAX_TIME
+        if t_len == 1.0 and extend:
+            cand, g_c = _extended(
+                model, step, directions, nu_hat, g_hat, cand, g_c, deadline, solver.check_s
+            )
+        solver.post_s = max(time.perf_counter() - solved_at, 0.9 * solver.post_s)
         d = cand - nu_hat
         du = d.copy()
         du[1:] -= d[:-1]  # u-space step: u^k = nu^k - nu^(k-1), nu^0 fixed
@@ -517,12 +552,12 @@ def algorithm1(
         history.append(g_hat)
         if t_len < 1.0:
             outcome, detail = Outcome.BACKOFF, None
+        if result.status is SolveStatus.MAX_TIME:  # the budget's doing, whatever it gained
+            outcome, detail = Outcome.TIME_BUDGET, "solver_cut"
+            break
         if size <= model.tolerance or gained <= model.cost_tolerance * g_hat:
             outcome, detail = Outcome.CONVERGED, None
             break
         if t_len == 1.0:
             outcome, detail = Outcome.MAX_ITERATIONS, None
-        if result.status is SolveStatus.MAX_TIME:
-            outcome, detail = Outcome.TIME_BUDGET, "solver_cut"
-            break
     return Solution(nu_hat, g_hat, iterations, outcome, detail, 1e3 * solver_s, history, ipm)

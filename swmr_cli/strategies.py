@@ -24,7 +24,6 @@ from .kinematics import STOP_SPEED, steer_rotations, wrap_half_pi
 from .model import Model
 from .solve import (
     CHECK_TIGHTEN,
-    SOLVER_TOLERANCE,
     Solution,
     SubproblemSolver,
     algorithm1,
@@ -367,7 +366,7 @@ def price_stop(p: Period, start: Start, solution: Solution) -> Solution | None:
     m = p.model
     stop = np.zeros((m.K, 3))
     g_stop = cost_value(start.step, complete(m, start.step, stop))
-    if g_stop < solution.cost - SOLVER_TOLERANCE * max(1.0, g_stop) and is_feasible(
+    if g_stop < solution.cost - m.solver_tolerance * max(1.0, g_stop) and is_feasible(
         m, start.step, start.directions, stop
     ):
         failed = solution.outcome is Outcome.SOLVER_FAILED  # the failure stays the news
@@ -420,7 +419,11 @@ def reversed_tails(
 
 
 def price_reversal(
-    p: Period, start: Start, solution: Solution, solver: SubproblemSolver
+    p: Period,
+    start: Start,
+    solution: Solution,
+    solver: SubproblemSolver,
+    deadline: float | None = None,
 ) -> Solution | None:
     """The plan with the wheels whose speed passes near zero reversed, when it costs less.
 
@@ -433,11 +436,17 @@ def price_reversal(
     check, Algorithm 1 runs from it on its own branches; the best answer is taken when it
     lowers g by more than the solver's relative tolerance.
 
+    Args:
+        deadline: When the runs of Algorithm 1 must end (``perf_counter()``); default the
+            period's.
+
     Returns:
         The reversed plan as a solution (its g ends the history), or None to keep ``solution``.
     """
     m = p.model
-    if not m.reversible or m.contraction != "ball" or start.step is None or p.expired():
+    until = p.deadline if deadline is None else deadline
+    late = until is not None and time.perf_counter() >= until
+    if not m.reversible or m.contraction != "ball" or start.step is None or late:
         return None  # the tangent cones of contraction = cone are built about +a only
     assert start.directions is not None
     s = p.state
@@ -458,12 +467,12 @@ def price_reversal(
         if not is_feasible(m, start.step, start.directions, centre):
             continue
         # Algorithm 1 from a feasible plan: every iterate feasible, g non-increasing from there
-        alt = algorithm1(m, p.structure, start.step, solver, centre, start.directions, p.deadline)
+        alt = algorithm1(m, p.structure, start.step, solver, centre, start.directions, until)
         runs.append(alt)
         if best is None or alt.cost < best.cost:
             best = alt
     # any gain beyond rounding is one (relative: g near the reference may be far below 1)
-    if best is None or not best.cost < solution.cost - SOLVER_TOLERANCE * solution.cost:
+    if best is None or not best.cost < solution.cost - m.solver_tolerance * solution.cost:
         return None
     return replace(
         solution,

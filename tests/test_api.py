@@ -340,6 +340,44 @@ class _Slow:
         return result
 
 
+@pytest.mark.parametrize("check_ms", [0.05, 0.15, 0.3])
+def test_the_work_after_each_solve_counts_against_the_budget(
+    imoro: Model, monkeypatch: pytest.MonkeyPatch, check_ms: float
+) -> None:
+    """Every exact check of a candidate costs ``check_ms`` of the fake clock (more than the
+    fixed reserve once it is 0.15 ms or more): the planner learns what the work after a solve
+    costs and keeps that back, so no step ends past its budget."""
+    import swmr_cli.planner
+    import swmr_cli.solve
+    import swmr_cli.strategies
+
+    clock = _Clock()
+    for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
+        monkeypatch.setattr(module, "time", clock)
+    real = swmr_cli.solve.is_feasible
+
+    def slow_check(*args: object) -> bool:
+        clock.now += 1e-3 * check_ms
+        return real(*args)  # type: ignore[arg-type]
+
+    for module in (swmr_cli.solve, swmr_cli.strategies):
+        monkeypatch.setattr(module, "is_feasible", slow_check)
+    model = imoro.with_settings(max_iterations=3, time_budget_ms=2.0, cost_tolerance=0.0)
+    backend = _Slow(clock, cost=0.5e-3, honour=True)
+    ref = swmr.resample(paper_bezier(), model.tau)
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
+    planner = swmr.Planner(model, nu0, backend=backend)  # type: ignore[arg-type]
+    pose = ref[0, 1:4].copy()
+    late = []
+    for k in range(12):
+        res = planner.step(pose, swmr.window(ref, k, model.K))
+        if k >= 2:  # the first periods learn the cost of a check
+            late.append(res.solve_ms - 2.0)
+        assert res.iterations >= 1 and swmr.Status.parse(res.status).feasible_command
+        pose = swmr.integrate(pose, res.nu[1], model.tau)
+    assert max(late) <= 1e-9, late
+
+
 @pytest.mark.parametrize("honour", [True, False])
 def test_the_budget_counts_every_solve(
     imoro: Model, monkeypatch: pytest.MonkeyPatch, honour: bool

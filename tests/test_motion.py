@@ -340,3 +340,11 @@ def test_prediction_flag_overrides_the_layout(tmp_path: Path) -> None:
     )  # fmt: skip
     assert code == 2 and len(text.strip().splitlines()) == 1 and "--prediction" in text
     assert not (tmp_path / "q.csv").exists()
+
+
+@pytest.mark.parametrize("name", ["prediction", "plant", "contraction"])
+def test_with_settings_refuses_an_unknown_mode(imoro: Model, name: str) -> None:
+    from swmr_cli.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=name):
+        imoro.with_settings(**{name: "exactt"})
