@@ -45,6 +45,24 @@ from .summary import (
     summary_rows,
 )
 
+#: The options of ``plan`` and ``bench`` that choose the motion model (see motion.py).
+PlantOption = Annotated[
+    str,
+    typer.Option(
+        "--plant",
+        help="How the simulated robot moves over a period: exact (the SE(2) exponential, an "
+        "arc) or euler (forward Euler, the paper's setting).",
+    ),
+]
+PredictionOption = Annotated[
+    str | None,
+    typer.Option(
+        "--prediction",
+        help="Override planner.prediction: exact (the plant's arcs along the plan's "
+        "headings) or first_order (eq. 19, the paper's).",
+    ),
+]
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
@@ -288,22 +306,8 @@ def plan(
             "buys (one extra closed-loop run per binding limit; no extra files).",
         ),
     ] = False,
-    plant: Annotated[
-        str,
-        typer.Option(
-            "--plant",
-            help="How the simulated robot moves over a period: exact (the SE(2) exponential, an "
-            "arc) or euler (forward Euler, the paper's setting).",
-        ),
-    ] = "exact",
-    prediction: Annotated[
-        str | None,
-        typer.Option(
-            "--prediction",
-            help="Override planner.prediction: exact (the plant's arcs along the plan's "
-            "headings) or first_order (eq. 19, the paper's).",
-        ),
-    ] = None,
+    plant: PlantOption = "exact",
+    prediction: PredictionOption = None,
 ) -> None:
     """Plan a closed-loop run of LAYOUT along a reference and write the plan.
 
@@ -316,9 +320,7 @@ def plan(
     unwrapped: list[str] = []
     try:
         config, model = _load(layout)
-        model = model.with_settings(plant=_plant(plant))
-        if prediction is not None:
-            model = model.with_settings(prediction=_prediction(prediction))
+        model = _motion(model, plant, prediction)
         if iterations is not None:
             model = model.with_settings(max_iterations=iterations)
         if horizon is not None:
@@ -429,22 +431,22 @@ def _explain(
         sensitivity(model, figures, rows, progress=progress)
 
 
-def _plant(value: str) -> str:
-    """The --plant value, checked (a bad one is a one-line error, exit 2)."""
-    from .motion import PLANTS
+def _motion(model: Model, plant: str, prediction: str | None) -> Model:
+    """The model with the --plant and --prediction values, checked (a bad one is a one-line
+    error naming the option, exit 2)."""
+    from .motion import PLANTS, PREDICTIONS
 
-    if value not in PLANTS:
-        raise ConfigError(f"{value!r} is not a plant; use exact or euler", field="--plant")
-    return value
-
-
-def _prediction(value: str) -> str:
-    """The --prediction value, checked (a bad one is a one-line error, exit 2)."""
-    if value not in ("exact", "first_order"):
-        raise ConfigError(
-            f"{value!r} is not a prediction; use exact or first_order", field="--prediction"
-        )
-    return value
+    for option, value, allowed in (
+        ("--plant", plant, PLANTS),
+        ("--prediction", prediction, PREDICTIONS),
+    ):
+        if value is not None and value not in allowed:
+            what = option.lstrip("-")
+            raise ConfigError(
+                f"{value!r} is not a {what}; use {' or '.join(allowed)}", field=option
+            )
+    model = model.with_settings(plant=plant)
+    return model if prediction is None else model.with_settings(prediction=prediction)
 
 
 _NO_UNWRAP_HELP = "Keep the reference's psi as written (a jump above pi is then a fast turn)."
@@ -1082,22 +1084,8 @@ def bench_cmd(
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or table.")] = False,
     no_unwrap: Annotated[bool, typer.Option("--no-unwrap", help=_NO_UNWRAP_HELP)] = False,
-    plant: Annotated[
-        str,
-        typer.Option(
-            "--plant",
-            help="How the simulated robot moves over a period: exact (the SE(2) exponential, an "
-            "arc) or euler (forward Euler, the paper's setting).",
-        ),
-    ] = "exact",
-    prediction: Annotated[
-        str | None,
-        typer.Option(
-            "--prediction",
-            help="Override planner.prediction: exact (the plant's arcs along the plan's "
-            "headings) or first_order (eq. 19, the paper's).",
-        ),
-    ] = None,
+    plant: PlantOption = "exact",
+    prediction: PredictionOption = None,
 ) -> None:
     """Run the planner and the paper's baselines on one closed loop, timed side by side.
 
@@ -1111,9 +1099,7 @@ def bench_cmd(
     shown = err if piped else out  # with -o - the table goes to stderr
     try:
         config, model = _load(layout)
-        model = model.with_settings(plant=_plant(plant))
-        if prediction is not None:
-            model = model.with_settings(prediction=_prediction(prediction))
+        model = _motion(model, plant, prediction)
         counts = _int_list(iterations, "--iterations")
         chosen = None if methods is None else [m.strip() for m in methods.split(",") if m.strip()]
         try:
