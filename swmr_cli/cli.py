@@ -19,7 +19,7 @@ from rich.table import Table
 
 from . import __version__
 from .config import Config, load_config
-from .errors import ConfigError, PluginError, ReferenceFileError, SwmrError
+from .errors import ConfigError, PluginError, ReferenceFileError, SwmrError, Terminated
 from .explain import binding_lines, sensitivity
 from .model import Model, build_model
 from .planio import (
@@ -1274,8 +1274,9 @@ def version() -> None:
 
 
 def _terminated(signum: int, _frame: object) -> None:
-    """SIGTERM as an exit that unwinds: writers remove their temporary files on the way."""
-    raise SystemExit(128 + signum)
+    """SIGTERM as an exit that unwinds: writers remove their temporary files on the way (and
+    plugin wrappers let it through, see ``errors.STOPPING``)."""
+    raise Terminated(128 + signum)
 
 
 def main() -> None:

@@ -28,7 +28,7 @@ import scipy.sparse as sp
 
 from . import motion
 from .backends import ConeKind, ConeSpec, ConicProgram
-from .errors import PluginError
+from .errors import STOPPING, PluginError
 from .expressions import Cone, Horizon, Square
 from .kinematics import steer_rotations
 from .model import Model
@@ -664,7 +664,7 @@ def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
         try:
             squares = list(term.squares(h))
         except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-            if isinstance(err, KeyboardInterrupt):
+            if isinstance(err, STOPPING):
                 raise
             problem = f"failed in squares(): {type(err).__name__}: {err}"
             raise model.blame("cost", i, problem) from None
@@ -682,7 +682,7 @@ def _term_blocks_one(model: Model, t: int, h: Horizon) -> list[Block]:
     except PluginError as err:
         raise model.blame("constraint", t, err.message) from None
     except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-        if isinstance(err, KeyboardInterrupt):
+        if isinstance(err, STOPPING):
             raise
         problem = f"failed in cones(): {type(err).__name__}: {err}"
         raise model.blame("constraint", t, problem) from None

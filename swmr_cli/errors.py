@@ -48,3 +48,13 @@ class StateError(SwmrError):
 
 class SolverError(SwmrError):
     """A solver backend failed (raised, panicked or could not set up); its error is wrapped."""
+
+
+class Terminated(SystemExit):
+    """The process was told to stop (SIGTERM); it unwinds so writers remove their temporary
+    files, and no plugin is blamed for it."""
+
+
+#: What plugin code is never blamed for: the user or the system stopping the process. Every
+#: wrapper that turns a plugin's failure into a PluginError lets these through.
+STOPPING: tuple[type[BaseException], ...] = (KeyboardInterrupt, Terminated)

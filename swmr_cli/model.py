@@ -10,7 +10,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from .config import Config, TermSpec, Wheel, format_validation_error, wheel_problem
-from .errors import ConfigError, PluginError
+from .errors import STOPPING, ConfigError, PluginError
 from .kinematics import characteristic_matrices
 from .registry import find, resolve
 from .terms import (
@@ -129,7 +129,7 @@ class Model:
         try:
             evaluations = list(self.constraints[index].evaluate(traj))
         except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-            if isinstance(err, KeyboardInterrupt):
+            if isinstance(err, STOPPING):
                 raise
             problem = f"failed in evaluate(): {type(err).__name__}: {err}"
             raise self.blame("constraint", index, problem) from None
@@ -189,7 +189,7 @@ def _term(
     except ValueError as err:  # the plugin's own word on options that do not fit this robot
         raise ConfigError(str(err), source=source, field=field) from None
     except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-        if isinstance(err, KeyboardInterrupt):
+        if isinstance(err, STOPPING):
             raise
         raise PluginError(
             f"plugin {spec.type!r} from {found.distribution} {found.version} failed to start: "
@@ -233,7 +233,7 @@ def _layout_wheels(config: Config, source: str) -> list[Wheel]:
             field="robot.layout",
         ) from None
     except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-        if isinstance(err, KeyboardInterrupt):
+        if isinstance(err, STOPPING):
             raise
         raise PluginError(
             f"layout {spec.type!r} from {found.distribution} {found.version} failed: "

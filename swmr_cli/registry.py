@@ -10,7 +10,7 @@ from importlib.metadata import EntryPoint, entry_points
 from types import UnionType
 from typing import Annotated, Any, Union, get_args, get_origin
 
-from .errors import PluginError
+from .errors import STOPPING, PluginError
 
 GROUPS = ("swmr.constraints", "swmr.costs", "swmr.layouts")
 #: The environment variable naming the third-party distributions whose plugins load.
@@ -108,7 +108,7 @@ def load(found: Found) -> Any:
     try:
         return found.entry_point.load()
     except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-        if isinstance(err, KeyboardInterrupt):
+        if isinstance(err, STOPPING):
             raise
         raise PluginError(
             f"plugin {found.name!r} from {found.distribution} {found.version} failed to import: "

@@ -23,7 +23,7 @@ from .compile import (
     relinearise,
     step_directions_rows,
 )
-from .errors import SolverError
+from .errors import STOPPING, SolverError
 from .kinematics import STOP_SPEED, steer_rotations
 from .model import Model
 from .status import Outcome
@@ -280,7 +280,7 @@ def terms_satisfied(
         try:
             ok = bool(term.satisfied(traj, margin))
         except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-            if isinstance(err, KeyboardInterrupt):
+            if isinstance(err, STOPPING):
                 raise
             method = (
                 "evaluate()" if type(term).satisfied is ConstraintTerm.satisfied else "satisfied()"

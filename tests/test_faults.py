@@ -205,6 +205,29 @@ def test_plugin_calling_sys_exit_is_a_plugin_error(imoro: Model) -> None:
         swmr.Planner(model)
 
 
+@pytest.mark.parametrize("where", ["cones", "satisfied"])
+def test_sigterm_inside_plugin_code_unwinds_and_blames_no_plugin(imoro: Model, where: str) -> None:
+    """SIGTERM becomes errors.Terminated (cli's handler); arriving while a plugin runs, it goes
+    through the plugin wrappers (building the program, the exact check) instead of becoming
+    a PluginError, so the process exits 143 and removes its temporary files."""
+    from swmr_cli.errors import Terminated
+
+    class Stopped(_Bad):
+        def cones(self, h: Horizon) -> list[Any]:
+            if where == "cones":
+                raise Terminated(143)
+            return []
+
+        def satisfied(self, traj: Any, margin: float) -> bool:
+            raise Terminated(143)
+
+    term = Stopped(Stopped.Options(), imoro.positions, imoro.wheel_names)
+    model = imoro.with_settings(constraints=(*imoro.constraints, term))
+    ref = swmr.resample(paper_bezier(), model.tau)
+    with pytest.raises(Terminated):
+        swmr.simulate(model, ref, "reference")
+
+
 def test_plan_mostly_failed_warns_and_exits_1(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
