@@ -14,7 +14,14 @@ from .compile import Structure, build_structure, horizon_for
 from .errors import StateError
 from .kinematics import STOP_SPEED, next_angles, signed_speeds, wheel_velocities, wrap_half_pi
 from .model import Model
-from .solve import IterationRecord, Solution, SubproblemSolver, algorithm1, subproblem_options
+from .solve import (
+    IterationRecord,
+    Solution,
+    SubproblemSolver,
+    algorithm1,
+    learned,
+    subproblem_options,
+)
 from .status import Status, status
 from .strategies import Period, WheelState, first_iterate, price_reversal, price_stop
 from .terms import Array
@@ -289,7 +296,7 @@ class Planner:
             )
         assert start.step is not None and start.directions is not None
         # what follows Algorithm 1 (the reversal and stop pricing, the commit) counts too
-        until = None if deadline is None else deadline - self._tail_s
+        until = None if deadline is None else deadline - 1.5 * self._tail_s
         solution = algorithm1(
             m,
             self._structure,
@@ -309,8 +316,7 @@ class Planner:
             solution = stopped
         text = status(start.first, solution.outcome, solution.detail)
         result = self._finish(solution.nu, solution, text, t0)
-        # the longest recent tail, decaying by a tenth a period
-        self._tail_s = max(time.perf_counter() - ended, 0.9 * self._tail_s)
+        self._tail_s = learned(self._tail_s, time.perf_counter() - ended)
         return result
 
     def _finish(

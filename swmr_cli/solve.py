@@ -128,9 +128,9 @@ class SubproblemSolver:
         self.backend = backend
         self.reuse = reuse
         self.options = options
-        #: The longest recent work after a solve in one iteration (backoff, exact checks,
-        #: step extension) [s], decaying by a tenth per iteration: the time kept back from
-        #: each subproblem's limit (at least :data:`POST_SOLVE_RESERVE`).
+        #: The work after a solve in one iteration (backoff, exact checks, step extension) as
+        #: :func:`learned` tracks it [s]: 1.5 times it (at least :data:`POST_SOLVE_RESERVE`)
+        #: is kept back from each subproblem's limit.
         self.post_s = POST_SOLVE_RESERVE
         #: The same for one exact check of a candidate (complete, g, is_feasible) [s].
         self.check_s = 0.0
@@ -292,6 +292,16 @@ def terms_satisfied(
     return True
 
 
+def learned(estimate: float, sample: float) -> float:
+    """A running estimate of a duration [s] that rises fast and falls slowly: a longer sample
+    moves it halfway, a shorter one a tenth of the way; a sample over 4x the estimate (a
+    collector pause, the machine) counts as 4x, so one spike cannot starve later periods."""
+    if estimate > 0.0:
+        sample = min(sample, 4.0 * estimate)
+    weight = 0.5 if sample > estimate else 0.1
+    return estimate + weight * (sample - estimate)
+
+
 def _late(deadline: float | None, need: float) -> bool:
     """Work taking ``need`` seconds [s] would not end before ``deadline`` (never without one)."""
     return deadline is not None and time.perf_counter() + need >= deadline
@@ -445,9 +455,13 @@ def algorithm1(
     first_signs = np.ones(model.N)
     for _ in range(model.max_iterations):
         limit = None
-        reserve = max(POST_SOLVE_RESERVE, solver.post_s)
+        reserve = max(POST_SOLVE_RESERVE, 1.5 * solver.post_s)
         if deadline is not None:
-            limit = deadline - time.perf_counter() - reserve
+            left = deadline - time.perf_counter()
+            # the first solve of a period keeps the plan tracking: it may take up to half of
+            # what is left when the usual reserve would leave it nothing
+            reserve = min(reserve, 0.5 * left) if not iterations else reserve
+            limit = left - reserve
             if limit <= 0.0:
                 outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
                 break
@@ -504,7 +518,7 @@ def algorithm1(
         descent_seen = False
         cut = False
         for t_len in BACKOFF:
-            if t_len != 1.0 and _late(deadline, solver.check_s):
+            if t_len != 1.0 and _late(deadline, 1.5 * solver.check_s):
                 cut = True  # no time for another candidate: the last iterate stands
                 break
             started = time.perf_counter()
@@ -516,12 +530,12 @@ def algorithm1(
             if g_c <= g_hat:
                 descent_seen = True
                 ok = is_feasible(model, step, directions, cand)
-                solver.check_s = max(time.perf_counter() - started, 0.9 * solver.check_s)
+                solver.check_s = learned(solver.check_s, time.perf_counter() - started)
                 if ok:
                     accepted = (cand, g_c, t_len)
                     break
         if accepted is None:
-            solver.post_s = max(time.perf_counter() - solved_at, 0.9 * solver.post_s)
+            solver.post_s = learned(solver.post_s, time.perf_counter() - solved_at)
             if cut:
                 outcome, detail = Outcome.TIME_BUDGET, None
             else:  # no-descent: every step length raised g (the answer is at solver noise)
@@ -534,9 +548,9 @@ def algorithm1(
         extend = model.step_extension > 1.0 and result.status is not SolveStatus.MAX_TIME
         if t_len == 1.0 and extend:
             cand, g_c = _extended(
-                model, step, directions, nu_hat, g_hat, cand, g_c, deadline, solver.check_s
+                model, step, directions, nu_hat, g_hat, cand, g_c, deadline, 1.5 * solver.check_s
             )
-        solver.post_s = max(time.perf_counter() - solved_at, 0.9 * solver.post_s)
+        solver.post_s = learned(solver.post_s, time.perf_counter() - solved_at)
         d = cand - nu_hat
         du = d.copy()
         du[1:] -= d[:-1]  # u-space step: u^k = nu^k - nu^(k-1), nu^0 fixed

@@ -378,6 +378,46 @@ def test_the_work_after_each_solve_counts_against_the_budget(
     assert max(late) <= 1e-9, late
 
 
+def test_one_slow_period_does_not_starve_the_next(
+    imoro: Model, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """One exact check after a solve takes 5 ms (a collector pause, a loaded machine) in
+    period 3: the learned reserve does not then keep later periods from solving (every
+    period from 4 on solves), and the step over its budget says so."""
+    import swmr_cli.planner
+    import swmr_cli.solve
+    import swmr_cli.strategies
+
+    clock = _Clock()
+    for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
+        monkeypatch.setattr(module, "time", clock)
+    real = swmr_cli.solve.is_feasible
+    period = {"k": 0, "calls": 0}
+
+    def check(*args: object) -> bool:
+        period["calls"] += 1
+        # period 3's second check: the first solve's answer (the first is the warm start's)
+        clock.now += 5e-3 if (period["k"], period["calls"]) == (3, 2) else 0.05e-3
+        return real(*args)  # type: ignore[arg-type]
+
+    for module in (swmr_cli.solve, swmr_cli.strategies):
+        monkeypatch.setattr(module, "is_feasible", check)
+    model = imoro.with_settings(max_iterations=3, time_budget_ms=2.0)
+    backend = _Slow(clock, cost=0.5e-3, honour=True)
+    ref = swmr.resample(paper_bezier(), model.tau)
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
+    planner = swmr.Planner(model, nu0, backend=backend)  # type: ignore[arg-type]
+    pose = ref[0, 1:4].copy()
+    for k in range(12):
+        period["k"], period["calls"] = k, 0
+        res = planner.step(pose, swmr.window(ref, k, model.K))
+        if k == 3:
+            assert res.over_budget
+        if k >= 4:
+            assert res.iterations >= 1 and "no_solve" not in res.status, (k, res.status)
+        pose = swmr.integrate(pose, res.nu[1], model.tau)
+
+
 @pytest.mark.parametrize("honour", [True, False])
 def test_the_budget_counts_every_solve(
     imoro: Model, monkeypatch: pytest.MonkeyPatch, honour: bool
