@@ -555,9 +555,7 @@ def _plugin_block(
     return pos, cols[pos].astype(np.int64), local[rows[pos]]
 
 
-def _ball_map(
-    model: Model, rotations: tuple[Array, Array], previous_only: bool = False
-) -> Matrix:
+def _ball_map(model: Model, rotations: tuple[Array, Array], previous_only: bool = False) -> Matrix:
     """Linear map nu_hat -> -(w, R' w) of every ball, in ball order.
 
     For ball (j, k, n): w = H_n nu_hat^(k-1) + R_j H_n nu_hat^k (eq. 15 expanded);
@@ -711,18 +709,20 @@ def relinearise(model: Model, s: Structure, step: StepData, nu_hat: Array) -> tu
     if K < 2:
         return A_data, b
     h = step.horizon
-    nus = np.concatenate([h.nu0[None], nu_hat[:-1]])  # nu^0..nu^(K-1)
-    headings = h.pose0[2] + tau * np.concatenate([[0.0], np.cumsum(nus[:-1, 2])])
-    _, J_v, J_om, J_psi = motion.linearised_moves(headings[1:], nus[1:], tau, model.plant)
+    moved = nu_hat[:-1]  # nu^1..nu^(K-1), the velocities the subproblem moves
+    # psi-hat^1..psi-hat^(K-1) = psi_0 + tau * (omega^0 + ... + omega-hat^(k-1))
+    turn = np.empty(K - 1)
+    turn[0] = h.nu0[2]
+    turn[1:] = moved[:-1, 2]
+    headings = h.pose0[2] + tau * np.cumsum(turn)
+    _, J_v, J_om, J_psi = motion.linearised_moves(headings, moved, tau, model.plant)
     A_data[s.rot_pos] = -J_v.reshape(K - 1, 4)
     A_data[s.dyn_om_pos] = -J_om
     A_data[s.dyn_psi_pos] = -J_psi
-    ref = h.reference
-    # rows e^2..e^K, x and y: F_hat - J_v v_hat = 0, so what stays of the expansion's
-    # constant is -J_om omega_hat + J_psi (psi_r^(k-1) - psi_hat^(k-1))
-    xy = (ref[1:-1, :2] - ref[2:, :2]) - J_om * nus[1:, 2:3]
-    xy += J_psi * (ref[1:-1, 2:3] - headings[1:, None])
-    b[3 : 3 * K].reshape(K - 1, 3)[:, :2] = xy
+    # rows e^2..e^K, x and y: b holds xi_r^(k-1) - xi_r^k; F_hat - J_v v_hat = 0, so what
+    # stays of the expansion's constant is -J_om omega_hat + J_psi (psi_r^(k-1) - psi_hat^(k-1))
+    rows = b[3 : 3 * K].reshape(K - 1, 3)
+    rows[:, :2] += J_psi * (h.reference[1:-1, 2] - headings)[:, None] - J_om * moved[:, 2:3]
     return A_data, b
 
 

@@ -25,7 +25,6 @@ PLANTS: tuple[str, ...] = ("exact", "euler")
 PREDICTIONS: tuple[str, ...] = ("first_order", "exact")
 
 
-
 def arc(t: Array | float) -> tuple[Array, Array]:
     """The entries of V(t): a = sin t / t and b = (1 - cos t) / t (V = [[a, -b], [b, a]]).
 
@@ -101,8 +100,7 @@ def displacement(psi: float, nu: Array, tau: float, plant: str = "euler") -> Arr
     c, s = math.cos(psi), math.sin(psi)
     vx, vy, om = float(nu[0]), float(nu[1]), float(nu[2])
     if plant == "exact":
-        a_, b_ = arc(om * tau)
-        a, b = float(a_), float(b_)
+        a, b = _arc1(om * tau)
         vx, vy = a * vx - b * vy, b * vx + a * vy
     else:
         _check_plant(plant)
@@ -151,9 +149,61 @@ def moves(headings: Array, nus: Array, tau: float, plant: str) -> Array:
 
 def rollout(pose0: Array, nus: Array, tau: float, plant: str) -> Array:
     """Poses after each of the twists ``nus`` (L, 3), held one period each from ``pose0``,
-    with the headings they produce themselves, shape (L, 3) [m, m, rad]."""
+    with the headings they produce themselves, shape (L, 3) [m, m, rad].
+
+    Up to :data:`SMALL` periods the loop runs on Python floats (a planner's horizon: a few
+    microseconds instead of some twenty numpy calls); both paths agree to rounding.
+    """
+    if nus.shape[0] <= SMALL:
+        return np.array(_rollout_small(pose0.tolist(), nus.tolist(), tau, plant)).reshape(-1, 3)
     headings = pose0[2] + tau * np.concatenate([[0.0], np.cumsum(nus[:-1, 2])])
     return np.asarray(pose0 + np.cumsum(moves(headings, nus, tau, plant), axis=0))
+
+
+#: Largest number of periods the motion kernels loop over on Python floats.
+SMALL = 16
+
+
+def _arc1(t: float) -> tuple[float, float]:
+    """:func:`arc` of one float."""
+    if t == 0.0:
+        return 1.0, 0.0
+    half = math.sin(0.5 * t)
+    return math.sin(t) / t, 2.0 * half * half / t
+
+
+def _arc_slope1(t: float) -> tuple[float, float]:
+    """:func:`arc_slope` of one float (the same closed forms and series)."""
+    if abs(t) < _SLOPE_SERIES:
+        u = t * t
+        da = t * (-1.0 / 3.0 + u * (1.0 / 30.0 + u * (-1.0 / 840.0 + u / 45360.0)))
+        return da, 0.5 + u * (-1.0 / 8.0 + u * (1.0 / 144.0 - u / 5760.0))
+    c, s = math.cos(t), math.sin(t)
+    half = math.sin(0.5 * t)
+    t2 = t * t
+    return (t * c - s) / t2, (t * s - 2.0 * half * half) / t2
+
+
+def _rollout_small(
+    pose0: list[float], nus: list[list[float]], tau: float, plant: str
+) -> list[float]:
+    """:func:`rollout` on Python floats, flattened row by row."""
+    if plant != "exact":
+        _check_plant(plant)
+    x0, y0, psi0 = pose0
+    dx = dy = turned = 0.0
+    out: list[float] = []
+    for vx, vy, om in nus:
+        psi = psi0 + tau * turned  # as the numpy path: psi0 + tau * (sum of earlier omegas)
+        if plant == "exact":
+            a, b = _arc1(om * tau)
+            vx, vy = a * vx - b * vy, b * vx + a * vy
+        c, s = math.cos(psi), math.sin(psi)
+        dx += tau * (c * vx - s * vy)
+        dy += tau * (s * vx + c * vy)
+        turned += om
+        out += (x0 + dx, y0 + dy, psi0 + tau * turned)
+    return out
 
 
 def linearised_moves(headings: Array, nus: Array, tau: float, plant: str) -> tuple[Array, ...]:
@@ -168,6 +218,10 @@ def linearised_moves(headings: Array, nus: Array, tau: float, plant: str) -> tup
         J_om (L, 2) by omega [m s/rad]; J_psi (L, 2) by the heading [m/rad].
     """
     L = nus.shape[0]
+    if L <= SMALL:
+        rows = np.array(_linearised_small(headings.tolist(), nus.tolist(), tau, plant))
+        rows = rows.reshape(L, 10)
+        return rows[:, :2], rows[:, 2:6].reshape(L, 2, 2), rows[:, 6:8], rows[:, 8:]
     c, s = np.cos(headings), np.sin(headings)
     vx, vy = nus[:, 0], nus[:, 1]
     J_om = np.zeros((L, 2))
@@ -191,6 +245,33 @@ def linearised_moves(headings: Array, nus: Array, tau: float, plant: str) -> tup
     J_psi = np.empty((L, 2))
     J_psi[:, 0], J_psi[:, 1] = -F[:, 1], F[:, 0]
     return F, J_v, J_om, J_psi
+
+
+def _linearised_small(
+    headings: list[float], nus: list[list[float]], tau: float, plant: str
+) -> list[float]:
+    """:func:`linearised_moves` on Python floats: per period F (2), J_v (4, row-major),
+    J_om (2), J_psi (2), flattened."""
+    exact = plant == "exact"
+    if not exact:
+        _check_plant(plant)
+    out: list[float] = []
+    for psi, (vx, vy, om) in zip(headings, nus, strict=True):
+        c, s = math.cos(psi), math.sin(psi)
+        jx = jy = 0.0
+        if exact:
+            t = om * tau
+            a, b = _arc1(t)
+            da, db = _arc_slope1(t)
+            p, q = tau * (c * a - s * b), tau * (s * a + c * b)
+            dwx, dwy = da * vx - db * vy, db * vx + da * vy
+            jx = tau * tau * (c * dwx - s * dwy)
+            jy = tau * tau * (s * dwx + c * dwy)
+        else:
+            p, q = tau * c, tau * s
+        fx, fy = p * vx - q * vy, q * vx + p * vy
+        out += (fx, fy, p, -q, q, p, jx, jy, -fy, fx)
+    return out
 
 
 def step_map(psi: float, tau: float) -> Array:

@@ -96,6 +96,39 @@ def test_linearised_moves_are_the_derivatives(plant: str) -> None:
     np.testing.assert_allclose(J_psi, (up - down) / (2 * h), atol=1e-9)
 
 
+@pytest.mark.parametrize("plant", ["exact", "euler"])
+def test_small_horizon_kernels_agree_with_the_array_path(
+    plant: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Up to motion.SMALL periods the roll-out and the linearisation loop on Python floats; the
+    numpy path (longer horizons) gives the same numbers, with turn rates of 0, near the arc
+    slope's series switch, and large."""
+    rng = np.random.default_rng(2)
+    for trial in range(200):
+        L = int(rng.integers(1, motion.SMALL + 1))
+        nus = np.column_stack([rng.uniform(-3, 3, (L, 2)), rng.uniform(-30, 30, L)])
+        if trial % 4 == 1:
+            nus[:, 2] = 0.0
+        elif trial % 4 == 2:
+            nus[:, 2] *= 0.5 * motion._SLOPE_SERIES / 30 / TAU * rng.uniform(0.5, 1.5, L)
+        pose0 = rng.uniform(-3, 3, 3)
+        headings = rng.uniform(-3, 3, L)
+        small = (
+            motion.rollout(pose0, nus, TAU, plant),
+            motion.linearised_moves(headings, nus, TAU, plant),
+        )
+        with monkeypatch.context() as mp:
+            mp.setattr(motion, "SMALL", 0)
+            large = (
+                motion.rollout(pose0, nus, TAU, plant),
+                motion.linearised_moves(headings, nus, TAU, plant),
+            )
+        np.testing.assert_allclose(small[0], large[0], rtol=0, atol=1e-13)
+        for a, b in zip(small[1], large[1], strict=True):
+            assert a.shape == b.shape
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+
+
 # -- the exact prediction: a convex subproblem per iterate, and descent -----------------------
 def own_exact_cost(nu0: np.ndarray, nu: np.ndarray, pose0: np.ndarray, ref: np.ndarray) -> float:
     """g of eq. (18) with the poses of WPILib's exponential along the plan's own headings."""
