@@ -269,6 +269,54 @@ def test_clarabel_failures_become_solver_errors(monkeypatch: pytest.MonkeyPatch)
         session.solve()
 
 
+def test_an_updated_clarabel_session_solves_as_one_given_whole_arrays() -> None:
+    """The session sends Clarabel only the entries of A that changed, and b, q as lists: after
+    updates of some entries, of none, of all, and two updates before one solve, every answer is
+    that of a Clarabel solver given every array whole, to rounding (Clarabel scales a partial
+    update in another order; an update keeps the first setup's equilibration, so a solver set
+    up afresh would differ by about 1e-8)."""
+    import clarabel
+    import scipy.sparse as sp
+
+    from swmr_cli.backends import ConeKind, ConeSpec
+    from swmr_cli.backends.clarabel_ import ClarabelBackend, _settings
+
+    rng = np.random.default_rng(5)
+    n, m = 4, 6
+    A = sp.random(m, n, density=0.7, random_state=1, format="csc") + sp.eye(m, n, format="csc")
+    A = sp.csc_matrix(A)
+    P = sp.csc_matrix(np.eye(n))
+    cones = (ConeSpec(ConeKind.NONNEG, 2), ConeSpec(ConeKind.SOC, 4))
+    b = np.array([1.0, 1.0, 2.0, 0.1, 0.1, 0.1])
+
+    A_data, q = A.data.copy(), rng.normal(size=n)
+    session = ClarabelBackend().setup(ConicProgram(P, q, A, b, cones), SolverOptions())
+    settings = _settings(SolverOptions())
+    settings.input_sparse_dropzeros = False
+    whole = clarabel.DefaultSolver(
+        P, q, A, b, [clarabel.NonnegativeConeT(2), clarabel.SecondOrderConeT(4)], settings
+    )
+    for trial in range(12):
+        if trial % 4 == 0:
+            A_data = A_data.copy()
+            A_data[rng.integers(0, A_data.size, 2)] += rng.normal(size=2) * 0.3
+        elif trial % 4 == 1:
+            A_data = A_data + 0.05 * rng.normal(size=A_data.size)
+        elif trial % 4 == 2:  # two updates, one solve: the first one's entries must arrive too
+            first = A_data.copy()
+            first[0] += 0.2
+            session.update(A_data=first)
+            A_data = first.copy()
+            A_data[-1] -= 0.1
+        q = rng.normal(size=n)  # trial 3: A unchanged
+        session.update(A_data=A_data, b=b, q=q)
+        got = session.solve()
+        whole.update(A=A_data.copy(), b=b.copy(), q=q.copy())
+        oracle = whole.solve()
+        assert got.status is SolveStatus.SOLVED and str(oracle.status) == "Solved"
+        np.testing.assert_allclose(got.x, np.asarray(oracle.x), rtol=0, atol=1e-13)
+
+
 def test_solve_result_keeps_only_finite_answers_of_the_right_shape() -> None:
     ok = SolveResult.checked(SolveStatus.SOLVED, [1.0, 2.0], [0.0], 2, 1, 5, 0.1)
     assert ok.usable and ok.x is not None and ok.z is not None

@@ -7,6 +7,7 @@ import time
 from typing import Any
 
 import clarabel
+import numpy as np
 
 from ..errors import SolverError
 from .base import Array, ConeKind, ConicProgram, SolveResult, SolverOptions, SolveStatus
@@ -75,6 +76,7 @@ class ClarabelSession:
                 raise
             raise _wrap("setup", err) from None
         self._pending: dict[str, Any] = {}
+        self._A_sent = np.array(program.A.data, dtype=float)  # A's values as Clarabel has them
 
     def update(
         self, *, A_data: Array | None = None, b: Array | None = None, q: Array | None = None
@@ -87,18 +89,37 @@ class ClarabelSession:
         if q is not None:
             self._pending["q"] = q
 
+    def _data(self) -> tuple[dict[str, Any], tuple[Any, Any] | None]:
+        """The queued numbers as Clarabel's update takes them fastest, and the A entries to
+        record as sent once it has: pyo3 reads a list several times faster than an array,
+        and of A only the entries that changed are sent (a period changes about a tenth of
+        them): the same numbers in a third of the time."""
+        data: dict[str, Any] = {}
+        sent = None
+        for name, values in self._pending.items():
+            if name == "A":
+                changed = np.flatnonzero(values != self._A_sent)
+                if changed.size:
+                    sent = changed, values[changed]
+                    data["A"] = (changed.tolist(), sent[1].tolist())
+            else:
+                data[name] = values.tolist()
+        return data, sent
+
     def solve(self, time_limit: float | None = None) -> SolveResult:
         """Solve with the current numbers; any Clarabel failure becomes a SolverError."""
         started = time.perf_counter()
         limit = math.inf if time_limit is None else time_limit
-        data = self._pending
-        if limit != self._limit:  # the settings keep the last limit otherwise
-            self._settings.time_limit = limit
-            self._limit = limit
-            data["settings"] = self._settings
         try:
+            data, sent = self._data()
+            if limit != self._limit:  # the settings keep the last limit otherwise
+                self._settings.time_limit = limit
+                data["settings"] = self._settings
             if data:
                 self._solver.update(**data)
+                self._limit = limit
+                if sent is not None:
+                    self._A_sent[sent[0]] = sent[1]
             sol = self._solver.solve()
         except BaseException as err:
             if isinstance(err, KeyboardInterrupt | SystemExit):
