@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -303,11 +304,15 @@ def from_rest(p: Period) -> Start:
             return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)
         return Start(First.REST, stop, step, directions, outcome, detail)
 
-    g_rest = cost_value(step, complete(m, step, stop))
+    # plans holding one velocity: x = x0 + T nu, x0 the plan standing still (directions
+    # only change A's step-1 rows, so this serves both small problems)
+    x0, T = plan_map(m, step, hold_basis(K))
+    g_rest = cost_value(step, x0)
     if not g_rest > 0.0:
         return stay(Outcome.IDLE)
+    qp = held_qp(step, x0, T, g_rest)
     # the constant motion the cost likes best among those every constraint term allows
-    target, why = held_motion(p, step, None, g_rest)
+    target, why = held_motion(p, step, None, qp)
     if target is None:
         # a problem proven infeasible means no held motion is allowed: nothing to gain
         failed = why not in ("primal_infeasible", "dual_infeasible")
@@ -325,7 +330,7 @@ def from_rest(p: Period) -> Start:
     if np.all(G @ target >= 0.0):
         drive: Array | None = target
     else:
-        drive, why = held_motion(p, step, G, g_rest)
+        drive, why = held_motion(p, step, G, qp)
     fit = 0.0 if drive is None else (g_rest - held_cost(m, step, drive)) / gain
     init = None if drive is None or fit < DRIVE_FIT else scaled_hold(p, drive, step, directions)
     if init is None:
@@ -531,22 +536,76 @@ def wedge(model: Model, directions: Array) -> Array:
     )
 
 
-def held_motion(
-    p: Period, step: StepData, wedge_rows: Array | None, scale: float
-) -> tuple[Array | None, str | None]:
-    """The velocity whose hold over the whole horizon has the least cost g among those that
-    meet every constraint term (strictly, by a small margin) and, when ``wedge_rows`` are
-    given, satisfy ``wedge_rows @ nu >= 0``.
+@lru_cache(maxsize=8)
+def _pairs(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair i < j of m rows (numpy's triu_indices costs more than the rest of a solve)."""
+    return np.triu_indices(m, 1)
 
-    Args:
-        scale: A typical value of g (the cost of standing still), which the objective is
-            divided by so that the solver's tolerances are relative to it.
+
+def wedge_qp(P: Array, q: Array, G: Array) -> Array | None:
+    """argmin 1/2 x'Px + q'x over velocities x (3,) with G x >= 0, P positive definite.
+
+    The feasible set is a polyhedral cone with its apex at 0 (e.g. every wheel within delta/2
+    of its heading, :func:`wedge`), so the minimiser is the apex or the minimiser on the
+    intersection of at most two of the rows' planes (in three dimensions a face of the cone is
+    spanned by at most two of them). Every such candidate is computed at once (the free
+    minimiser, one per row, one per pair of rows), and the feasible one of least cost is the
+    answer: exact, with no solver and no iterations. Rows hold to rounding (G x >= -1e-9
+    |G_i| |x|: two nearly parallel planes meet with a few hundred times the rounding).
 
     Returns:
-        (the velocity, None), or (None, why it was not solved).
+        The minimiser, or None when P is not invertible or the numbers are not finite.
     """
-    m = p.model
-    x0, T = plan_map(m, step, hold_basis(m.K))
+    try:
+        P_inv = np.linalg.inv(P)
+    except np.linalg.LinAlgError:
+        return None
+    free = -(P_inv @ q)
+    PG = P_inv @ G.T  # (3, m): the direction each row's multiplier moves x in
+    W = G @ PG  # G P^-1 G'
+    r = -(G @ free)  # what the multipliers must restore: G_S x = 0 on the active rows S
+    d = np.diag(W)
+    i, j = _pairs(G.shape[0])
+    det = d[i] * d[j] - W[i, j] ** 2
+    pair = det > 1e-12 * d[i] * d[j]  # two planes that meet in a line (not the same plane)
+    i, j, det = i[pair], j[pair], det[pair]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        one = free + (PG * (r / d)).T
+        l_i = (d[j] * r[i] - W[i, j] * r[j]) / det
+        l_j = (d[i] * r[j] - W[i, j] * r[i]) / det
+    two = free + PG[:, i].T * l_i[:, None] + PG[:, j].T * l_j[:, None]
+    X = np.concatenate([free[None], np.zeros((1, 3)), one, two])
+    tol = 1e-9 * np.hypot.reduce(G, axis=1) * np.hypot.reduce(X, axis=1)[:, None]
+    ok = np.isfinite(X).all(axis=1) & np.all(X @ G.T + tol >= 0.0, axis=1)
+    cost = 0.5 * np.einsum("ci,ij,cj->c", X, P, X) + X @ q
+    cost[~ok] = np.inf
+    best = int(np.argmin(cost))
+    return X[best] if np.isfinite(cost[best]) else None
+
+
+@dataclass(frozen=True)
+class HeldQP:
+    """g of plans holding one velocity nu over the horizon, as a QP in nu (up to a constant
+    and a scale): g(x0 + T nu) / scale ~ 1/2 nu' P nu + q' nu.
+
+    Attributes:
+        x0: The plan standing still, shape (6K,).
+        T: Its change per unit of held velocity, shape (6K, 3).
+        P: Hessian, with a tiny ridge, shape (3, 3).
+        q: Gradient at rest, shape (3,).
+        free: The unconstrained minimiser -P^-1 q, shape (3,).
+    """
+
+    x0: Array
+    T: Array
+    P: Array
+    q: Array
+    free: Array
+
+
+def held_qp(step: StepData, x0: Array, T: Array, scale: float) -> HeldQP:
+    """The :class:`HeldQP` of a period, scaled by ``scale`` (a typical value of g, the cost of
+    standing still) so that the solver's tolerances are relative to it."""
     # g(x0 + T nu) = sum w (F nu + f)^2 with F = M T, f = M x0 + c
     F = np.asarray(step.cost_map @ T)
     f = step.cost_map @ x0 + step.cost_c
@@ -555,25 +614,48 @@ def held_motion(
     # blind to one velocity component would otherwise leave it to solver noise)
     P = 2.0 * (F.T @ WF) / scale + 1e-6 * np.eye(3)
     q = 2.0 * (WF.T @ f) / scale
+    return HeldQP(x0, T, P, q, np.linalg.solve(P, -q))
+
+
+def held_motion(
+    p: Period, step: StepData, wedge_rows: Array | None, qp: HeldQP
+) -> tuple[Array | None, str | None]:
+    """The velocity whose hold over the whole horizon has the least cost g among those that
+    meet every constraint term (strictly, by a small margin) and, when ``wedge_rows`` are
+    given, satisfy ``wedge_rows @ nu >= 0``.
+
+    Args:
+        qp: The period's held-velocity QP (:func:`held_qp`).
+
+    Returns:
+        (the velocity, None), or (None, why it was not solved).
+    """
+    m = p.model
+    P, q = qp.P, qp.q
     # The unconstrained best is the answer when it already meets every term strictly (the
     # common case at rest): a 3 x 3 solve and one check instead of a conic problem.
-    free = np.linalg.solve(P, -q)
-    if (wedge_rows is None or bool(np.all(wedge_rows @ free > 0.0))) and terms_satisfied(
-        m, step, np.tile(free, (m.K, 1)), FREE_MARGIN
-    ):
-        return free, None
+    #
+    # The same holds one level up: the best motion within the wedge (exact, no solver) is the
+    # answer when it meets every term.
+    best: Array | None = qp.free
+    if wedge_rows is not None and not bool(np.all(wedge_rows @ qp.free > 0.0)):
+        best = wedge_qp(P, q, wedge_rows)
+    if best is not None and terms_satisfied(m, step, np.tile(best, (m.K, 1)), FREE_MARGIN):
+        return best, None
     extra = [] if wedge_rows is None else [(-wedge_rows, np.zeros(wedge_rows.shape[0]))]
-    return small_program(p, step, x0, T, P, q, extra, p.deadline)
+    return small_program(p, step, qp.x0, qp.T, P, q, extra, p.deadline)
 
 
 def nearest_hold(p: Period, step: StepData, directions: Array) -> Array | None:
     """The plan holding the velocity nearest nu^0 that keeps every wheel within delta/2 of
     its heading and meets every constraint term, if it passes the exact check."""
     m = p.model
-    x0, T = plan_map(m, step, hold_basis(m.K))
     G = wedge(m, directions)
-    extra = [(-G, np.zeros(G.shape[0]))]
-    sol, _ = small_program(p, step, x0, T, np.eye(3), -p.state.nu0, extra, p.deadline)
+    sol = wedge_qp(np.eye(3), -p.state.nu0, G)  # the answer when it meets every term
+    if sol is None or not terms_satisfied(m, step, np.tile(sol, (m.K, 1)), FREE_MARGIN):
+        x0, T = plan_map(m, step, hold_basis(m.K))
+        extra = [(-G, np.zeros(G.shape[0]))]
+        sol, _ = small_program(p, step, x0, T, np.eye(3), -p.state.nu0, extra, p.deadline)
     if sol is None:
         return None
     cand = np.tile(sol, (m.K, 1))

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import swmr_cli as swmr
+import swmr_cli.strategies
 from swmr_cli.backends import default_backend
 from swmr_cli.backends.faults import Fault, FaultBackend
 from swmr_cli.errors import PluginError
@@ -266,13 +267,19 @@ def test_standing_outside_a_keep_in_at_rest_is_infeasible(imoro: Model) -> None:
     assert res.status.startswith("infeasible:stop"), res.status
 
 
-def test_turning_because_the_drive_problem_failed_says_why(imoro: Model) -> None:
-    # wheels parked in an X: the drive problem (wheels within delta/2 of their angles) is a
-    # conic problem; make every conic solve raise
+def test_turning_because_the_drive_problem_failed_says_why(
+    imoro: Model, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # wheels parked in an X: the drive problem (wheels within delta/2 of their angles) is
+    # solved exactly without a solver, so turning takes no conic problem at all ...
     angles = np.arctan2(imoro.positions[:, 1], imoro.positions[:, 0])
-    backend = FaultBackend(default_backend(), lambda call: Fault.RAISE)
-    planner = swmr.Planner(imoro, np.zeros(3), angles, backend=backend)
     ref = np.zeros((imoro.K + 1, 3))
     ref[:, 0] = np.linspace(0.0, 0.06, imoro.K + 1)
-    res = planner.step(np.zeros(3), ref)
+    backend = FaultBackend(default_backend(), lambda call: Fault.RAISE)
+    res = swmr.Planner(imoro, np.zeros(3), angles, backend=backend).step(np.zeros(3), ref)
+    assert res.status == "turn:turning" and backend.calls == 0, res.status
+    # ... unless its answer breaks a term: then it is a conic problem; make every solve raise
+    monkeypatch.setattr(swmr_cli.strategies, "wedge_qp", lambda P, q, G: None)
+    backend = FaultBackend(default_backend(), lambda call: Fault.RAISE)
+    res = swmr.Planner(imoro, np.zeros(3), angles, backend=backend).step(np.zeros(3), ref)
     assert res.status == "turn:turning:raised", res.status

@@ -182,9 +182,7 @@ def test_roll_direction_state_follows_the_commands(seed: int) -> None:
 
 
 @pytest.mark.parametrize("reversible", [False, True])
-def test_reversal_stops_then_rolls_backward(
-    imoro: Model, tmp_path: Path, reversible: bool
-) -> None:
+def test_reversal_stops_then_rolls_backward(imoro: Model, tmp_path: Path, reversible: bool) -> None:
     """Back and forth along x: the robot drives back with its wheels at the same angle
     (rolling backward), instead of creeping while it steers them around by pi. With
     directional cones only it stops at each turning point; with reversible wheels it reverses
@@ -390,3 +388,76 @@ def test_a_wheel_at_the_centre_of_rotation_is_a_stopped_wheel(
     assert not [s for s in sim.status if s.endswith(":kept:infeasible")]
     np.testing.assert_allclose(sim.nu[:, 2], base.nu[:, 2], rtol=0, atol=1e-3)
     check_simulation(model, sim, tmp_path / "plan.csv")
+
+
+def test_wedge_qp_is_the_conic_solvers_optimum() -> None:
+    """The held velocity within the wedge (every wheel within delta/2 of its heading) is solved
+    without a solver by enumerating the cone's faces; on random wedges of random layouts and
+    random positive definite costs its optimum is Clarabel's on the same QP (the free minimiser
+    inside the wedge, on one face, on an edge, or the apex)."""
+    import scipy.sparse as sp
+
+    from swmr_cli.backends import (
+        ConeKind,
+        ConeSpec,
+        ConicProgram,
+        SolverOptions,
+        default_backend,
+        solve_once,
+    )
+    from swmr_cli.strategies import wedge, wedge_qp
+
+    rng = np.random.default_rng(11)
+    kinds = set()
+    for trial in range(300):
+        N = int(rng.integers(2, 9))
+        cfg = parse_config(
+            {
+                "robot": {
+                    "name": "w",
+                    "wheels": [
+                        {"name": f"w{i}", "position": list(rng.uniform(-0.5, 0.5, 2))}
+                        for i in range(N)
+                    ],
+                },
+                "limits": {"steer_rate": float(rng.uniform(1.0, 20.0))},
+                "constraints": [{"type": "wheel_speed", "max": 5.0}],
+            },
+            "t",
+        )
+        model = build_model(cfg)
+        angles = rng.uniform(-np.pi, np.pi, N)
+        inside = rng.normal(size=3)
+        if trial % 3 == 0:  # aligned wheels: a wedge with a wide face
+            angles[:] = angles[0]
+        elif trial % 3 == 1:  # wheels along a motion, so that the wedge has an interior
+            z = (inside @ model.wheel_map).reshape(N, 2)
+            angles = np.arctan2(z[:, 1], z[:, 0])
+        G = wedge(model, np.column_stack([np.cos(angles), np.sin(angles)]))
+        L = rng.normal(size=(3, 3))
+        P = L @ L.T + 0.1 * np.eye(3)
+        q = rng.normal(size=3) * 10.0 ** rng.uniform(-2, 2)
+        if trial % 6 == 1:  # the free minimiser inside the wedge
+            q = -P @ inside
+        x = wedge_qp(P, q, G)
+        assert x is not None
+        scale = np.hypot.reduce(G, axis=1) * max(1.0, float(np.linalg.norm(x)))
+        assert np.all(G @ x >= -1e-9 * scale)
+        program = ConicProgram(
+            sp.csc_matrix(np.triu(P)),
+            q,
+            sp.csc_matrix(-G),
+            np.zeros(G.shape[0]),
+            (ConeSpec(ConeKind.NONNEG, G.shape[0]),),
+        )
+        ref = solve_once(default_backend(), program, SolverOptions(tolerance=1e-10))
+        assert ref.x is not None
+
+        def value(v: np.ndarray, P: np.ndarray = P, q: np.ndarray = q) -> float:
+            return float(0.5 * v @ P @ v + q @ v)
+
+        assert value(x) <= value(ref.x) + 1e-7 * (1.0 + abs(value(ref.x)))
+        np.testing.assert_allclose(x, ref.x, rtol=0, atol=1e-5 * (1.0 + np.linalg.norm(x)))
+        rank = np.linalg.matrix_rank(G[np.abs(G @ x) <= 1e-9 * scale], tol=1e-6)
+        kinds.add(3 if np.linalg.norm(x) <= 1e-12 else int(rank))
+    assert kinds == {0, 1, 2, 3}  # inside, on a face, on an edge, at the apex: all were met
