@@ -362,33 +362,41 @@ def _extended(
     cand: Array,
     g_c: float,
     deadline: float | None,
-    check_s: float = 0.0,
-) -> tuple[Array, float]:
+    check_s: float,
+    x_hat: Array,
+    x_c: Array,
+) -> tuple[Array, float, Array]:
     """The best point found beyond ``cand`` on the ray from ``nu_hat`` through it.
 
-    With the first-order prediction g is a convex quadratic along the ray (the errors are
-    affine in nu), so two values and g_hat give its minimiser t* exactly; with the exact
-    prediction it is nearly one (the fit is off by about 1e-4 relative at t = 4), so t* is an
-    estimate there. The first try is t*; after a miss, halfway back to 1
-    or just short of where the ray leaves a steering cone if that comes first, then halfway
-    back to 1 again, up to :data:`EXTENSION_TRIES` points. A point is taken only if it lowers
-    g further and passes the exact check of P^K (so the iterate stays strictly feasible and g
-    falls). The
-    contracted set bounds the solver's step; P^K often allows more along the same direction.
-    With a deadline, nothing starts that would not end before it: the estimate for one
-    check of a candidate is ``check_s`` [s], the fit costs about one.
+    Along the ray the decision vector is x_hat + t (x_c - x_hat) with the first-order
+    prediction (the errors are affine in nu), so g is the quadratic through g_hat and g_c
+    whose curvature is g's weighted square of that change, and its minimiser t* is exact; with
+    the exact prediction the errors are nearly affine along the ray and t* is an estimate
+    there (the fit needs no evaluation of g). The first try is t*; after a miss, halfway back
+    to 1 or just short of where the ray leaves a steering cone if that comes first, then
+    halfway back to 1 again, up to :data:`EXTENSION_TRIES` points. A point is taken only if it
+    lowers g further and passes the exact check of P^K (so the iterate stays strictly feasible
+    and g falls). The contracted set bounds the solver's step; P^K often allows more along the
+    same direction. With a deadline, nothing starts that would not end before it: the
+    estimate for one check of a candidate is ``check_s`` [s].
+
+    Args:
+        x_hat, x_c: ``complete`` of ``nu_hat`` and of ``cand``.
+
+    Returns:
+        (the point, its g, its ``complete``).
     """
-    if _late(deadline, 2.0 * check_s):
-        return cand, g_c
+    if _late(deadline, check_s):
+        return cand, g_c, x_c
     d = cand - nu_hat
-    g2 = cost_value(step, complete(model, step, nu_hat + 2.0 * d))
-    curv = 0.5 * (g2 - 2.0 * g_c + g_hat)
+    r_d = step.cost_map @ (x_c - x_hat)
+    curv = float(step.cost_w @ (r_d * r_d))
     slope = g_c - g_hat - curv
     if not curv > 0.0:
-        return cand, g_c
+        return cand, g_c, x_c
     t_star = min(-slope / (2.0 * curv), model.step_extension)
     if t_star <= 1.0 + 1e-3:
-        return cand, g_c
+        return cand, g_c, x_c
     t = t_star
     for attempt in range(EXTENSION_TRIES):
         if t <= 1.0 + 1e-3:
@@ -396,9 +404,10 @@ def _extended(
         if _late(deadline, check_s):
             break
         nu_t = nu_hat + t * d
-        g_t = cost_value(step, complete(model, step, nu_t))
+        x_t = complete(model, step, nu_t)
+        g_t = cost_value(step, x_t)
         if g_t < g_c and is_feasible(model, step, directions, nu_t):
-            return nu_t, g_t
+            return nu_t, g_t, x_t
         if attempt == 0:
             if _late(deadline, 2.0 * check_s):
                 break
@@ -408,7 +417,7 @@ def _extended(
             t = min(0.5 * (1.0 + t), 1.0 + 0.999 * (reach - 1.0))
         else:
             t = 0.5 * (1.0 + t)
-    return cand, g_c
+    return cand, g_c, x_c
 
 
 def algorithm1(
@@ -442,7 +451,8 @@ def algorithm1(
     """
     K = model.K
     nu_hat = np.array(nu_init, dtype=float)  # a copy: the result never aliases the input
-    g_hat = cost_value(step, complete(model, step, nu_hat) if x_init is None else x_init)
+    x_hat = complete(model, step, nu_hat) if x_init is None else x_init
+    g_hat = cost_value(step, x_hat)
     history = [g_hat]
     outcome, detail = Outcome.MAX_ITERATIONS, None
     solver_s = 0.0
@@ -532,7 +542,7 @@ def algorithm1(
                 ok = is_feasible(model, step, directions, cand)
                 solver.check_s = learned(solver.check_s, time.perf_counter() - started)
                 if ok:
-                    accepted = (cand, g_c, t_len)
+                    accepted = (cand, g_c, t_len, x_c)
                     break
         if accepted is None:
             solver.post_s = learned(solver.post_s, time.perf_counter() - solved_at)
@@ -544,11 +554,21 @@ def algorithm1(
                 kept = nu_hat.copy()
                 trace.append(IterationRecord(kept, nu_new.copy(), kept, g_hat, g_new, g_hat, 0.0))
             break
-        cand, g_c, t_len = accepted
+        cand, g_c, t_len, x_c = accepted
         extend = model.step_extension > 1.0 and result.status is not SolveStatus.MAX_TIME
         if t_len == 1.0 and extend:
-            cand, g_c = _extended(
-                model, step, directions, nu_hat, g_hat, cand, g_c, deadline, 1.5 * solver.check_s
+            cand, g_c, x_c = _extended(
+                model,
+                step,
+                directions,
+                nu_hat,
+                g_hat,
+                cand,
+                g_c,
+                deadline,
+                1.5 * solver.check_s,
+                x_hat,
+                x_c,
             )
         solver.post_s = learned(solver.post_s, time.perf_counter() - solved_at)
         d = cand - nu_hat
@@ -562,7 +582,7 @@ def algorithm1(
             )
             trace.append(record)
         gained = g_hat - g_c
-        nu_hat, g_hat = cand, g_c
+        nu_hat, g_hat, x_hat = cand, g_c, x_c
         history.append(g_hat)
         if t_len < 1.0:
             outcome, detail = Outcome.BACKOFF, None
