@@ -188,6 +188,8 @@ class StepData:
         move: The motion model's step map, transposed, so that a row velocity times it is a
             pose step (eq. 19).
         e_offset: xi(t_0) - xi_r^k for k = 1..K, shape (K, 3).
+        x_stop: The decision vector of stopping now (nu^1..nu^K = 0), as :func:`complete`
+            gives it: the robot stays where nu^0 takes it, shape (6K,).
     """
 
     A_data: Array
@@ -199,6 +201,7 @@ class StepData:
     horizon: Horizon
     move: Array
     e_offset: Array
+    x_stop: Array
 
 
 def horizon_for(
@@ -614,10 +617,11 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
     b = s.b_const.copy()
     ref = h.reference
     b[: 3 * K] = (ref[:-1] - ref[1:]).ravel()
-    b[:3] = h.pose0 - ref[1]
     # the first move is nu^0's, known: the exact prediction takes the plant's own
     plant = model.plant if model.prediction == "exact" else "euler"
-    b[:3] += motion.displacement(psi0, h.nu0, tau, plant)
+    first = motion.displacement(psi0, h.nu0, tau, plant)
+    b[:3] = h.pose0 - ref[1]
+    b[:3] += first
     for t, metas in s.varying:
         blocks = _term_blocks_one(model, t, h)
         if len(blocks) != len(metas):
@@ -650,8 +654,19 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
     else:  # a cost term that builds new matrices every step: correct, only slower
         cost_map = sp.vstack([sq.expr.M for sq in squares], format="csr")
         q = 2.0 * (cost_map.T @ (s.cost_w * cost_c))
+    x_stop = np.zeros(s.n)
+    x_stop[3 * K :] = ((h.pose0 - ref[1:]) + first).ravel()
     return StepData(
-        A_data, b, q, cost_map, cost_c, s.cost_w, h, move.T.copy(), h.pose0 - h.reference[1:]
+        A_data,
+        b,
+        q,
+        cost_map,
+        cost_c,
+        s.cost_w,
+        h,
+        move.T.copy(),
+        h.pose0 - h.reference[1:],
+        x_stop,
     )
 
 

@@ -370,7 +370,7 @@ def price_stop(p: Period, start: Start, solution: Solution) -> Solution | None:
     assert start.step is not None and start.directions is not None
     m = p.model
     stop = np.zeros((m.K, 3))
-    g_stop = cost_value(start.step, complete(m, start.step, stop))
+    g_stop = cost_value(start.step, start.step.x_stop)
     if g_stop < solution.cost - m.solver_tolerance * max(1.0, g_stop) and is_feasible(
         m, start.step, start.directions, stop
     ):
@@ -512,7 +512,7 @@ def plan_map(model: Model, step: StepData, basis: Array) -> tuple[Array, Array]:
         x0, shape (6K,), and T, shape (6K, J).
     """
     J = basis.shape[0]
-    x0 = complete(model, step, np.zeros(basis.shape[1:]))
+    x0 = step.x_stop  # complete() of standing still
     # the errors' linear part: e^k gains (nu^(k-1) moved by the model's step map) for k > 1
     before = np.concatenate([np.zeros((J, 1, 3)), basis[:, :-1]], axis=1)
     e = np.cumsum(before @ step.move, axis=1)

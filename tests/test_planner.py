@@ -312,6 +312,13 @@ def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
     h = horizon_for(imoro, planner.nu0, np.array([0.1, 0.2, 0.7]), window(ref, 3, imoro.K))
     step = build_step(imoro, planner._structure, h, planner._state.directions(None))
     rng = np.random.default_rng(1)
+    for prediction in ("first_order", "exact"):  # the stopped plan, kept by the step data
+        for plant in ("euler", "exact"):
+            m = imoro.with_settings(prediction=prediction, plant=plant)
+            st = build_step(m, planner._structure, horizon_for(m, planner.nu0, h.pose0,
+                            h.reference), planner._state.directions(None))  # fmt: skip
+            still = complete(m, st, np.zeros((m.K, 3)))
+            np.testing.assert_allclose(st.x_stop, still, rtol=0, atol=1e-15)
     for basis in (hold_basis(imoro.K), rng.normal(size=(4, imoro.K, 3))):
         x0, T = plan_map(imoro, step, basis)
         theta = rng.normal(size=basis.shape[0])
