@@ -155,7 +155,11 @@ def rollout(pose0: Array, nus: Array, tau: float, plant: str) -> Array:
     microseconds instead of some twenty numpy calls); both paths agree to rounding.
     """
     if nus.shape[0] <= SMALL:
-        return np.array(_rollout_small(pose0.tolist(), nus.tolist(), tau, plant)).reshape(-1, 3)
+        try:
+            flat = _rollout_small(pose0.tolist(), nus.tolist(), tau, plant)
+            return np.array(flat).reshape(-1, 3)
+        except (ValueError, OverflowError):  # an overflow (math raises): numpy's NaN below
+            pass
     headings = pose0[2] + tau * np.concatenate([[0.0], np.cumsum(nus[:-1, 2])])
     return np.asarray(pose0 + np.cumsum(moves(headings, nus, tau, plant), axis=0))
 
@@ -165,9 +169,11 @@ SMALL = 16
 
 
 def _arc1(t: float) -> tuple[float, float]:
-    """:func:`arc` of one float."""
+    """:func:`arc` of one float (NaN for a t that is not finite, as :func:`arc`)."""
     if t == 0.0:
         return 1.0, 0.0
+    if not math.isfinite(t):
+        return math.nan, math.nan
     half = math.sin(0.5 * t)
     return math.sin(t) / t, 2.0 * half * half / t
 
@@ -211,7 +217,8 @@ def linearised_moves(headings: Array, nus: Array, tau: float, plant: str) -> tup
 
     F = tau Rot(psi) V(omega tau) (vx, vy); with Rot V = [[p, -q], [q, p]] / tau it is linear
     in (vx, vy), J_om = tau^2 Rot V'(omega tau) (vx, vy), and d/dpsi Rot(psi) w = Rot(psi +
-    pi/2) w gives J_psi = (-F_y, F_x).
+    pi/2) w gives J_psi = (-F_y, F_x). Up to :data:`SMALL` periods the loop runs on Python
+    floats, as in :func:`rollout`.
 
     Returns:
         (F, J_v, J_om, J_psi): F (L, 2) the change [m]; J_v (L, 2, 2) by (vx, vy) [s];
@@ -219,9 +226,13 @@ def linearised_moves(headings: Array, nus: Array, tau: float, plant: str) -> tup
     """
     L = nus.shape[0]
     if L <= SMALL:
-        rows = np.array(_linearised_small(headings.tolist(), nus.tolist(), tau, plant))
-        rows = rows.reshape(L, 10)
-        return rows[:, :2], rows[:, 2:6].reshape(L, 2, 2), rows[:, 6:8], rows[:, 8:]
+        try:
+            rows = np.array(_linearised_small(headings.tolist(), nus.tolist(), tau, plant))
+        except (ValueError, OverflowError):  # an overflow (math raises): numpy's NaN below
+            rows = None
+        if rows is not None:
+            rows = rows.reshape(L, 10)
+            return rows[:, :2], rows[:, 2:6].reshape(L, 2, 2), rows[:, 6:8], rows[:, 8:]
     c, s = np.cos(headings), np.sin(headings)
     vx, vy = nus[:, 0], nus[:, 1]
     J_om = np.zeros((L, 2))

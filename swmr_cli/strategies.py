@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -546,36 +547,54 @@ def wedge_qp(P: Array, q: Array, G: Array) -> Array | None:
     """argmin 1/2 x'Px + q'x over velocities x (3,) with G x >= 0, P positive definite.
 
     The feasible set is a polyhedral cone with its apex at 0 (e.g. every wheel within delta/2
-    of its heading, :func:`wedge`), so the minimiser is the apex or the minimiser on the
-    intersection of at most two of the rows' planes (in three dimensions a face of the cone is
-    spanned by at most two of them). Every such candidate is computed at once (the free
-    minimiser, one per row, one per pair of rows), and the feasible one of least cost is the
-    answer: exact, with no solver and no iterations. Rows hold to rounding (G x >= -1e-9
-    |G_i| |x|: two nearly parallel planes meet with a few hundred times the rounding).
+    of its heading, :func:`wedge`), so the minimiser is the apex, the free minimiser, or the
+    minimiser on one row's plane or on the line where two rows' planes meet (in three
+    dimensions a face of the cone lies in at most two of them). Every such candidate is
+    computed at once and the feasible one of least cost is the answer: no solver, no
+    iterations. Each candidate meets its own rows by construction (on a plane x = B y, B an
+    orthonormal basis of it; on a line x = t (G_i x G_j)), never through P^-1, so a P that
+    hardly weighs one direction (a cost blind to it, the held QP's 1e-6 ridge alone) leaves
+    them exact; the other rows are checked to rounding (G x >= -1e-12 |G_i| |x|).
 
     Returns:
-        The minimiser, or None when P is not invertible or the numbers are not finite.
+        The minimiser, or None when the numbers are not finite or no candidate is.
     """
-    try:
-        P_inv = np.linalg.inv(P)
-    except np.linalg.LinAlgError:
+    if not (np.isfinite(P).all() and np.isfinite(q).all() and np.isfinite(G).all()):
         return None
-    free = -(P_inv @ q)
-    PG = P_inv @ G.T  # (3, m): the direction each row's multiplier moves x in
-    W = G @ PG  # G P^-1 G'
-    r = -(G @ free)  # what the multipliers must restore: G_S x = 0 on the active rows S
-    d = np.diag(W)
-    i, j = _pairs(G.shape[0])
-    det = d[i] * d[j] - W[i, j] ** 2
-    pair = det > 1e-12 * d[i] * d[j]  # two planes that meet in a line (not the same plane)
-    i, j, det = i[pair], j[pair], det[pair]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        one = free + (PG * (r / d)).T
-        l_i = (d[j] * r[i] - W[i, j] * r[j]) / det
-        l_j = (d[i] * r[j] - W[i, j] * r[i]) / det
-    two = free + PG[:, i].T * l_i[:, None] + PG[:, j].T * l_j[:, None]
-    X = np.concatenate([free[None], np.zeros((1, 3)), one, two])
-    tol = 1e-9 * np.hypot.reduce(G, axis=1) * np.hypot.reduce(X, axis=1)[:, None]
+    norms = np.hypot.reduce(G, axis=1)
+    rows = norms > 0.0  # a zero row holds everywhere: it bounds nothing
+    G, norms = G[rows], norms[rows]
+    cands: list[Array] = [np.zeros((1, 3))]
+    with contextlib.suppress(np.linalg.LinAlgError):  # singular: the faces still answer
+        cands.append(np.asarray(np.linalg.solve(P, -q), dtype=float)[None])
+    if G.shape[0]:
+        # each row's plane: an orthonormal basis (b1, b2) of the vectors it is zero on
+        n = G / norms[:, None]
+        b1 = np.cross(n, np.eye(3)[np.argmin(np.abs(n), axis=1)])
+        b1 /= np.hypot.reduce(b1, axis=1)[:, None]
+        B = np.stack([b1, np.cross(n, b1)], axis=2)  # (m, 3, 2)
+        M = np.einsum("mia,ij,mjb->mab", B, P, B)  # B'PB, positive definite
+        r = -(q @ B)  # (m, 2)
+        det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            y = np.stack(
+                [
+                    (M[:, 1, 1] * r[:, 0] - M[:, 0, 1] * r[:, 1]) / det,
+                    (M[:, 0, 0] * r[:, 1] - M[:, 0, 1] * r[:, 0]) / det,
+                ],
+                axis=1,
+            )
+        cands.append(np.einsum("mia,ma->mi", B, y))
+        # each pair of rows whose planes meet in a line: the minimiser on that line
+        i, j = _pairs(G.shape[0])
+        U = np.cross(G[i], G[j])
+        meet = np.hypot.reduce(U, axis=1) > 1e-12 * norms[i] * norms[j]
+        U = U[meet]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = -(U @ q) / np.einsum("pi,ij,pj->p", U, P, U)
+        cands.append(U * t[:, None])
+    X = np.concatenate(cands)
+    tol = 1e-12 * norms * np.hypot.reduce(X, axis=1)[:, None]
     ok = np.isfinite(X).all(axis=1) & np.all(X @ G.T + tol >= 0.0, axis=1)
     cost = 0.5 * np.einsum("ci,ij,cj->c", X, P, X) + X @ q
     cost[~ok] = np.inf
@@ -632,11 +651,10 @@ def held_motion(
     """
     m = p.model
     P, q = qp.P, qp.q
-    # The unconstrained best is the answer when it already meets every term strictly (the
-    # common case at rest): a 3 x 3 solve and one check instead of a conic problem.
-    #
-    # The same holds one level up: the best motion within the wedge (exact, no solver) is the
-    # answer when it meets every term.
+    # The unconstrained best (:attr:`HeldQP.free`) is the answer when it already meets every
+    # term strictly (the common case at rest): one check instead of a conic problem. The same
+    # holds one level up: the best motion within the wedge (no solver) is the answer when it
+    # meets every term.
     best: Array | None = qp.free
     if wedge_rows is not None and not bool(np.all(wedge_rows @ qp.free > 0.0)):
         best = wedge_qp(P, q, wedge_rows)

@@ -296,18 +296,27 @@ def test_an_updated_clarabel_session_solves_as_one_given_whole_arrays() -> None:
     whole = clarabel.DefaultSolver(
         P, q, A, b, [clarabel.NonnegativeConeT(2), clarabel.SecondOrderConeT(4)], settings
     )
-    for trial in range(12):
-        if trial % 4 == 0:
+    history = [A_data]
+    for trial in range(18):
+        if trial % 6 == 0:
             A_data = A_data.copy()
             A_data[rng.integers(0, A_data.size, 2)] += rng.normal(size=2) * 0.3
-        elif trial % 4 == 1:
+        elif trial % 6 == 1:
             A_data = A_data + 0.05 * rng.normal(size=A_data.size)
-        elif trial % 4 == 2:  # two updates, one solve: the first one's entries must arrive too
+        elif trial % 6 == 2:  # two updates, one solve: the first one's entries must arrive too
             first = A_data.copy()
             first[0] += 0.2
             session.update(A_data=first)
             A_data = first.copy()
             A_data[-1] -= 0.1
+        elif trial % 6 == 4:  # back to an earlier A (A -> B -> A, as a period's A often goes)
+            A_data = history[0 if trial % 12 == 4 else -3].copy()
+        elif trial % 6 == 5:  # an update that fails half-way (A taken, b refused) ...
+            session.update(A_data=A_data + 0.3, b=np.ones(m + 1), q=q)
+            with pytest.raises(SolverError):
+                session.solve()
+            A_data = A_data.copy()  # ... then the same A as before it: it must arrive again
+        history.append(A_data)
         q = rng.normal(size=n)  # trial 3: A unchanged
         session.update(A_data=A_data, b=b, q=q)
         got = session.solve()

@@ -129,6 +129,18 @@ def test_small_horizon_kernels_agree_with_the_array_path(
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
 
 
+def test_an_overflow_in_the_short_horizon_kernels_is_nan_not_an_exception() -> None:
+    """Python's math raises where numpy gives NaN; a candidate whose velocities overflow must
+    be rejected by its NaN cost, not end the step with a traceback."""
+    nus = np.array([[0.0, 0.0, 1e308], [0.0, 0.0, 1e308], [0.0, 0.0, 0.0]])
+    for plant in ("exact", "euler"):
+        with np.errstate(all="ignore"):
+            assert not np.isfinite(motion.rollout(np.zeros(3), nus, 0.1, plant)).all()
+            parts = motion.linearised_moves(np.array([np.inf, 0.0, 0.0]), nus, 0.1, plant)
+        assert not all(np.isfinite(p).all() for p in parts)
+    assert all(math.isnan(v) for v in motion._arc1(math.inf))
+
+
 # -- the exact prediction: a convex subproblem per iterate, and descent -----------------------
 def own_exact_cost(nu0: np.ndarray, nu: np.ndarray, pose0: np.ndarray, ref: np.ndarray) -> float:
     """g of eq. (18) with the poses of WPILib's exponential along the plan's own headings."""

@@ -315,8 +315,8 @@ def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
     for prediction in ("first_order", "exact"):  # the stopped plan, kept by the step data
         for plant in ("euler", "exact"):
             m = imoro.with_settings(prediction=prediction, plant=plant)
-            st = build_step(m, planner._structure, horizon_for(m, planner.nu0, h.pose0,
-                            h.reference), planner._state.directions(None))  # fmt: skip
+            hm = horizon_for(m, planner.nu0, h.pose0, h.reference)
+            st = build_step(m, planner._structure, hm, planner._state.directions(None))
             still = complete(m, st, np.zeros((m.K, 3)))
             np.testing.assert_allclose(st.x_stop, still, rtol=0, atol=1e-15)
     for basis in (hold_basis(imoro.K), rng.normal(size=(4, imoro.K, 3))):
@@ -409,6 +409,7 @@ def test_wedge_qp_is_the_conic_solvers_optimum() -> None:
         ConeSpec,
         ConicProgram,
         SolverOptions,
+        SolveStatus,
         default_backend,
         solve_once,
     )
@@ -416,7 +417,8 @@ def test_wedge_qp_is_the_conic_solvers_optimum() -> None:
 
     rng = np.random.default_rng(11)
     kinds = set()
-    for trial in range(300):
+    unsolved = 0
+    for trial in range(600):
         N = int(rng.integers(2, 9))
         cfg = parse_config(
             {
@@ -446,6 +448,11 @@ def test_wedge_qp_is_the_conic_solvers_optimum() -> None:
         q = rng.normal(size=3) * 10.0 ** rng.uniform(-2, 2)
         if trial % 6 == 1:  # the free minimiser inside the wedge
             q = -P @ inside
+        elif trial % 6 == 3:  # as held_qp builds it for a cost blind to one velocity: the
+            F = rng.normal(size=(5, 3)) @ np.diag([1.0, 1.0, 0.0])  # ridge alone weighs it
+            F = F @ np.linalg.qr(rng.normal(size=(3, 3)))[0]
+            P = F.T @ F + 1e-6 * np.eye(3)
+            q = F.T @ rng.normal(size=5)
         x = wedge_qp(P, q, G)
         assert x is not None
         scale = np.hypot.reduce(G, axis=1) * max(1.0, float(np.linalg.norm(x)))
@@ -458,13 +465,17 @@ def test_wedge_qp_is_the_conic_solvers_optimum() -> None:
             (ConeSpec(ConeKind.NONNEG, G.shape[0]),),
         )
         ref = solve_once(default_backend(), program, SolverOptions(tolerance=1e-10))
-        assert ref.x is not None
+        if ref.status is not SolveStatus.SOLVED or ref.x is None:
+            unsolved += 1  # the oracle's own failure (an ill-conditioned P): nothing to compare
+            continue
 
         def value(v: np.ndarray, P: np.ndarray = P, q: np.ndarray = q) -> float:
             return float(0.5 * v @ P @ v + q @ v)
 
-        assert value(x) <= value(ref.x) + 1e-7 * (1.0 + abs(value(ref.x)))
-        np.testing.assert_allclose(x, ref.x, rtol=0, atol=1e-5 * (1.0 + np.linalg.norm(x)))
+        # the same optimum (where P weighs a direction little the minimiser itself is barely
+        # determined, so the values are compared, and x was checked feasible above)
+        assert value(x) == pytest.approx(value(ref.x), rel=1e-7, abs=1e-7), trial
         rank = np.linalg.matrix_rank(G[np.abs(G @ x) <= 1e-9 * scale], tol=1e-6)
         kinds.add(3 if np.linalg.norm(x) <= 1e-12 else int(rank))
     assert kinds == {0, 1, 2, 3}  # inside, on a face, on an edge, at the apex: all were met
+    assert unsolved <= 30

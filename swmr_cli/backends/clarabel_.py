@@ -122,6 +122,9 @@ class ClarabelSession:
                     self._A_sent[sent[0]] = sent[1]
             sol = self._solver.solve()
         except BaseException as err:
+            # Clarabel applies an update's parts one by one: after a failure what it holds is
+            # unknown, so the next update sends all of A (NaN differs from every value)
+            self._A_sent[:] = np.nan
             if isinstance(err, KeyboardInterrupt | SystemExit):
                 raise
             raise _wrap("solve", err) from None
