@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -543,7 +544,16 @@ def _pairs(m: int) -> tuple[np.ndarray, np.ndarray]:
     return np.triu_indices(m, 1)
 
 
-def wedge_qp(P: Array, q: Array, G: Array) -> Array | None:
+def _cross(a: Array, b: Array) -> Array:
+    """Row-wise cross products of (m, 3) arrays (np.cross costs ten times as much here)."""
+    out = np.empty(a.shape)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def wedge_qp(P: Array, q: Array, G: Array, free: Array | None = None) -> Array | None:
     """argmin 1/2 x'Px + q'x over velocities x (3,) with G x >= 0, P positive definite.
 
     The feasible set is a polyhedral cone with its apex at 0 (e.g. every wheel within delta/2
@@ -556,24 +566,30 @@ def wedge_qp(P: Array, q: Array, G: Array) -> Array | None:
     hardly weighs one direction (a cost blind to it, the held QP's 1e-6 ridge alone) leaves
     them exact; the other rows are checked to rounding (G x >= -1e-12 |G_i| |x|).
 
+    Args:
+        free: -P^-1 q, if the caller has it.
+
     Returns:
         The minimiser, or None when the numbers are not finite or no candidate is.
     """
-    if not (np.isfinite(P).all() and np.isfinite(q).all() and np.isfinite(G).all()):
+    if not math.isfinite(float(P.sum() + q.sum() + G.sum())):  # finite only if every entry is
         return None
     norms = np.hypot.reduce(G, axis=1)
     rows = norms > 0.0  # a zero row holds everywhere: it bounds nothing
     G, norms = G[rows], norms[rows]
     cands: list[Array] = [np.zeros((1, 3))]
-    with contextlib.suppress(np.linalg.LinAlgError):  # singular: the faces still answer
-        cands.append(np.asarray(np.linalg.solve(P, -q), dtype=float)[None])
+    if free is not None:
+        cands.append(free[None])
+    else:
+        with contextlib.suppress(np.linalg.LinAlgError):  # singular: the faces still answer
+            cands.append(np.asarray(np.linalg.solve(P, -q), dtype=float)[None])
     if G.shape[0]:
         # each row's plane: an orthonormal basis (b1, b2) of the vectors it is zero on
         n = G / norms[:, None]
-        b1 = np.cross(n, np.eye(3)[np.argmin(np.abs(n), axis=1)])
+        b1 = _cross(n, np.eye(3)[np.argmin(np.abs(n), axis=1)])
         b1 /= np.hypot.reduce(b1, axis=1)[:, None]
-        B = np.stack([b1, np.cross(n, b1)], axis=2)  # (m, 3, 2)
-        M = np.einsum("mia,ij,mjb->mab", B, P, B)  # B'PB, positive definite
+        B = np.stack([b1, _cross(n, b1)], axis=2)  # (m, 3, 2)
+        M = B.transpose(0, 2, 1) @ P @ B  # B'PB, positive definite
         r = -(q @ B)  # (m, 2)
         det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] ** 2
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -584,19 +600,19 @@ def wedge_qp(P: Array, q: Array, G: Array) -> Array | None:
                 ],
                 axis=1,
             )
-        cands.append(np.einsum("mia,ma->mi", B, y))
+        cands.append((B @ y[:, :, None])[:, :, 0])
         # each pair of rows whose planes meet in a line: the minimiser on that line
         i, j = _pairs(G.shape[0])
-        U = np.cross(G[i], G[j])
+        U = _cross(G[i], G[j])
         meet = np.hypot.reduce(U, axis=1) > 1e-12 * norms[i] * norms[j]
         U = U[meet]
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = -(U @ q) / np.einsum("pi,ij,pj->p", U, P, U)
+            t = -(U @ q) / ((U @ P) * U).sum(axis=1)
         cands.append(U * t[:, None])
     X = np.concatenate(cands)
     tol = 1e-12 * norms * np.hypot.reduce(X, axis=1)[:, None]
     ok = np.isfinite(X).all(axis=1) & np.all(X @ G.T + tol >= 0.0, axis=1)
-    cost = 0.5 * np.einsum("ci,ij,cj->c", X, P, X) + X @ q
+    cost = 0.5 * ((X @ P) * X).sum(axis=1) + X @ q
     cost[~ok] = np.inf
     best = int(np.argmin(cost))
     return X[best] if np.isfinite(cost[best]) else None
@@ -657,7 +673,7 @@ def held_motion(
     # meets every term.
     best: Array | None = qp.free
     if wedge_rows is not None and not bool(np.all(wedge_rows @ qp.free > 0.0)):
-        best = wedge_qp(P, q, wedge_rows)
+        best = wedge_qp(P, q, wedge_rows, qp.free)
     if best is not None and terms_satisfied(m, step, np.tile(best, (m.K, 1)), FREE_MARGIN):
         return best, None
     extra = [] if wedge_rows is None else [(-wedge_rows, np.zeros(wedge_rows.shape[0]))]

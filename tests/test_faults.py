@@ -279,7 +279,7 @@ def test_turning_because_the_drive_problem_failed_says_why(
     res = swmr.Planner(imoro, np.zeros(3), angles, backend=backend).step(np.zeros(3), ref)
     assert res.status == "turn:turning" and backend.calls == 0, res.status
     # ... unless its answer breaks a term: then it is a conic problem; make every solve raise
-    monkeypatch.setattr(swmr_cli.strategies, "wedge_qp", lambda P, q, G: None)
+    monkeypatch.setattr(swmr_cli.strategies, "wedge_qp", lambda *args: None)
     backend = FaultBackend(default_backend(), lambda call: Fault.RAISE)
     res = swmr.Planner(imoro, np.zeros(3), angles, backend=backend).step(np.zeros(3), ref)
     assert res.status == "turn:turning:raised", res.status
