@@ -326,6 +326,42 @@ def test_an_updated_clarabel_session_solves_as_one_given_whole_arrays() -> None:
         np.testing.assert_allclose(got.x, np.asarray(oracle.x), rtol=0, atol=1e-13)
 
 
+def test_a_clarabel_time_limit_is_kept_on_the_wall_clock(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The session stops Clarabel between interior-point iterations by the wall clock (its
+    own time_limit ran 0.2-0.5 ms ahead and cut 1 ms budgets in half): with a clock that
+    advances 1 s per reading, a 4.5 s limit stops the solve as iteration 3 would begin (it
+    would end at 5 s), and without a limit nothing stops it."""
+    import scipy.sparse as sp
+
+    import swmr_cli.backends.clarabel_ as clarabel_
+    from swmr_cli.backends import ConeKind, ConeSpec
+
+    class Ticking:
+        def __init__(self) -> None:
+            self.now = -1.0
+
+        def perf_counter(self) -> float:
+            self.now += 1.0
+            return self.now
+
+    n = 8
+    rng = np.random.default_rng(2)
+    program = ConicProgram(
+        sp.csc_matrix(np.eye(n)),
+        rng.normal(size=n),
+        sp.csc_matrix(np.vstack([np.eye(n), -np.eye(n)])),
+        np.ones(2 * n),
+        (ConeSpec(ConeKind.NONNEG, 2 * n),),
+    )
+    monkeypatch.setattr(clarabel_, "time", Ticking())
+    session = clarabel_.ClarabelBackend().setup(program, SolverOptions())
+    cut = session.solve(4.5)
+    assert cut.status is SolveStatus.MAX_TIME and cut.iterations == 3, cut
+    full = session.solve(None)
+    assert full.status is SolveStatus.SOLVED and full.iterations > 3
+    assert math.isinf(session._settings.time_limit)  # Clarabel's own limit is never used
+
+
 def test_solve_result_keeps_only_finite_answers_of_the_right_shape() -> None:
     ok = SolveResult.checked(SolveStatus.SOLVED, [1.0, 2.0], [0.0], 2, 1, 5, 0.1)
     assert ok.usable and ok.x is not None and ok.z is not None

@@ -17,6 +17,7 @@ _STATUS = {
     "AlmostSolved": SolveStatus.ALMOST_SOLVED,
     "MaxIterations": SolveStatus.MAX_ITERATIONS,
     "MaxTime": SolveStatus.MAX_TIME,
+    "CallbackTerminated": SolveStatus.MAX_TIME,  # only the time limit's callback stops it
     "PrimalInfeasible": SolveStatus.PRIMAL_INFEASIBLE,
     "AlmostPrimalInfeasible": SolveStatus.PRIMAL_INFEASIBLE,
     "DualInfeasible": SolveStatus.DUAL_INFEASIBLE,
@@ -62,7 +63,12 @@ class ClarabelSession:
         self._n, self._m = program.n, program.m
         self._settings = _settings(options)
         self._settings.input_sparse_dropzeros = False  # the pattern must survive for update()
-        self._limit = math.inf
+        # A time limit is kept on the wall clock by a callback between interior-point
+        # iterations, not by Clarabel's time_limit: Clarabel's own clock ran 0.2-0.5 ms ahead
+        # of the wall time of our solves (more than the setup), cutting 1 ms budgets in half.
+        self._deadline = math.inf  # perf_counter() value the current solve must end by
+        self._last = 0.0  # when the last iteration began
+        self._watching = False  # the callback is installed (at the first finite limit)
         cones: list[Any] = []
         # consecutive second-order cones of one size are the common case: build them in a run
         for spec in program.cones:
@@ -89,6 +95,13 @@ class ClarabelSession:
         if q is not None:
             self._pending["q"] = q
 
+    def _out_of_time(self, _info: Any) -> bool:
+        """Clarabel's termination callback, called as each iteration begins: stop when one
+        more iteration, as long as the last one, would end past the deadline."""
+        now = time.perf_counter()
+        gap, self._last = now - self._last, now
+        return now + gap > self._deadline
+
     def _data(self) -> tuple[dict[str, Any], tuple[Any, Any] | None]:
         """The queued numbers as Clarabel's update takes them fastest, and the A entries to
         record as sent once it has: pyo3 reads a list several times faster than an array,
@@ -110,14 +123,14 @@ class ClarabelSession:
         """Solve with the current numbers; any Clarabel failure becomes a SolverError."""
         started = time.perf_counter()
         limit = math.inf if time_limit is None else time_limit
+        self._deadline, self._last = started + limit, started
         try:
+            if math.isfinite(limit) and not self._watching:
+                self._solver.set_termination_callback(self._out_of_time)
+                self._watching = True
             data, sent = self._data()
-            if limit != self._limit:  # the settings keep the last limit otherwise
-                self._settings.time_limit = limit
-                data["settings"] = self._settings
             if data:
                 self._solver.update(**data)
-                self._limit = limit
                 if sent is not None:
                     self._A_sent[sent[0]] = sent[1]
             sol = self._solver.solve()
