@@ -12,7 +12,13 @@ Configurations: 1 and 3 iterations without a budget, and 3 iterations with
 ``time_budget_ms`` = 1 and 2. Every configuration runs once untimed first; rounds are
 interleaved in a shuffled order.
 
-Run: python benchmarks/latency.py [--steps 10000] [--rounds 2] [--no-gc]
+``--period MS`` paces the loop as a robot's control loop is paced: each step starts MS after
+the one before (the time between is slept), so the planner's code and data are no longer in
+the caches when a step begins, as on a robot whose loop does other work between periods.
+``--only TEXT`` runs only the configurations whose name contains TEXT.
+
+Run: python benchmarks/latency.py [--steps 10000] [--rounds 2] [--no-gc] [--period 10]
+[--only "paper, 1"]
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ import argparse
 import gc
 import platform
 import random
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,15 +87,25 @@ class Figures:
         self.kinds.setdefault(kind, []).append(res.solve_ms)
 
 
+#: Seconds from the start of one step to the start of the next (0: back to back).
+PERIOD = 0.0
+
+
 def run(model: Model, ref: np.ndarray, start: str, fig: Figures) -> None:
     """One closed loop along ``ref`` on a new, warmed-up planner."""
     pose, nu0, angles = start_state(model, ref, start)
     planner = swmr.Planner(model, nu0, angles)
     planner.warm_up()
+    due = time.perf_counter()
     for k in range(ref.shape[0] - 1):
+        if PERIOD:
+            due += PERIOD
         res = planner.step(pose, swmr.window(ref, k, model.K))
         fig.add(res, k == 0)
         pose = swmr.integrate(pose, res.nu[0], model.tau)
+        left = due - time.perf_counter()
+        if left > 0.0:
+            time.sleep(left)
 
 
 def run_paper(model: Model, ref: np.ndarray, runs: int, fig: Figures) -> None:
@@ -111,9 +128,7 @@ def describe(name: str, fig: Figures, budget: float | None) -> str:
     if budget is not None:
         over = np.count_nonzero(a > budget + 0.3)
         line += f"  over B+0.3 ms: {over}/{a.size}"
-    kinds = "  ".join(
-        f"{k} {np.median(v):.3f} (n={len(v)})" for k, v in sorted(fig.kinds.items())
-    )
+    kinds = "  ".join(f"{k} {np.median(v):.3f} (n={len(v)})" for k, v in sorted(fig.kinds.items()))
     return line + "\n" + " " * 36 + "median per first iterate [ms]: " + kinds
 
 
@@ -127,7 +142,11 @@ def main() -> None:
         help="run with Python's cyclic garbage collector off, as a real-time loop may (the "
         "planner's step makes no reference cycles)",
     )
+    ap.add_argument("--period", type=float, default=0.0, help="ms from step to step (0: none)")
+    ap.add_argument("--only", default="", help="run only configurations whose name contains this")
     args = ap.parse_args()
+    global PERIOD
+    PERIOD = 1e-3 * args.period
     if args.no_gc:
         gc.collect()
         gc.disable()
@@ -150,6 +169,7 @@ def main() -> None:
         budgets[f"stops, {label}"] = change.get("time_budget_ms")  # type: ignore[assignment]
         jobs[f"paper, {label}"] = lambda f, m=model: run_paper(m, paper, runs_paper, f)
         jobs[f"stops, {label}"] = lambda f, m=model: run_stops(m, stops, f)
+    jobs = {name: job for name, job in jobs.items() if args.only in name}
     for job in jobs.values():  # untimed warm-up run of each
         job(Figures())
     figs = {name: Figures() for name in jobs}
@@ -167,6 +187,8 @@ def main() -> None:
         f"# paper: {runs_paper * args.rounds} runs of {paper.shape[0] - 1} steps; stops: "
         f"{args.rounds} runs of {stops.shape[0] - 1} steps; {args.rounds} interleaved rounds"
     )
+    if PERIOD:
+        print(f"# paced: one step every {args.period:g} ms")
     for name, fig in figs.items():
         print(describe(name, fig, budgets[name]))
 
