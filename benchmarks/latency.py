@@ -170,6 +170,8 @@ def main() -> None:
         jobs[f"paper, {label}"] = lambda f, m=model: run_paper(m, paper, runs_paper, f)
         jobs[f"stops, {label}"] = lambda f, m=model: run_stops(m, stops, f)
     jobs = {name: job for name, job in jobs.items() if args.only in name}
+    if not jobs:
+        ap.error(f"--only {args.only!r} matches no configuration; names are: {', '.join(budgets)}")
     for job in jobs.values():  # untimed warm-up run of each
         job(Figures())
     figs = {name: Figures() for name in jobs}

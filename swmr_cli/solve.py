@@ -40,7 +40,7 @@ BACKOFF = (1.0, 1.0 - 1e-6, 1.0 - 1e-4, 1.0 - 1e-2, 0.9, 0.5, 0.25, 0.1)
 #: iteration (exact check, backoff, bookkeeping) [s].
 POST_SOLVE_RESERVE = 1e-4
 #: Least time limit [s] with which a second or later subproblem of a period is started.
-MIN_LATER_SOLVE = 1e-4
+MIN_LATER_SOLVE = 2e-4
 
 
 def subproblem_options(tolerance: float = SOLVER_TOLERANCE) -> SolverOptions:
@@ -503,8 +503,8 @@ def algorithm1(
             A_pending = A_iter
         if deadline is not None:  # what was built above counts against the budget too
             limit = deadline - time.perf_counter() - reserve
-            # a later subproblem given less than MIN_LATER_SOLVE ends at its set-up (about
-            # 0.08 ms here) with nothing to show: the time is kept instead
+            # a later subproblem given less than MIN_LATER_SOLVE ends at its set-up or after
+            # one interior-point iteration (about 0.08 ms each here) with nothing to show
             if limit <= 0.0 or (iterations and limit < MIN_LATER_SOLVE):
                 outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
                 break

@@ -330,11 +330,10 @@ def test_a_clarabel_time_limit_is_kept_on_the_wall_clock(monkeypatch: pytest.Mon
     """The session stops Clarabel between interior-point iterations by the wall clock (its
     own time_limit ran 0.2-0.5 ms ahead and cut 1 ms budgets in half): with a clock that
     advances 1 s per reading, a 4.5 s limit stops the solve as iteration 3 would begin (it
-    would end at 5 s), and without a limit nothing stops it."""
-    import scipy.sparse as sp
+    would end at 5 s), without a limit nothing stops it, and an iterate that meets the
+    tolerances as time runs out is reported solved."""
 
     import swmr_cli.backends.clarabel_ as clarabel_
-    from swmr_cli.backends import ConeKind, ConeSpec
 
     class Ticking:
         def __init__(self) -> None:
@@ -344,15 +343,7 @@ def test_a_clarabel_time_limit_is_kept_on_the_wall_clock(monkeypatch: pytest.Mon
             self.now += 1.0
             return self.now
 
-    n = 8
-    rng = np.random.default_rng(2)
-    program = ConicProgram(
-        sp.csc_matrix(np.eye(n)),
-        rng.normal(size=n),
-        sp.csc_matrix(np.vstack([np.eye(n), -np.eye(n)])),
-        np.ones(2 * n),
-        (ConeSpec(ConeKind.NONNEG, 2 * n),),
-    )
+    program = _small_program()
     monkeypatch.setattr(clarabel_, "time", Ticking())
     session = clarabel_.ClarabelBackend().setup(program, SolverOptions())
     cut = session.solve(4.5)
@@ -360,6 +351,87 @@ def test_a_clarabel_time_limit_is_kept_on_the_wall_clock(monkeypatch: pytest.Mon
     full = session.solve(None)
     assert full.status is SolveStatus.SOLVED and full.iterations > 3
     assert math.isinf(session._settings.time_limit)  # Clarabel's own limit is never used
+    # out of time just as the iterate meets the tolerances: solved, not cut
+    last = session.solve(full.iterations + 1.5)
+    assert last.status is SolveStatus.SOLVED and last.iterations == full.iterations, last
+
+
+def _small_program(n: int = 8) -> ConicProgram:
+    import scipy.sparse as sp
+
+    from swmr_cli.backends import ConeKind, ConeSpec
+
+    rng = np.random.default_rng(2)
+    return ConicProgram(
+        sp.csc_matrix(np.eye(n)),
+        rng.normal(size=n),
+        sp.csc_matrix(np.vstack([np.eye(n), -np.eye(n)])),
+        np.ones(2 * n),
+        (ConeSpec(ConeKind.NONNEG, 2 * n),),
+    )
+
+
+def test_a_budgeted_clarabel_session_is_freed_with_its_last_reference() -> None:
+    """The time-limit callback the Rust solver holds refers to no session: a session that
+    solved with a limit goes with its last reference (Clarabel's solver type takes no part in
+    garbage collection, so a cycle through it would never be freed)."""
+    import weakref
+
+    from swmr_cli.backends.clarabel_ import ClarabelBackend
+
+    session = ClarabelBackend().setup(_small_program(), SolverOptions())
+    assert session.solve(1.0).status is SolveStatus.SOLVED
+    alive = weakref.ref(session)
+    del session
+    assert alive() is None
+
+
+@pytest.mark.parametrize("which", ["SIGINT", "SIGTERM"])
+def test_a_signal_during_a_budgeted_solve_is_raised_after_it(
+    which: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A handler that raises would run inside Clarabel's callback, where pyo3 prints and drops
+    the exception (or exits the process on SystemExit, skipping every ``finally``): during a
+    budgeted solve the signal is recorded, stops the solve, and reaches its own handler once
+    Clarabel has returned, which raises as usual; the handlers are put back."""
+    import signal
+    import time as real_time
+
+    import swmr_cli.backends.clarabel_ as clarabel_
+    from swmr_cli.errors import Terminated
+
+    sig = getattr(signal, which)
+
+    def terminated(signum: int, frame: object) -> None:
+        raise Terminated(143)
+
+    if which == "SIGTERM":
+        original = signal.signal(sig, terminated)
+        expected: type[BaseException] = Terminated
+    else:
+        original = signal.signal(sig, signal.default_int_handler)
+        expected = KeyboardInterrupt
+    handler = signal.getsignal(sig)
+
+    class Clock:
+        calls = 0
+
+        def perf_counter(self) -> float:
+            Clock.calls += 1
+            if Clock.calls == 4:  # inside the callback, as iteration 2 begins
+                signal.raise_signal(sig)
+            return real_time.perf_counter()
+
+    monkeypatch.setattr(clarabel_, "time", Clock())
+    session = clarabel_.ClarabelBackend().setup(_small_program(), SolverOptions())
+    try:
+        with pytest.raises(expected):
+            session.solve(10.0)
+        assert signal.getsignal(sig) is handler
+        Clock.calls = -1000  # no more signals: the session still solves
+        assert session.solve(10.0).status is SolveStatus.SOLVED
+    finally:
+        signal.signal(sig, original)
 
 
 def test_solve_result_keeps_only_finite_answers_of_the_right_shape() -> None:

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import clarabel
@@ -56,6 +60,72 @@ def _settings(options: SolverOptions) -> Any:
     return settings
 
 
+class _Watch:
+    """Clarabel's termination callback, called as each interior-point iteration begins: stop
+    when one more iteration, as long as the last one, would end past the deadline (unless
+    the iterate already meets the tolerances: Clarabel then reports it solved), or when a
+    signal came during the solve.
+
+    It refers to nothing but its numbers: the Rust solver holds it, and a reference back to
+    the session would make a cycle the collector cannot see (Clarabel's solver type does not
+    take part in garbage collection).
+    """
+
+    __slots__ = ("_feas", "_gap_abs", "_gap_rel", "deadline", "last", "signal")
+
+    def __init__(self, settings: Any):
+        self.deadline = math.inf  # perf_counter() value the current solve must end by
+        self.last = 0.0  # when the last iteration began
+        self.signal: tuple[signal.Signals, Any] | None = None  # deferred during a solve
+        self._feas = float(settings.tol_feas)
+        self._gap_abs = float(settings.tol_gap_abs)
+        self._gap_rel = float(settings.tol_gap_rel)
+
+    def __call__(self, info: Any) -> bool:
+        if self.signal is not None:
+            return True
+        now = time.perf_counter()
+        gap, self.last = now - self.last, now
+        if now + gap <= self.deadline:
+            return False
+        # converged already: let Clarabel's own test (after this callback) say so
+        converged = info.res_primal <= self._feas and info.res_dual <= self._feas
+        return not (converged and (info.gap_abs <= self._gap_abs or info.gap_rel <= self._gap_rel))
+
+
+#: Signals whose Python handlers would run inside the callback, where pyo3 prints and swallows
+#: an exception (KeyboardInterrupt) or exits the process on SystemExit (errors.Terminated)
+#: without unwinding: during a budgeted solve they are recorded, then handled after it.
+_DEFERRED = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextmanager
+def _signals_deferred(watch: _Watch) -> Iterator[None]:
+    """Record SIGINT and SIGTERM while Clarabel solves (the callback then stops it), and pass
+    them to their own handlers once it has returned (main thread only: Python runs signal
+    handlers there, so elsewhere none can land in the callback)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def record(signum: int, frame: Any) -> None:
+        watch.signal = (signal.Signals(signum), frame)
+
+    previous = {sig: signal.signal(sig, record) for sig in _DEFERRED}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        caught, watch.signal = watch.signal, None
+        if caught is not None:
+            handler = previous[caught[0]]
+            if callable(handler):
+                handler(*caught)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(caught[0])
+
+
 class ClarabelSession:
     """A Clarabel solver kept across solves; ``update`` refreshes numbers in place."""
 
@@ -66,8 +136,7 @@ class ClarabelSession:
         # A time limit is kept on the wall clock by a callback between interior-point
         # iterations, not by Clarabel's time_limit: Clarabel's own clock ran 0.2-0.5 ms ahead
         # of the wall time of our solves (more than the setup), cutting 1 ms budgets in half.
-        self._deadline = math.inf  # perf_counter() value the current solve must end by
-        self._last = 0.0  # when the last iteration began
+        self._watch = _Watch(self._settings)
         self._watching = False  # the callback is installed (at the first finite limit)
         cones: list[Any] = []
         # consecutive second-order cones of one size are the common case: build them in a run
@@ -95,13 +164,6 @@ class ClarabelSession:
         if q is not None:
             self._pending["q"] = q
 
-    def _out_of_time(self, _info: Any) -> bool:
-        """Clarabel's termination callback, called as each iteration begins: stop when one
-        more iteration, as long as the last one, would end past the deadline."""
-        now = time.perf_counter()
-        gap, self._last = now - self._last, now
-        return now + gap > self._deadline
-
     def _data(self) -> tuple[dict[str, Any], tuple[Any, Any] | None]:
         """The queued numbers as Clarabel's update takes them fastest, and the A entries to
         record as sent once it has: pyo3 reads a list several times faster than an array,
@@ -123,17 +185,22 @@ class ClarabelSession:
         """Solve with the current numbers; any Clarabel failure becomes a SolverError."""
         started = time.perf_counter()
         limit = math.inf if time_limit is None else time_limit
-        self._deadline, self._last = started + limit, started
+        watch = self._watch
+        watch.deadline, watch.last = started + limit, started
         try:
             if math.isfinite(limit) and not self._watching:
-                self._solver.set_termination_callback(self._out_of_time)
+                self._solver.set_termination_callback(watch)
                 self._watching = True
             data, sent = self._data()
             if data:
                 self._solver.update(**data)
                 if sent is not None:
                     self._A_sent[sent[0]] = sent[1]
-            sol = self._solver.solve()
+            if self._watching:
+                with _signals_deferred(watch):
+                    sol = self._solver.solve()
+            else:
+                sol = self._solver.solve()
         except BaseException as err:
             # Clarabel applies an update's parts one by one: after a failure what it holds is
             # unknown, so the next update sends all of A (NaN differs from every value)
