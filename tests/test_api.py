@@ -505,13 +505,8 @@ class _Slow:
         return result
 
 
-@pytest.mark.parametrize("check_ms", [0.05, 0.15, 0.3])
-def test_the_work_after_each_solve_counts_against_the_budget(
-    imoro: Model, monkeypatch: pytest.MonkeyPatch, check_ms: float
-) -> None:
-    """Every exact check of a candidate costs ``check_ms`` of the fake clock (more than the
-    fixed reserve once it is 0.15 ms or more): the planner learns what the work after a solve
-    costs and keeps that back, so no step ends past its budget."""
+def _fake_clock(monkeypatch: pytest.MonkeyPatch) -> _Clock:
+    """A fake clock for the planner's rooms (it advances only when something advances it)."""
     import swmr_cli.planner
     import swmr_cli.solve
     import swmr_cli.strategies
@@ -519,6 +514,29 @@ def test_the_work_after_each_solve_counts_against_the_budget(
     clock = _Clock()
     for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
         monkeypatch.setattr(module, "time", clock)
+    return clock
+
+
+def _budgeted(model: Model, backend: _Slow) -> tuple[swmr.Planner, np.ndarray, np.ndarray]:
+    """A planner on the paper scenario, started on the reference, with the fake backend:
+    (planner, the reference samples, the start pose)."""
+    ref = swmr.resample(paper_bezier(), model.tau)
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
+    planner = swmr.Planner(model, nu0, backend=backend)  # type: ignore[arg-type]
+    return planner, ref, ref[0, 1:4].copy()
+
+
+@pytest.mark.parametrize("check_ms", [0.05, 0.15, 0.3])
+def test_the_work_after_each_solve_counts_against_the_budget(
+    imoro: Model, monkeypatch: pytest.MonkeyPatch, check_ms: float
+) -> None:
+    """Every exact check of a candidate costs ``check_ms`` of the fake clock (more than the
+    fixed reserve once it is 0.15 ms or more): the planner learns what the work after a solve
+    costs and keeps that back, so no step ends past its budget."""
+    import swmr_cli.solve
+    import swmr_cli.strategies
+
+    clock = _fake_clock(monkeypatch)
     real = swmr_cli.solve.is_feasible
 
     def slow_check(*args: object) -> bool:
@@ -529,10 +547,7 @@ def test_the_work_after_each_solve_counts_against_the_budget(
         monkeypatch.setattr(module, "is_feasible", slow_check)
     model = imoro.with_settings(max_iterations=3, time_budget_ms=2.0, cost_tolerance=0.0)
     backend = _Slow(clock, cost=0.5e-3, honour=True)
-    ref = swmr.resample(paper_bezier(), model.tau)
-    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
-    planner = swmr.Planner(model, nu0, backend=backend)  # type: ignore[arg-type]
-    pose = ref[0, 1:4].copy()
+    planner, ref, pose = _budgeted(model, backend)
     late = []
     for k in range(12):
         res = planner.step(pose, swmr.window(ref, k, model.K))
@@ -549,13 +564,10 @@ def test_one_slow_period_does_not_starve_the_next(
     """One exact check after a solve takes 5 ms (a collector pause, a loaded machine) in
     period 3: the learned reserve does not then keep later periods from solving (every
     period from 4 on solves), and the step over its budget says so."""
-    import swmr_cli.planner
     import swmr_cli.solve
     import swmr_cli.strategies
 
-    clock = _Clock()
-    for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
-        monkeypatch.setattr(module, "time", clock)
+    clock = _fake_clock(monkeypatch)
     real = swmr_cli.solve.is_feasible
     period = {"k": 0, "calls": 0}
 
@@ -569,10 +581,7 @@ def test_one_slow_period_does_not_starve_the_next(
         monkeypatch.setattr(module, "is_feasible", check)
     model = imoro.with_settings(max_iterations=3, time_budget_ms=2.0)
     backend = _Slow(clock, cost=0.5e-3, honour=True)
-    ref = swmr.resample(paper_bezier(), model.tau)
-    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
-    planner = swmr.Planner(model, nu0, backend=backend)  # type: ignore[arg-type]
-    pose = ref[0, 1:4].copy()
+    planner, ref, pose = _budgeted(model, backend)
     for k in range(12):
         period["k"], period["calls"] = k, 0
         res = planner.step(pose, swmr.window(ref, k, model.K))
@@ -587,20 +596,12 @@ def test_one_slow_period_does_not_starve_the_next(
 def test_the_budget_counts_every_solve(
     imoro: Model, monkeypatch: pytest.MonkeyPatch, honour: bool
 ) -> None:
-    import swmr_cli.planner
-    import swmr_cli.solve
-    import swmr_cli.strategies
 
-    clock = _Clock()
-    for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
-        monkeypatch.setattr(module, "time", clock)
+    clock = _fake_clock(monkeypatch)
     # cost_tolerance 0: every iteration runs until the budget stops it
     model = imoro.with_settings(max_iterations=3, time_budget_ms=1.0, cost_tolerance=0.0)
     backend = _Slow(clock, cost=0.6e-3, honour=honour)
-    ref = swmr.resample(paper_bezier(), model.tau)
-    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
-    planner = swmr.Planner(model, nu0, backend=backend)  # type: ignore[arg-type]
-    pose = ref[0, 1:4].copy()
+    planner, ref, pose = _budgeted(model, backend)
     for k in range(10):
         backend.limits.clear()
         res = planner.step(pose, swmr.window(ref, k, model.K))
