@@ -367,8 +367,8 @@ def _extended(
     check_s: float,
     x_hat: Array,
     x_c: Array,
-) -> tuple[Array, float, Array]:
-    """The best point found beyond ``cand`` on the ray from ``nu_hat`` through it.
+) -> tuple[Array, float, Array] | None:
+    """A point beyond ``cand`` on the ray from ``nu_hat`` through it, or None.
 
     Along the ray the decision vector is x_hat + t (x_c - x_hat) with the first-order
     prediction (the errors are affine in nu), so g is the quadratic through g_hat and g_c
@@ -382,23 +382,26 @@ def _extended(
     same direction. With a deadline, nothing starts that would not end before it: the
     estimate for one check of a candidate is ``check_s`` [s].
 
+    ``cand`` itself need not have been checked: a point returned passes the check on its own,
+    and the caller checks ``cand`` only when none is (most periods then need one check).
+
     Args:
         x_hat, x_c: ``complete`` of ``nu_hat`` and of ``cand``.
 
     Returns:
-        (the point, its g, its ``complete``).
+        (the point, its g, its ``complete``), or None when no point beyond ``cand`` is taken.
     """
     if _late(deadline, check_s):
-        return cand, g_c, x_c
+        return None
     d = cand - nu_hat
     r_d = step.cost_map @ (x_c - x_hat)
     curv = float(step.cost_w @ (r_d * r_d))
     slope = g_c - g_hat - curv
     if not curv > 0.0:
-        return cand, g_c, x_c
+        return None
     t_star = min(-slope / (2.0 * curv), model.step_extension)
     if t_star <= 1.0 + 1e-3:
-        return cand, g_c, x_c
+        return None
     t = t_star
     for attempt in range(EXTENSION_TRIES):
         if t <= 1.0 + 1e-3:
@@ -419,7 +422,7 @@ def _extended(
             t = min(0.5 * (1.0 + t), 1.0 + 0.999 * (reach - 1.0))
         else:
             t = 0.5 * (1.0 + t)
-    return cand, g_c, x_c
+    return None
 
 
 def algorithm1(
@@ -531,6 +534,7 @@ def algorithm1(
         accepted = None
         descent_seen = False
         cut = False
+        extend = model.step_extension > 1.0 and result.status is not SolveStatus.MAX_TIME
         for t_len in BACKOFF:
             if t_len != 1.0 and _late(deadline, 1.5 * solver.check_s):
                 cut = True  # no time for another candidate: the last iterate stands
@@ -543,6 +547,23 @@ def algorithm1(
                 g_new = g_c
             if g_c <= g_hat:
                 descent_seen = True
+                if t_len == 1.0 and extend:  # a point beyond, if taken, is checked instead
+                    beyond = _extended(
+                        model,
+                        step,
+                        directions,
+                        nu_hat,
+                        g_hat,
+                        cand,
+                        g_c,
+                        deadline,
+                        1.5 * solver.check_s,
+                        x_hat,
+                        x_c,
+                    )
+                    if beyond is not None:
+                        accepted = (beyond[0], beyond[1], 1.0, beyond[2])
+                        break
                 ok = is_feasible(model, step, directions, cand)
                 solver.check_s = learned(solver.check_s, time.perf_counter() - started)
                 if ok:
@@ -559,21 +580,6 @@ def algorithm1(
                 trace.append(IterationRecord(kept, nu_new.copy(), kept, g_hat, g_new, g_hat, 0.0))
             break
         cand, g_c, t_len, x_c = accepted
-        extend = model.step_extension > 1.0 and result.status is not SolveStatus.MAX_TIME
-        if t_len == 1.0 and extend:
-            cand, g_c, x_c = _extended(
-                model,
-                step,
-                directions,
-                nu_hat,
-                g_hat,
-                cand,
-                g_c,
-                deadline,
-                1.5 * solver.check_s,
-                x_hat,
-                x_c,
-            )
         solver.post_s = learned(solver.post_s, time.perf_counter() - solved_at)
         d = cand - nu_hat
         du = d.copy()
