@@ -11,13 +11,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import motion
 from .backends import Backend, SolverOptions, SolveStatus, primal_violation, solve_once
 from .compile import (
     StepData,
     Structure,
     build_step,
-    complete,
     cost_value,
     redirect,
     small_program_data,
@@ -276,12 +274,6 @@ def steer(p: Period) -> Start | None:
 MOVING: tuple[Strategy, ...] = (warm, hold, brake, steer)
 
 
-def desired_velocity(p: Period) -> Array:
-    """Mean chassis velocity that reaches the horizon's last reference pose."""
-    span = p.model.K * p.model.tau
-    return motion.to_body(p.pose[2], (p.reference[-1] - p.pose) / span)
-
-
 def from_rest(p: Period) -> Start:
     """Start from rest (the contraction collapses at nu^0 = 0, so Algorithm 1 cannot start).
 
@@ -296,8 +288,9 @@ def from_rest(p: Period) -> Start:
     m, s = p.model, p.state
     K = m.K
     stop = np.zeros((K, 3))
-    # the desired velocity only picks the roll signs of the first small problem
-    directions = s.directions(s.wheels(desired_velocity(p)))
+    # the step-1 half-planes do not enter the small problems (their plans keep the steering
+    # cones by construction): the held headings serve until the target picks the roll signs
+    directions = s.directions(None)
     step = p.step_for(directions)
 
     def stay(outcome: Outcome, detail: str | None = None) -> Start:
@@ -319,8 +312,8 @@ def from_rest(p: Period) -> Start:
         # a problem proven infeasible means no held motion is allowed: nothing to gain
         failed = why not in ("primal_infeasible", "dual_infeasible")
         return stay(Outcome.SOLVER_FAILED if failed else Outcome.IDLE, why if failed else None)
-    gain = g_rest - held_cost(m, step, target)
-    if gain <= 1e-9 * g_rest:  # no allowed motion lowers the cost
+    gain = qp.gain(target)
+    if gain <= 1e-9:  # no allowed motion lowers the cost
         return stay(Outcome.IDLE)
     z_t = s.wheels(target)
     directions = s.directions(z_t)
@@ -333,7 +326,7 @@ def from_rest(p: Period) -> Start:
         drive: Array | None = target
     else:
         drive, why = held_motion(p, step, G, qp)
-    fit = 0.0 if drive is None else (g_rest - held_cost(m, step, drive)) / gain
+    fit = 0.0 if drive is None else qp.gain(drive) / gain
     init = None if drive is None or fit < DRIVE_FIT else scaled_hold(p, drive, step, directions)
     if init is None:
         if not is_feasible(m, step, directions, stop):
@@ -522,20 +515,19 @@ def plan_map(model: Model, step: StepData, basis: Array) -> tuple[Array, Array]:
     return x0, T
 
 
-def held_cost(model: Model, step: StepData, nu: Array) -> float:
-    """g of holding ``nu`` over the whole horizon."""
-    return cost_value(step, complete(model, step, np.tile(nu, (model.K, 1))))
+@lru_cache(maxsize=8)
+def _wedge_rotations(delta: float) -> Array:
+    """[R_1' R_2'] of eq. (12) at delta/2, so that ``d @ RR`` is (R_1 d, R_2 d)."""
+    R1, R2 = steer_rotations(0.5 * delta)
+    return np.hstack([R1.T, R2.T])
 
 
 def wedge(model: Model, directions: Array) -> Array:
-    """Rows G with G nu >= 0 iff every wheel's velocity lies within delta/2 of its heading."""
-    R1, R2 = steer_rotations(0.5 * model.delta)
-    return np.concatenate(
-        [
-            np.einsum("ni,nij->nj", directions @ R1.T, model.H),
-            np.einsum("ni,nij->nj", directions @ R2.T, model.H),
-        ]
-    )
+    """Rows G with G nu >= 0 iff every wheel's velocity lies within delta/2 of its heading:
+    row (j, n) is (R_j d_n)' H_n (two batched products: einsum costs several times more)."""
+    N = model.N
+    Rd = (directions @ _wedge_rotations(model.delta)).reshape(N, 2, 1, 2)  # (n, j, 1, xy)
+    return np.asarray((Rd @ model.H[:, None]).reshape(N, 2, 3).transpose(1, 0, 2).reshape(2 * N, 3))
 
 
 @lru_cache(maxsize=8)
@@ -637,6 +629,12 @@ class HeldQP:
     q: Array
     free: Array
 
+    def gain(self, nu: Array) -> float:
+        """What holding ``nu`` gains over standing still, g(x0) - g(x0 + T nu), in units of the
+        scale (exact with the first-order prediction but for the ridge; with the exact one,
+        the model the small problems optimise)."""
+        return -float(0.5 * (nu @ self.P @ nu) + self.q @ nu)
+
 
 def held_qp(step: StepData, x0: Array, T: Array, scale: float) -> HeldQP:
     """The :class:`HeldQP` of a period, scaled by ``scale`` (a typical value of g, the cost of
@@ -649,7 +647,35 @@ def held_qp(step: StepData, x0: Array, T: Array, scale: float) -> HeldQP:
     # blind to one velocity component would otherwise leave it to solver noise)
     P = 2.0 * (F.T @ WF) / scale + 1e-6 * np.eye(3)
     q = 2.0 * (WF.T @ f) / scale
-    return HeldQP(x0, T, P, q, np.linalg.solve(P, -q))
+    return HeldQP(x0, T, P, q, _spd_solve3(P, -q))
+
+
+def _spd_solve3(P: Array, r: Array) -> Array:
+    """x with P x = r for a symmetric positive definite 3 x 3 P, by Cholesky on floats
+    (numpy's solve costs tens of microseconds in a control loop for these nine numbers);
+    NaN where P is not positive definite or not finite."""
+    (a, b, c), (_, d, e), (_, _, f) = P.tolist()
+    r0, r1, r2 = r.tolist()
+    if not a > 0.0:
+        return np.full(3, math.nan)
+    l00 = math.sqrt(a)
+    l10, l20 = b / l00, c / l00
+    s11 = d - l10 * l10
+    if not s11 > 0.0:
+        return np.full(3, math.nan)
+    l11 = math.sqrt(s11)
+    l21 = (e - l20 * l10) / l11
+    s22 = f - l20 * l20 - l21 * l21
+    if not s22 > 0.0:
+        return np.full(3, math.nan)
+    l22 = math.sqrt(s22)
+    y0 = r0 / l00
+    y1 = (r1 - l10 * y0) / l11
+    y2 = (r2 - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return np.array([x0, x1, x2])
 
 
 def held_motion(
@@ -778,7 +804,7 @@ def scaled_hold(
         skip_full: Leave out scale 1 (``nu`` itself held, already known to fail).
     """
     m = p.model
-    k = np.arange(1, m.K + 1)[:, None].astype(float)
+    k = np.arange(1.0, m.K + 1.0)[:, None]
     current = p.state.nu0
     scales: tuple[float, ...] = (1.0, 0.9, 0.75, 0.5, 0.25, 0.1, 0.03, 0.01, 0.001)
     if skip_full:
@@ -787,7 +813,7 @@ def scaled_hold(
         scales += (0.0,)  # brake to a stop (a gradual one, with the slower ramps)
     for scale in scales:
         target = scale * nu
-        if np.array_equal(target, current):  # every ramp is the same plan
+        if (target == current).all():  # every ramp is the same plan
             ramps: tuple[float, ...] = slopes[:1]
         else:
             ramps = slopes

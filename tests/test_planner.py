@@ -479,3 +479,62 @@ def test_wedge_qp_is_the_conic_solvers_optimum() -> None:
         kinds.add(3 if np.linalg.norm(x) <= 1e-12 else int(rank))
     assert kinds == {0, 1, 2, 3}  # inside, on a face, on an edge, at the apex: all were met
     assert unsolved <= 30
+
+
+def test_wedge_rows_hold_exactly_the_velocities_within_half_delta() -> None:
+    """G nu >= 0 (strategies.wedge) iff every wheel's velocity H_n nu lies within delta/2 of
+    its heading d_n, on random layouts, headings and velocities (angles from atan2)."""
+    from swmr_cli.strategies import wedge
+
+    rng = np.random.default_rng(5)
+    seen = {True: 0, False: 0}
+    for _ in range(300):
+        N = int(rng.integers(2, 9))
+        cfg = parse_config(
+            {
+                "robot": {
+                    "name": "w",
+                    "wheels": [
+                        {"name": f"w{i}", "position": list(rng.uniform(-0.5, 0.5, 2))}
+                        for i in range(N)
+                    ],
+                },
+                "limits": {"steer_rate": float(rng.uniform(1.0, 60.0))},
+            },
+            "t",
+        )
+        model = build_model(cfg)
+        nu = rng.normal(size=3)
+        z = (nu @ model.wheel_map).reshape(N, 2)
+        # headings near the wheels' velocities, so that both answers are common
+        angles = np.arctan2(z[:, 1], z[:, 0]) + rng.normal(scale=0.6 * model.delta, size=N)
+        G = wedge(model, np.column_stack([np.cos(angles), np.sin(angles)]))
+        off = np.abs(np.angle(np.exp(1j * (np.arctan2(z[:, 1], z[:, 0]) - angles))))
+        margin = np.abs(off - 0.5 * model.delta).min()
+        if margin < 1e-9:  # on the boundary: rounding may answer either way
+            continue
+        inside = bool(np.all(off < 0.5 * model.delta))
+        assert bool(np.all(G @ nu >= 0.0)) == inside
+        seen[inside] += 1
+    assert min(seen.values()) >= 30
+
+
+def test_held_qp_solve_is_numpys_on_positive_definite_and_nan_otherwise() -> None:
+    """The 3 x 3 Cholesky solve of the held QP's free minimiser: backward stable on random
+    symmetric positive definite matrices over eight orders of magnitude (a relative residual
+    at rounding; numpy's answer where P is well conditioned), NaN for an indefinite or
+    non-finite matrix (never an exception)."""
+    from swmr_cli.strategies import _spd_solve3
+
+    rng = np.random.default_rng(8)
+    for _ in range(500):
+        F = rng.normal(size=(5, 3)) * 10.0 ** rng.uniform(-4, 4, size=3)
+        P = F.T @ F + 1e-6 * np.eye(3)
+        r = rng.normal(size=3)
+        x = _spd_solve3(P, r)
+        residual = np.linalg.norm(P @ x - r)
+        assert residual <= 1e-14 * (np.linalg.norm(P) * np.linalg.norm(x) + np.linalg.norm(r))
+        if np.linalg.cond(P) < 1e8:  # well posed: the same answer as numpy's
+            assert np.allclose(x, np.linalg.solve(P, r), rtol=1e-6, atol=0.0)
+    assert np.isnan(_spd_solve3(np.diag([1.0, -1.0, 1.0]), np.ones(3))).all()
+    assert np.isnan(_spd_solve3(np.full((3, 3), np.nan), np.ones(3))).all()
