@@ -768,7 +768,7 @@ def iteration_data(
         wr = s.ball_map @ flat  # per ball: -w (2), -R' w (2)
         row0, count = s.ball_row0, s.ball_count
         balls = b[row0 : row0 + 5 * count].reshape(count, 5)
-        if signs is not None and np.any(signs < 0.0):
+        if signs is not None and (signs < 0.0).any():
             # w = s a_hat + R b_hat, and the a rows take -s w (see the module docstring)
             sb = np.tile(np.asarray(signs, dtype=float).ravel(), 2)[:, None]  # balls (j, k, n)
             W = wr.reshape(count, 4) + (sb - 1.0) * (s.ball_prev_map @ flat).reshape(count, 4)

@@ -484,7 +484,7 @@ def algorithm1(
         if model.reversible and model.contraction == "ball":  # the tangent cones: +a only
             signs = branch_signs(model, directions, nu_hat)
             later = signs[1:]
-            if np.any(signs[0] < 0.0):
+            if (signs[0] < 0.0).any():
                 heads = signs[0][:, None] * directions
             if not np.array_equal(signs[0], first_signs):
                 first_signs = signs[0]

@@ -322,7 +322,7 @@ def from_rest(p: Period) -> Start:
     # DRIVE_FIT of what the target gains, else turn the wheels toward the target first
     G = wedge(m, directions)
     why = None
-    if np.all(G @ target >= 0.0):
+    if (G @ target >= 0.0).all():
         drive: Array | None = target
     else:
         drive, why = held_motion(p, step, G, qp)
@@ -698,7 +698,7 @@ def held_motion(
     # holds one level up: the best motion within the wedge (no solver) is the answer when it
     # meets every term.
     best: Array | None = qp.free
-    if wedge_rows is not None and not bool(np.all(wedge_rows @ qp.free > 0.0)):
+    if wedge_rows is not None and not bool((wedge_rows @ qp.free > 0.0).all()):
         best = wedge_qp(P, q, wedge_rows, qp.free)
     if best is not None and terms_satisfied(m, step, np.tile(best, (m.K, 1)), FREE_MARGIN):
         return best, None
@@ -809,7 +809,7 @@ def scaled_hold(
     scales: tuple[float, ...] = (1.0, 0.9, 0.75, 0.5, 0.25, 0.1, 0.03, 0.01, 0.001)
     if skip_full:
         scales = scales[1:]
-    if np.any(current != 0.0):
+    if current.any():
         scales += (0.0,)  # brake to a stop (a gradual one, with the slower ramps)
     for scale in scales:
         target = scale * nu
