@@ -133,6 +133,9 @@ class Structure:
         tangent_pos: With ``contraction = "cone"``: positions in ``A.data`` of every tangent
             cone's t row, (2N(K-1), 6), columns nu^(k-1) then nu^k; else empty.
         tangent_maps: [H_n | R_j H_n] for j = 1, 2 and every wheel, shape (2, N, 2, 6).
+        hold_maps: (S_nu, S_e) with ``cost_map`` times the plans holding e_x, e_y, e_omega
+            equal to ``S_nu + S_e @ move'`` for a step's pose map ``move`` (the errors of a
+            held velocity grow by one move per period), each of shape (rows of cost_map, 3).
     """
 
     K: int
@@ -170,6 +173,7 @@ class Structure:
     plugin_block: tuple[np.ndarray, np.ndarray, np.ndarray]
     tangent_pos: np.ndarray
     tangent_maps: Array
+    hold_maps: tuple[Array, Array]
 
 
 @dataclass(frozen=True)
@@ -540,7 +544,17 @@ def build_structure(model: Model, h: Horizon) -> Structure:
         plugin_rows=((3 * K, m_zero), plugin_nonneg, (soc_start, m)),
         plugin_soc_dims=tuple(soc_dims),
         plugin_block=_plugin_block(A, ((3 * K, m_zero), plugin_nonneg, (soc_start, m))),
+        hold_maps=_hold_maps(stacked_M, K),
     )
+
+
+def _hold_maps(cost_map: sp.csr_array, K: int) -> tuple[Array, Array]:
+    """(S_nu, S_e) of :attr:`Structure.hold_maps`: a velocity held from step 1 on is nu at
+    every step, and moves the error of step k + 1 by k moves (step 1's is nu^0's)."""
+    C = cost_map.toarray().reshape(cost_map.shape[0], 2, K, 3)  # (rows, nu | e, k, xyw)
+    S_nu = C[:, 0].sum(axis=1)
+    S_e = np.einsum("rki,k->ri", C[:, 1], np.arange(K, dtype=float))
+    return S_nu, S_e
 
 
 def _plugin_block(

@@ -7,7 +7,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -299,13 +299,12 @@ def from_rest(p: Period) -> Start:
             return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)
         return Start(First.REST, stop, step, directions, outcome, detail)
 
-    # plans holding one velocity: x = x0 + T nu, x0 the plan standing still (directions
-    # only change A's step-1 rows, so this serves both small problems)
-    x0, T = plan_map(m, step, hold_basis(K))
-    g_rest = cost_value(step, x0)
+    # plans holding one velocity (directions only change A's step-1 rows, so this serves
+    # both small problems)
+    g_rest = cost_value(step, step.x_stop)
     if not g_rest > 0.0:
         return stay(Outcome.IDLE)
-    qp = held_qp(step, x0, T, g_rest)
+    qp = held_qp(p.structure, step, g_rest)
     # the constant motion the cost likes best among those every constraint term allows
     target, why = held_motion(p, step, None, qp)
     if target is None:
@@ -493,7 +492,7 @@ def hold_basis(K: int) -> Array:
     return np.repeat(np.eye(3)[:, None, :], K, axis=1)
 
 
-def plan_map(model: Model, step: StepData, basis: Array) -> tuple[Array, Array]:
+def plan_map(step: StepData, basis: Array) -> tuple[Array, Array]:
     """x0, T with ``complete(sum_j theta_j basis_j) = x0 + T theta``.
 
     Exact with the first-order prediction (complete is affine); with the exact one it is the
@@ -613,21 +612,30 @@ def wedge_qp(P: Array, q: Array, G: Array, free: Array | None = None) -> Array |
 @dataclass(frozen=True)
 class HeldQP:
     """g of plans holding one velocity nu over the horizon, as a QP in nu (up to a constant
-    and a scale): g(x0 + T nu) / scale ~ 1/2 nu' P nu + q' nu.
+    and a scale): g(x0 + T nu) / scale ~ 1/2 nu' P nu + q' nu, x0 the plan standing still.
 
     Attributes:
-        x0: The plan standing still, shape (6K,).
-        T: Its change per unit of held velocity, shape (6K, 3).
+        step: The period's step data (x0 is its ``x_stop``).
         P: Hessian, with a tiny ridge, shape (3, 3).
         q: Gradient at rest, shape (3,).
         free: The unconstrained minimiser -P^-1 q, shape (3,).
     """
 
-    x0: Array
-    T: Array
+    step: StepData
     P: Array
     q: Array
     free: Array
+
+    @property
+    def x0(self) -> Array:
+        """The plan standing still, shape (6K,)."""
+        return self.step.x_stop
+
+    @cached_property
+    def T(self) -> Array:
+        """The plan's change per unit of held velocity, shape (6K, 3) (built only when a
+        small problem needs it)."""
+        return plan_map(self.step, hold_basis(self.step.horizon.K))[1]
 
     def gain(self, nu: Array) -> float:
         """What holding ``nu`` gains over standing still, g(x0) - g(x0 + T nu), in units of the
@@ -636,18 +644,22 @@ class HeldQP:
         return -float(0.5 * (nu @ self.P @ nu) + self.q @ nu)
 
 
-def held_qp(step: StepData, x0: Array, T: Array, scale: float) -> HeldQP:
+def held_qp(s: Structure, step: StepData, scale: float) -> HeldQP:
     """The :class:`HeldQP` of a period, scaled by ``scale`` (a typical value of g, the cost of
     standing still) so that the solver's tolerances are relative to it."""
     # g(x0 + T nu) = sum w (F nu + f)^2 with F = M T, f = M x0 + c
-    F = np.asarray(step.cost_map @ T)
-    f = step.cost_map @ x0 + step.cost_c
+    if step.cost_map is s.cost_map:  # the compiled map: F from its held-velocity response
+        S_nu, S_e = s.hold_maps
+        F = S_nu + S_e @ step.move.T
+    else:
+        F = np.asarray(step.cost_map @ plan_map(step, hold_basis(s.K))[1])
+    f = step.cost_map @ step.x_stop + step.cost_c
     WF = step.cost_w[:, None] * F
     # scaled to O(1); the tiny ridge picks the slowest of equally good motions (a cost
     # blind to one velocity component would otherwise leave it to solver noise)
     P = 2.0 * (F.T @ WF) / scale + 1e-6 * np.eye(3)
     q = 2.0 * (WF.T @ f) / scale
-    return HeldQP(x0, T, P, q, _spd_solve3(P, -q))
+    return HeldQP(step, P, q, _spd_solve3(P, -q))
 
 
 def _spd_solve3(P: Array, r: Array) -> Array:
@@ -713,7 +725,7 @@ def nearest_hold(p: Period, step: StepData, directions: Array) -> Array | None:
     G = wedge(m, directions)
     sol = wedge_qp(np.eye(3), -p.state.nu0, G)  # the answer when it meets every term
     if sol is None or not terms_satisfied(m, step, np.tile(sol, (m.K, 1)), FREE_MARGIN):
-        x0, T = plan_map(m, step, hold_basis(m.K))
+        x0, T = plan_map(step, hold_basis(m.K))
         extra = [(-G, np.zeros(G.shape[0]))]
         sol, _ = small_program(p, step, x0, T, np.eye(3), -p.state.nu0, extra, p.deadline)
     if sol is None:
@@ -732,7 +744,7 @@ def brake_profile(p: Period, step: StepData, directions: Array) -> Array | None:
     m = p.model
     K = m.K
     nu0 = p.state.nu0
-    x0, T = plan_map(m, step, np.eye(K)[:, :, None] * nu0)  # theta = alpha
+    x0, T = plan_map(step, np.eye(K)[:, :, None] * nu0)  # theta = alpha
     bounds = [(-np.eye(K), np.zeros(K)), (np.eye(K), np.ones(K))]  # 0 <= alpha <= 1
     sol, _ = small_program(p, step, x0, T, np.eye(K), -np.ones(K), bounds, p.deadline)
     if sol is None:
@@ -812,13 +824,10 @@ def scaled_hold(
     if current.any():
         scales += (0.0,)  # brake to a stop (a gradual one, with the slower ramps)
     for scale in scales:
-        target = scale * nu
-        if (target == current).all():  # every ramp is the same plan
-            ramps: tuple[float, ...] = slopes[:1]
-        else:
-            ramps = slopes
+        change = scale * nu - current
+        ramps = slopes if change.any() else slopes[:1]  # no change: every ramp is one plan
         for slope in ramps:
-            cand = current + np.minimum(1.0, slope * k) * (target - current)
+            cand = current + np.minimum(1.0, slope * k) * change
             if is_feasible(m, step, directions, cand):
                 return np.asarray(cand)
     return None

@@ -320,10 +320,39 @@ def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
             still = complete(m, st, np.zeros((m.K, 3)))
             np.testing.assert_allclose(st.x_stop, still, rtol=0, atol=1e-15)
     for basis in (hold_basis(imoro.K), rng.normal(size=(4, imoro.K, 3))):
-        x0, T = plan_map(imoro, step, basis)
+        x0, T = plan_map(step, basis)
         theta = rng.normal(size=basis.shape[0])
         exact = complete(imoro, step, np.tensordot(theta, basis, 1))
         assert np.allclose(x0 + T @ theta, exact, rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("layout", ["imoro", "rover6", "tri", "octo8"])
+def test_held_qp_is_the_cost_of_holding_a_velocity(layout: str) -> None:
+    """The held QP (its F from the structure's held-velocity maps) is g along plans holding
+    one velocity: g(held nu) = g_rest (1 - gain(nu)) for random nu with the first-order
+    prediction (where g is quadratic in nu; the ridge aside), and its T is plan_map's."""
+    from swmr_cli import load_layout
+    from swmr_cli.compile import build_step, complete, cost_value, horizon_for
+    from swmr_cli.reference import window
+    from swmr_cli.strategies import held_qp, hold_basis, plan_map
+
+    model = load_layout(Path(__file__).resolve().parents[1] / "layouts" / f"{layout}.toml")
+    model = model.with_settings(prediction="first_order")
+    ref = resample(paper_bezier(), model.tau)
+    planner = Planner(model)
+    rng = np.random.default_rng(4)
+    for k in (0, 17, 40):
+        pose = ref[k, 1:4] + rng.normal(scale=0.05, size=3)
+        h = horizon_for(model, planner.nu0, pose, window(ref, k, model.K))
+        step = build_step(model, planner._structure, h, planner._state.directions(None))
+        g_rest = cost_value(step, step.x_stop)
+        qp = held_qp(planner._structure, step, g_rest)
+        np.testing.assert_allclose(qp.T, plan_map(step, hold_basis(model.K))[1], atol=1e-15)
+        for _ in range(5):
+            nu = rng.normal(size=3)
+            g = cost_value(step, complete(model, step, np.tile(nu, (model.K, 1))))
+            ridge = 0.5e-6 * float(nu @ nu)
+            assert g == pytest.approx(g_rest * (1.0 - qp.gain(nu) - ridge), rel=1e-10)
 
 
 @pytest.mark.parametrize("layout", ["rover6", "asym4", "octo8"])
@@ -341,7 +370,7 @@ def test_small_problems_drop_repeats_not_solutions(layout: str) -> None:
     planner = Planner(model, np.array([0.2, 0.1, 0.3]))
     h = horizon_for(model, planner.nu0, ref[3, 1:4], window(ref, 3, model.K))
     step = build_step(model, planner._structure, h, planner._state.directions(None))
-    x0, T = plan_map(model, step, hold_basis(model.K))
+    x0, T = plan_map(step, hold_basis(model.K))
     rng = np.random.default_rng(0)
     P = np.eye(3) + 0.1 * np.ones((3, 3))
     q = rng.normal(size=3) * 5
