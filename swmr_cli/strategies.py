@@ -75,6 +75,8 @@ class WheelState:
     previous: Array | None = None
     moving: np.ndarray = field(init=False)  # bool, per wheel
     all_moving: bool = field(init=False)
+    # (angles, their unit headings): angles are replaced, never written, so identity tells
+    _unit: tuple[Array, Array] | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.set_velocity(self.nu0)
@@ -94,9 +96,12 @@ class WheelState:
     def directions(self, z1: Array | None) -> Array:
         """Step-1 headings: held angle, signed by roll direction (chosen by z1 when stopped;
         z1 may be None when every wheel moves)."""
-        e = np.empty((self.model.N, 2))
-        np.cos(self.angles, out=e[:, 0])
-        np.sin(self.angles, out=e[:, 1])
+        if self._unit is None or self._unit[0] is not self.angles:
+            u = np.empty((self.model.N, 2))
+            np.cos(self.angles, out=u[:, 0])
+            np.sin(self.angles, out=u[:, 1])
+            self._unit = (self.angles, u)
+        e = self._unit[1]
         if self.all_moving or z1 is None:
             return np.asarray(self.signs[:, None] * e)
         along = (e * z1).sum(axis=1)
@@ -641,7 +646,7 @@ class HeldQP:
         """What holding ``nu`` gains over standing still, g(x0) - g(x0 + T nu), in units of the
         scale (exact with the first-order prediction but for the ridge; with the exact one,
         the model the small problems optimise)."""
-        return -float(0.5 * (nu @ self.P @ nu) + self.q @ nu)
+        return -float((0.5 * (self.P @ nu) + self.q) @ nu)
 
 
 def held_qp(s: Structure, step: StepData, scale: float) -> HeldQP:
@@ -712,7 +717,7 @@ def held_motion(
     best: Array | None = qp.free
     if wedge_rows is not None and not bool((wedge_rows @ qp.free > 0.0).all()):
         best = wedge_qp(P, q, wedge_rows, qp.free)
-    if best is not None and terms_satisfied(m, step, np.tile(best, (m.K, 1)), FREE_MARGIN):
+    if best is not None and terms_satisfied(m, step, np.repeat(best[None], m.K, 0), FREE_MARGIN):
         return best, None
     extra = [] if wedge_rows is None else [(-wedge_rows, np.zeros(wedge_rows.shape[0]))]
     return small_program(p, step, qp.x0, qp.T, P, q, extra, p.deadline)
@@ -821,11 +826,19 @@ def scaled_hold(
     scales: tuple[float, ...] = (1.0, 0.9, 0.75, 0.5, 0.25, 0.1, 0.03, 0.01, 0.001)
     if skip_full:
         scales = scales[1:]
+    skip = 0
     if current.any():
         scales += (0.0,)  # brake to a stop (a gradual one, with the slower ramps)
+    elif scales[0] == 1.0 and slopes[0] == 1.0:  # from rest the first plan is nu held
+        held = np.repeat(np.asarray(nu, dtype=float)[None], m.K, 0)
+        if is_feasible(m, step, directions, held):
+            return held
+        skip = 1
     for scale in scales:
         change = scale * nu - current
         ramps = slopes if change.any() else slopes[:1]  # no change: every ramp is one plan
+        if skip:  # its first plan was the one held above
+            ramps, skip = ramps[1:], 0
         for slope in ramps:
             cand = current + np.minimum(1.0, slope * k) * change
             if is_feasible(m, step, directions, cand):
