@@ -306,10 +306,11 @@ def from_rest(p: Period) -> Start:
 
     # plans holding one velocity (directions only change A's step-1 rows, so this serves
     # both small problems)
-    g_rest = cost_value(step, step.x_stop)
+    f = step.cost_map @ step.x_stop + step.cost_c  # the cost's residuals standing still
+    g_rest = float(step.cost_w @ (f * f))  # = cost_value(step, step.x_stop)
     if not g_rest > 0.0:
         return stay(Outcome.IDLE)
-    qp = held_qp(p.structure, step, g_rest)
+    qp = held_qp(p.structure, step, g_rest, f)
     # the constant motion the cost likes best among those every constraint term allows
     target, why = held_motion(p, step, None, qp)
     if target is None:
@@ -649,20 +650,26 @@ class HeldQP:
         return -float((0.5 * (self.P @ nu) + self.q) @ nu)
 
 
-def held_qp(s: Structure, step: StepData, scale: float) -> HeldQP:
+def held_qp(s: Structure, step: StepData, scale: float, f: Array | None = None) -> HeldQP:
     """The :class:`HeldQP` of a period, scaled by ``scale`` (a typical value of g, the cost of
-    standing still) so that the solver's tolerances are relative to it."""
+    standing still) so that the solver's tolerances are relative to it.
+
+    Args:
+        f: The cost's residuals standing still, ``cost_map @ x_stop + cost_c``, if known.
+    """
     # g(x0 + T nu) = sum w (F nu + f)^2 with F = M T, f = M x0 + c
     if step.cost_map is s.cost_map:  # the compiled map: F from its held-velocity response
         S_nu, S_e = s.hold_maps
         F = S_nu + S_e @ step.move.T
     else:
         F = np.asarray(step.cost_map @ plan_map(step, hold_basis(s.K))[1])
-    f = step.cost_map @ step.x_stop + step.cost_c
+    if f is None:
+        f = step.cost_map @ step.x_stop + step.cost_c
     WF = step.cost_w[:, None] * F
     # scaled to O(1); the tiny ridge picks the slowest of equally good motions (a cost
     # blind to one velocity component would otherwise leave it to solver noise)
-    P = 2.0 * (F.T @ WF) / scale + 1e-6 * np.eye(3)
+    P = 2.0 * (F.T @ WF) / scale
+    P.flat[::4] += 1e-6
     q = 2.0 * (WF.T @ f) / scale
     return HeldQP(step, P, q, _spd_solve3(P, -q))
 
