@@ -332,7 +332,11 @@ def from_rest(p: Period) -> Start:
     else:
         drive, why = held_motion(p, step, G, qp)
     fit = 0.0 if drive is None else qp.gain(drive) / gain
-    init = None if drive is None or fit < DRIVE_FIT else scaled_hold(p, drive, step, directions)
+    init = None
+    if drive is not None and fit >= DRIVE_FIT:
+        init = drive_profile(p, step, directions, drive)
+        if init is None:
+            init = scaled_hold(p, drive, step, directions)
     if init is None:
         if not is_feasible(m, step, directions, stop):
             broken = infeasible_detail(_broken(p, stop), why)
@@ -744,6 +748,33 @@ def nearest_hold(p: Period, step: StepData, directions: Array) -> Array | None:
         return None
     cand = np.tile(sol, (m.K, 1))
     return cand if is_feasible(m, step, directions, cand) else None
+
+
+def drive_profile(p: Period, step: StepData, directions: Array, drive: Array) -> Array | None:
+    """The plan nu^k = alpha_k drive of least g, when every alpha_k >= 0 and it passes the
+    exact check (else None): the first iterate of a drive-off.
+
+    Every step is a non-negative multiple of ``drive``, so each wheel keeps the heading
+    ``drive`` gives it (within delta/2 of its held angle) and the steering cones hold; the
+    constraint terms and the exact check decide the rest. g is quadratic in alpha through
+    :func:`plan_map` (exactly with the first-order prediction), so alpha is one K x K linear
+    solve. Held, ``drive`` lacks the ramp a start from rest has; the profile has it, and is
+    often Algorithm 1's own answer, so the iterations start near their end.
+    """
+    K = p.model.K
+    x0, T = plan_map(step, np.eye(K)[:, :, None] * drive)  # theta = alpha
+    F = np.asarray(step.cost_map @ T)
+    WF = step.cost_w[:, None] * F
+    M = F.T @ WF
+    M.flat[:: K + 1] += 1e-12 * float(M.trace())  # a cost blind to some steps: the least alpha
+    try:
+        alpha = np.linalg.solve(M, -(WF.T @ (step.cost_map @ x0 + step.cost_c)))
+    except np.linalg.LinAlgError:  # a cost blind to ``drive`` altogether
+        return None
+    if not (alpha >= 0.0).all():  # a wheel would reverse (NaN fails too)
+        return None
+    cand = alpha[:, None] * drive
+    return cand if is_feasible(p.model, step, directions, cand) else None
 
 
 def brake_profile(p: Period, step: StepData, directions: Array) -> Array | None:

@@ -243,6 +243,86 @@ def test_start_from_rest_does_not_depend_on_the_cost_scale(q: float, r: float) -
     assert planner.nu0[0] > 0.0 and abs(planner.nu0[1]) < 1e-9 * planner.nu0[0]
 
 
+def test_drive_off_profile_is_the_best_profile_and_feasible() -> None:
+    """From rest the first iterate is the profile alpha_k * drive of least g: on random layouts
+    and references ahead (first-order prediction, where g is quadratic in alpha) it passes the
+    exact check, every alpha_k >= 0, and no random non-negative profile along the same drive,
+    nor the drive held, has a lower g."""
+    from swmr_cli.compile import StepData, build_step, complete, cost_value, horizon_for
+    from swmr_cli.solve import is_feasible
+    from swmr_cli.strategies import Period, drive_profile, held_qp
+
+    rng = np.random.default_rng(12)
+    found = 0
+    for _ in range(40):
+        N = int(rng.integers(3, 7))
+        cfg = parse_config(
+            {
+                "robot": {
+                    "name": "p",
+                    "wheels": [
+                        {"name": f"w{i}", "position": list(rng.uniform(-0.5, 0.5, 2))}
+                        for i in range(N)
+                    ],
+                },
+                "limits": {"steer_rate": float(rng.uniform(3.0, 20.0))},
+                "planner": {"prediction": "first_order"},
+                "constraints": [{"type": "wheel_speed", "max": 3.0}],
+            },
+            "t",
+        )
+        model = build_model(cfg)
+        goal = np.array([*rng.uniform(-0.05, 0.05, 2), rng.uniform(-0.2, 0.2)])  # m, m, rad
+        ref = np.linspace(0.0, 1.0, model.K + 1)[:, None] * goal
+        planner = Planner(model)
+        h = horizon_for(model, planner.nu0, np.zeros(3), ref)
+        step = build_step(model, planner._structure, h, planner._state.directions(None))
+        f = step.cost_map @ step.x_stop + step.cost_c
+        qp = held_qp(planner._structure, step, float(step.cost_w @ (f * f)), f)
+        drive = qp.free  # the best held velocity; the wheels stand along it
+        z = (drive @ model.wheel_map).reshape(N, 2)
+        planner = Planner(model, np.zeros(3), np.arctan2(z[:, 1], z[:, 0]))
+        state = planner._state
+        directions = state.directions(state.wheels(drive))
+        step = build_step(model, planner._structure, h, directions)
+        p = Period(model, planner._structure, h, state, np.zeros(3), ref, None, planner.backend)
+        plan = drive_profile(p, step, directions, drive)
+        if plan is None:
+            continue
+        found += 1
+        assert is_feasible(model, step, directions, plan)
+        alpha = plan @ drive / (drive @ drive)
+        np.testing.assert_allclose(plan, alpha[:, None] * drive, rtol=0, atol=1e-12)
+        assert np.all(alpha >= 0.0)
+
+        def g(nu: np.ndarray, step: StepData = step, model: Model = model) -> float:
+            return cost_value(step, complete(model, step, nu))
+
+        best = g(plan)
+        assert best <= g(np.repeat(drive[None], model.K, 0)) * (1 + 1e-12) + 1e-15
+        for _ in range(20):
+            other = rng.uniform(0.0, 2.0, model.K)[:, None] * drive
+            assert best <= g(other) * (1 + 1e-12) + 1e-15
+    assert found >= 20
+
+
+def test_drive_off_along_a_line_starts_at_algorithm_1s_answer() -> None:
+    """A straight reference ahead of wheels aligned with it: the best plan is a profile along
+    the line, so the drive-off's first iterate is already Algorithm 1's answer and a planner
+    allowed 3 iterations converges after its first (it used to need all 3)."""
+    model = imoro_variant().with_settings(max_iterations=3, prediction="first_order")
+    planner = Planner(model)
+    t = np.arange(model.K + 1) * model.tau
+    ref = np.column_stack([0.4 * t / t[-1] * 0.2, 0 * t, 0 * t])
+    trace: list[object] = []
+    res = planner.step(np.zeros(3), ref, trace=trace)  # type: ignore[arg-type]
+    assert res.status.startswith("rest:"), res.status
+    assert res.iterations == 1, res.status
+    first = trace[0].nu_hat  # type: ignore[attr-defined]
+    np.testing.assert_allclose(res.nu[1:], first, rtol=0, atol=1e-6)
+    assert np.all(np.diff(first[:, 0]) >= -1e-9) and first[0, 0] < first[-1, 0]  # a ramp
+
+
 def test_a_stop_reports_its_own_cost(imoro: Model) -> None:
     """A period that stops reports the stop's g, also as the last entry of its history."""
     t = np.arange(0.0, 1.5001, imoro.tau)
