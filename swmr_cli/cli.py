@@ -859,9 +859,7 @@ def _ref_help(text: str, option: str) -> str:
 def ref_cmd(
     name: Annotated[
         str,
-        typer.Argument(
-            help="Generator: paper-bezier, line, circle, lemniscate, polyline, sweep."
-        ),
+        typer.Argument(help="Generator: paper-bezier, line, circle, lemniscate, polyline, sweep."),
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="CSV file to write.")],
     duration: Annotated[

@@ -427,7 +427,7 @@ def sweep(
     t = _time_grid(T, _positive("dt", dt, "s"))
     psi0 = 0.0 if heading_value is None else _number("heading_value", heading_value)
     # a fine grid between samples; the heading is exact, the position a trapezoid sum
-    fine = (t[:-1, None] + np.diff(t)[:, None] * np.linspace(0.0, 1.0, _SWEEP_SUBSTEPS + 1)[None])
+    fine = t[:-1, None] + np.diff(t)[:, None] * np.linspace(0.0, 1.0, _SWEEP_SUBSTEPS + 1)[None]
     s = np.concatenate([fine[:, :-1].ravel(), t[-1:]])
     c = P[0] + (s / T)[:, None] * (P[1] - P[0])
     psi = psi0 + omega * s

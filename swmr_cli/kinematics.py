@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -102,3 +104,11 @@ def steer_rotations(delta: float) -> tuple[Array, Array]:
     c, s = np.cos(np.pi / 2 - delta), np.sin(np.pi / 2 - delta)
     R1 = np.array([[c, -s], [s, c]])
     return R1, R1.T.copy()
+
+
+@lru_cache(maxsize=32)
+def stacked_rotations(delta: float) -> Array:
+    """[R_1' R_2'] of eq. (12) at ``delta``, so that ``a @ RR`` is (R_1 a, R_2 a), shape (2, 4)
+    (cached: the hot paths ask for the same few angles every period; do not write to it)."""
+    R1, R2 = steer_rotations(delta)
+    return np.hstack([R1.T, R2.T])

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 
@@ -24,7 +23,7 @@ from .compile import (
     step_directions_rows,
 )
 from .errors import STOPPING, SolverError
-from .kinematics import STOP_SPEED, steer_rotations
+from .kinematics import STOP_SPEED, stacked_rotations
 from .model import Model
 from .status import Outcome
 from .terms import Array, ConstraintTerm, Trajectory
@@ -172,11 +171,9 @@ class SubproblemSolver:
         return SolveResult(r.status, r.x, r.iterations, elapsed, r.z_raw, r.m)
 
 
-@lru_cache(maxsize=32)
 def _check_rotations_stacked(delta: float) -> Array:
     """[R_1' R_2'] of eq. (12) with the check's margin, so that ``a @ RR`` is (R_1 a, R_2 a)."""
-    R1, R2 = steer_rotations(delta * (1.0 - CHECK_TIGHTEN))
-    return np.hstack([R1.T, R2.T])
+    return stacked_rotations(delta * (1.0 - CHECK_TIGHTEN))
 
 
 def _prediction(model: Model, step: StepData, nu: Array, Z: Array) -> Trajectory:
@@ -309,7 +306,7 @@ def _late(deadline: float | None, need: float) -> bool:
     return deadline is not None and time.perf_counter() + need >= deadline
 
 
-#: Points tried on the ray beyond an accepted answer: t*, then halfway back to 1 each time.
+#: Points tried on the ray beyond a solver answer: t*, then halfway back to 1 each time.
 EXTENSION_TRIES = 3
 
 
@@ -364,7 +361,7 @@ def _extended(
     cand: Array,
     g_c: float,
     deadline: float | None,
-    check_s: float,
+    solver: SubproblemSolver,
     x_hat: Array,
     x_c: Array,
 ) -> tuple[Array, float, Array] | None:
@@ -379,8 +376,9 @@ def _extended(
     halfway back to 1 again, up to :data:`EXTENSION_TRIES` points. A point is taken only if it
     lowers g further and passes the exact check of P^K (so the iterate stays strictly feasible
     and g falls). The contracted set bounds the solver's step; P^K often allows more along the
-    same direction. With a deadline, nothing starts that would not end before it: the
-    estimate for one check of a candidate is ``check_s`` [s].
+    same direction. With a deadline, no point is tried unless it and the check of ``cand``
+    after it would both end before the deadline (one check is estimated at 1.5 times
+    ``solver.check_s``, which every completed check here refreshes).
 
     ``cand`` itself need not have been checked: a point returned passes the check on its own,
     and the caller checks ``cand`` only when none is (most periods then need one check).
@@ -391,7 +389,7 @@ def _extended(
     Returns:
         (the point, its g, its ``complete``), or None when no point beyond ``cand`` is taken.
     """
-    if _late(deadline, check_s):
+    if _late(deadline, 3.0 * solver.check_s):
         return None
     d = cand - nu_hat
     r_d = step.cost_map @ (x_c - x_hat)
@@ -406,15 +404,19 @@ def _extended(
     for attempt in range(EXTENSION_TRIES):
         if t <= 1.0 + 1e-3:
             break
-        if _late(deadline, check_s):
+        if _late(deadline, 3.0 * solver.check_s):  # this point, then cand's check
             break
+        started = time.perf_counter()
         nu_t = nu_hat + t * d
         x_t = complete(model, step, nu_t)
         g_t = cost_value(step, x_t)
-        if g_t < g_c and is_feasible(model, step, directions, nu_t):
-            return nu_t, g_t, x_t
+        if g_t < g_c:
+            ok = is_feasible(model, step, directions, nu_t)
+            solver.check_s = learned(solver.check_s, time.perf_counter() - started)
+            if ok:
+                return nu_t, g_t, x_t
         if attempt == 0:
-            if _late(deadline, 2.0 * check_s):
+            if _late(deadline, 4.5 * solver.check_s):
                 break
             # t* misses: most misses are a steering cone, so stop short of the first one the
             # ray leaves (tried first only after a miss: t* passes in most periods)
@@ -543,6 +545,7 @@ def algorithm1(
             cand = nu_new if t_len == 1.0 else nu_hat + t_len * (nu_new - nu_hat)
             x_c = complete(model, step, cand)
             g_c = cost_value(step, x_c)
+            evaluated = time.perf_counter() - started
             if t_len == 1.0:
                 g_new = g_c
             if g_c <= g_hat:
@@ -557,15 +560,17 @@ def algorithm1(
                         cand,
                         g_c,
                         deadline,
-                        1.5 * solver.check_s,
+                        solver,
                         x_hat,
                         x_c,
                     )
                     if beyond is not None:
                         accepted = (beyond[0], beyond[1], 1.0, beyond[2])
                         break
+                started = time.perf_counter()
                 ok = is_feasible(model, step, directions, cand)
-                solver.check_s = learned(solver.check_s, time.perf_counter() - started)
+                # one check: g's evaluation and the exact check, not the extension's tries
+                solver.check_s = learned(solver.check_s, evaluated + time.perf_counter() - started)
                 if ok:
                     accepted = (cand, g_c, t_len, x_c)
                     break

@@ -21,7 +21,7 @@ from .compile import (
     small_program_data,
 )
 from .expressions import Horizon
-from .kinematics import STOP_SPEED, steer_rotations, wrap_half_pi
+from .kinematics import STOP_SPEED, stacked_rotations, wrap_half_pi
 from .model import Model
 from .solve import (
     CHECK_TIGHTEN,
@@ -285,10 +285,11 @@ def from_rest(p: Period) -> Start:
     Two small convex problems over a velocity held for the whole horizon: the one with the
     least cost g that every constraint term allows (the target), and the same with every
     wheel also within delta/2 of its held angle. When the second gains at least
-    :data:`DRIVE_FIT` of the target's cost reduction the robot drives off along it;
-    otherwise it turns the wheels in place toward the target. Staying at rest is checked
-    like any other command: when it breaks a term (e.g. a keep-in the robot stands outside
-    of), the period is ``infeasible``.
+    :data:`DRIVE_FIT` of the target's cost reduction the robot drives off along it (from
+    :func:`drive_profile`, or the velocity held or ramped by :func:`scaled_hold` when the
+    profile breaks a term); otherwise it turns the wheels in place toward the target.
+    Staying at rest is checked like any other command: when it breaks a term (e.g. a keep-in
+    the robot stands outside of), the period is ``infeasible``.
     """
     m, s = p.model, p.state
     K = m.K
@@ -334,7 +335,7 @@ def from_rest(p: Period) -> Start:
     fit = 0.0 if drive is None else qp.gain(drive) / gain
     init = None
     if drive is not None and fit >= DRIVE_FIT:
-        init = drive_profile(p, step, directions, drive)
+        init = drive_profile(p, step, directions, drive, f)
         if init is None:
             init = scaled_hold(p, drive, step, directions)
     if init is None:
@@ -524,19 +525,12 @@ def plan_map(step: StepData, basis: Array) -> tuple[Array, Array]:
     return x0, T
 
 
-@lru_cache(maxsize=8)
-def _wedge_rotations(delta: float) -> Array:
-    """[R_1' R_2'] of eq. (12) at delta/2, so that ``d @ RR`` is (R_1 d, R_2 d)."""
-    R1, R2 = steer_rotations(0.5 * delta)
-    return np.hstack([R1.T, R2.T])
-
-
 def wedge(model: Model, directions: Array) -> Array:
     """Rows G with G nu >= 0 iff every wheel's velocity lies within delta/2 of its heading:
     row (j, n) is (R_j d_n)' H_n (two batched products: einsum costs several times more)."""
     N = model.N
-    Rd = (directions @ _wedge_rotations(model.delta)).reshape(N, 2, 1, 2)  # (n, j, 1, xy)
-    return np.asarray((Rd @ model.H[:, None]).reshape(N, 2, 3).transpose(1, 0, 2).reshape(2 * N, 3))
+    Rd = (directions @ stacked_rotations(0.5 * model.delta)).reshape(N, 2, 1, 2)  # (n, j, 1, xy)
+    return (Rd @ model.H[:, None]).reshape(N, 2, 3).transpose(1, 0, 2).reshape(2 * N, 3)
 
 
 @lru_cache(maxsize=8)
@@ -654,14 +648,21 @@ class HeldQP:
         return -float((0.5 * (self.P @ nu) + self.q) @ nu)
 
 
+def _normal_equations(step: StepData, F: Array, f: Array) -> tuple[Array, Array]:
+    """(F'WF, F'Wf) of g(x0 + T theta) = sum w (F theta + f)^2, F = M T, f = M x0 + c (M the
+    cost map, W its weights): g is quadratic in theta with Hessian 2 F'WF, gradient 2 F'Wf at 0."""
+    WF = step.cost_w[:, None] * F
+    return F.T @ WF, WF.T @ f
+
+
 def held_qp(s: Structure, step: StepData, scale: float, f: Array | None = None) -> HeldQP:
     """The :class:`HeldQP` of a period, scaled by ``scale`` (a typical value of g, the cost of
     standing still) so that the solver's tolerances are relative to it.
 
     Args:
+        s: The structure (its held-velocity maps give F without building T).
         f: The cost's residuals standing still, ``cost_map @ x_stop + cost_c``, if known.
     """
-    # g(x0 + T nu) = sum w (F nu + f)^2 with F = M T, f = M x0 + c
     if step.cost_map is s.cost_map:  # the compiled map: F from its held-velocity response
         S_nu, S_e = s.hold_maps
         F = S_nu + S_e @ step.move.T
@@ -669,33 +670,38 @@ def held_qp(s: Structure, step: StepData, scale: float, f: Array | None = None) 
         F = np.asarray(step.cost_map @ plan_map(step, hold_basis(s.K))[1])
     if f is None:
         f = step.cost_map @ step.x_stop + step.cost_c
-    WF = step.cost_w[:, None] * F
+    M, v = _normal_equations(step, F, f)
     # scaled to O(1); the tiny ridge picks the slowest of equally good motions (a cost
     # blind to one velocity component would otherwise leave it to solver noise)
-    P = 2.0 * (F.T @ WF) / scale
+    P = 2.0 * M / scale
     P.flat[::4] += 1e-6
-    q = 2.0 * (WF.T @ f) / scale
+    q = 2.0 * v / scale
     return HeldQP(step, P, q, _spd_solve3(P, -q))
 
 
 def _spd_solve3(P: Array, r: Array) -> Array:
-    """x with P x = r for a symmetric positive definite 3 x 3 P, by Cholesky on floats
-    (numpy's solve costs tens of microseconds in a control loop for these nine numbers);
-    NaN where P is not positive definite or not finite."""
+    """x with P x = r for a symmetric 3 x 3 P (its upper triangle is read), by Cholesky on
+    floats (numpy's solve costs tens of microseconds in a control loop for these nine
+    numbers); numpy's LU where the factorisation meets a pivot <= 0 (P singular or indefinite
+    in rounding); NaN where P or r is not finite or P is singular."""
     (a, b, c), (_, d, e), (_, _, f) = P.tolist()
     r0, r1, r2 = r.tolist()
-    if not a > 0.0:
+    if not math.isfinite(a + b + c + d + e + f + r0 + r1 + r2):
         return np.full(3, math.nan)
-    l00 = math.sqrt(a)
-    l10, l20 = b / l00, c / l00
-    s11 = d - l10 * l10
-    if not s11 > 0.0:
-        return np.full(3, math.nan)
-    l11 = math.sqrt(s11)
-    l21 = (e - l20 * l10) / l11
-    s22 = f - l20 * l20 - l21 * l21
-    if not s22 > 0.0:
-        return np.full(3, math.nan)
+    s11 = s22 = 0.0
+    if a > 0.0:
+        l00 = math.sqrt(a)
+        l10, l20 = b / l00, c / l00
+        s11 = d - l10 * l10
+        if s11 > 0.0:
+            l11 = math.sqrt(s11)
+            l21 = (e - l20 * l10) / l11
+            s22 = f - l20 * l20 - l21 * l21
+    if not (a > 0.0 and s11 > 0.0 and s22 > 0.0):
+        try:
+            return np.asarray(np.linalg.solve(np.triu(P) + np.triu(P, 1).T, r), dtype=float)
+        except np.linalg.LinAlgError:
+            return np.full(3, math.nan)
     l22 = math.sqrt(s22)
     y0 = r0 / l00
     y1 = (r1 - l10 * y0) / l11
@@ -750,9 +756,11 @@ def nearest_hold(p: Period, step: StepData, directions: Array) -> Array | None:
     return cand if is_feasible(m, step, directions, cand) else None
 
 
-def drive_profile(p: Period, step: StepData, directions: Array, drive: Array) -> Array | None:
-    """The plan nu^k = alpha_k drive of least g, when every alpha_k >= 0 and it passes the
-    exact check (else None): the first iterate of a drive-off.
+def drive_profile(
+    p: Period, step: StepData, directions: Array, drive: Array, f: Array
+) -> Array | None:
+    """The plan nu^k = alpha_k drive of least g, when alpha_1 > 0, every alpha_k >= 0 and it
+    passes the exact check (else None): the first iterate of a drive-off.
 
     Every step is a non-negative multiple of ``drive``, so each wheel keeps the heading
     ``drive`` gives it (within delta/2 of its held angle) and the steering cones hold; the
@@ -760,18 +768,20 @@ def drive_profile(p: Period, step: StepData, directions: Array, drive: Array) ->
     :func:`plan_map` (exactly with the first-order prediction), so alpha is one K x K linear
     solve. Held, ``drive`` lacks the ramp a start from rest has; the profile has it, and is
     often Algorithm 1's own answer, so the iterations start near their end.
+
+    Args:
+        f: The cost's residuals standing still, ``cost_map @ x_stop + cost_c``.
     """
     K = p.model.K
-    x0, T = plan_map(step, np.eye(K)[:, :, None] * drive)  # theta = alpha
-    F = np.asarray(step.cost_map @ T)
-    WF = step.cost_w[:, None] * F
-    M = F.T @ WF
+    _, T = plan_map(step, np.eye(K)[:, :, None] * drive)  # theta = alpha
+    M, v = _normal_equations(step, np.asarray(step.cost_map @ T), f)
     M.flat[:: K + 1] += 1e-12 * float(M.trace())  # a cost blind to some steps: the least alpha
     try:
-        alpha = np.linalg.solve(M, -(WF.T @ (step.cost_map @ x0 + step.cost_c)))
+        alpha = np.linalg.solve(M, -v)
     except np.linalg.LinAlgError:  # a cost blind to ``drive`` altogether
         return None
-    if not (alpha >= 0.0).all():  # a wheel would reverse (NaN fails too)
+    # a wheel would reverse, or the first step would not move (NaN fails too)
+    if not ((alpha >= 0.0).all() and alpha[0] > 0.0):
         return None
     cand = alpha[:, None] * drive
     return cand if is_feasible(p.model, step, directions, cand) else None

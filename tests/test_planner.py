@@ -286,7 +286,7 @@ def test_drive_off_profile_is_the_best_profile_and_feasible() -> None:
         directions = state.directions(state.wheels(drive))
         step = build_step(model, planner._structure, h, directions)
         p = Period(model, planner._structure, h, state, np.zeros(3), ref, None, planner.backend)
-        plan = drive_profile(p, step, directions, drive)
+        plan = drive_profile(p, step, directions, drive, f)
         if plan is None:
             continue
         found += 1
@@ -321,6 +321,69 @@ def test_drive_off_along_a_line_starts_at_algorithm_1s_answer() -> None:
     first = trace[0].nu_hat  # type: ignore[attr-defined]
     np.testing.assert_allclose(res.nu[1:], first, rtol=0, atol=1e-6)
     assert np.all(np.diff(first[:, 0]) >= -1e-9) and first[0, 0] < first[-1, 0]  # a ramp
+
+
+def test_a_period_checks_the_point_beyond_instead_of_the_answer() -> None:
+    """The step extension is tried before the solver's answer is checked, and a point beyond
+    that passes stands on its own: over the paper scenario (1 iteration) the exact checks
+    number under 2.6 a period (the warm start, then one), where checking the answer first
+    took 3.3; every plan still passes the check."""
+    from swmr_cli import solve, strategies
+
+    model = imoro_variant().with_settings(max_iterations=1, prediction="first_order")
+    ref = resample(paper_bezier(), model.tau)
+    calls = [0]
+    real = solve.is_feasible
+
+    def counted(*args: object) -> bool:
+        calls[0] += 1
+        return real(*args)  # type: ignore[arg-type]
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(solve, "is_feasible", counted)
+    mp.setattr(strategies, "is_feasible", counted)
+    try:
+        sim = simulate(model, ref, "reference")
+    finally:
+        mp.undo()
+    periods = ref.shape[0] - 1
+    warm = sum(s.startswith("warm:") for s in sim.status[1:])
+    assert warm >= periods - 2
+    assert calls[0] <= 2.6 * periods, calls[0] / periods
+    assert calls[0] >= 2 * warm  # the warm start's check and at least one after each solve
+
+
+def test_the_check_estimate_leaves_out_the_extensions_tries() -> None:
+    """``SubproblemSolver.check_s`` (what a deadline keeps back for one exact check) learns
+    from the checks themselves: extension tries that take 5 ms each and find nothing do not
+    enter it."""
+    import time
+
+    from swmr_cli import solve
+
+    model = imoro_variant().with_settings(max_iterations=1, prediction="first_order")
+    ref = resample(paper_bezier(), model.tau)
+    real = solve._extended
+
+    def slow(*args: object, **kwargs: object) -> None:
+        real(*args, **kwargs)  # type: ignore[arg-type]
+        time.sleep(0.005)
+        return None
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(solve, "_extended", slow)
+    try:
+        planner = Planner(model, (ref[1, 1:4] - ref[0, 1:4]) / model.tau)
+        pose = ref[0, 1:4].copy()
+        from swmr_cli.reference import window
+        from swmr_cli.simulate import integrate
+
+        for k in range(12):
+            res = planner.step(pose, window(ref, k, model.K))
+            pose = integrate(pose, res.nu[0], model.tau)
+    finally:
+        mp.undo()
+    assert 0.0 < planner._solver.check_s < 1e-3
 
 
 def test_a_stop_reports_its_own_cost(imoro: Model) -> None:
@@ -631,8 +694,8 @@ def test_wedge_rows_hold_exactly_the_velocities_within_half_delta() -> None:
 def test_held_qp_solve_is_numpys_on_positive_definite_and_nan_otherwise() -> None:
     """The 3 x 3 Cholesky solve of the held QP's free minimiser: backward stable on random
     symmetric positive definite matrices over eight orders of magnitude (a relative residual
-    at rounding; numpy's answer where P is well conditioned), NaN for an indefinite or
-    non-finite matrix (never an exception)."""
+    at rounding; numpy's answer where P is well conditioned), numpy's LU where the Cholesky
+    meets a pivot <= 0, NaN for a singular or non-finite matrix (never an exception)."""
     from swmr_cli.strategies import _spd_solve3
 
     rng = np.random.default_rng(8)
@@ -645,5 +708,9 @@ def test_held_qp_solve_is_numpys_on_positive_definite_and_nan_otherwise() -> Non
         assert residual <= 1e-14 * (np.linalg.norm(P) * np.linalg.norm(x) + np.linalg.norm(r))
         if np.linalg.cond(P) < 1e8:  # well posed: the same answer as numpy's
             assert np.allclose(x, np.linalg.solve(P, r), rtol=1e-6, atol=0.0)
-    assert np.isnan(_spd_solve3(np.diag([1.0, -1.0, 1.0]), np.ones(3))).all()
     assert np.isnan(_spd_solve3(np.full((3, 3), np.nan), np.ones(3))).all()
+    assert np.isnan(_spd_solve3(np.diag([np.inf, 1.0, 1.0]), np.ones(3))).all()
+    assert np.isnan(_spd_solve3(np.zeros((3, 3)), np.ones(3))).all()  # singular
+    # a pivot <= 0 (indefinite here; a ridge lost in rounding does the same): numpy's LU answers
+    P, r = np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.5], [0.0, 0.5, 3.0]]), np.array([1.0, -2.0, 0.5])
+    np.testing.assert_allclose(_spd_solve3(P, r), np.linalg.solve(P, r), rtol=1e-12)
