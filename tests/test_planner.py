@@ -30,6 +30,22 @@ def _no_violation(sim: Simulation, model: Model, speed_max: float = 5.0) -> None
     assert np.max(np.hypot(z[..., 0], z[..., 1])) <= speed_max
 
 
+def _random_layout(
+    rng: np.random.Generator, wheels: tuple[int, int], steer: tuple[float, float], **doc: object
+) -> Model:
+    """A layout of ``rng.integers(*wheels)`` wheels at random positions (within 0.5 m) and a
+    steering rate drawn from ``steer`` [rad/s]; ``doc`` adds sections (constraints, planner)."""
+    N = int(rng.integers(*wheels))
+    robot = {
+        "name": "random",
+        "wheels": [
+            {"name": f"w{i}", "position": list(rng.uniform(-0.5, 0.5, 2))} for i in range(N)
+        ],
+    }
+    limits = {"steer_rate": float(rng.uniform(*steer))}
+    return build_model(parse_config({"robot": robot, "limits": limits, **doc}, "t"))
+
+
 def test_start_from_rest_moves_and_tracks(imoro: Model) -> None:
     sim = simulate(imoro, resample(paper_bezier(), imoro.tau), "rest")
     _no_violation(sim, imoro)
@@ -255,23 +271,14 @@ def test_drive_off_profile_is_the_best_profile_and_feasible() -> None:
     rng = np.random.default_rng(12)
     found = 0
     for _ in range(40):
-        N = int(rng.integers(3, 7))
-        cfg = parse_config(
-            {
-                "robot": {
-                    "name": "p",
-                    "wheels": [
-                        {"name": f"w{i}", "position": list(rng.uniform(-0.5, 0.5, 2))}
-                        for i in range(N)
-                    ],
-                },
-                "limits": {"steer_rate": float(rng.uniform(3.0, 20.0))},
-                "planner": {"prediction": "first_order"},
-                "constraints": [{"type": "wheel_speed", "max": 3.0}],
-            },
-            "t",
+        model = _random_layout(
+            rng,
+            (3, 7),
+            (3.0, 20.0),
+            planner={"prediction": "first_order"},
+            constraints=[{"type": "wheel_speed", "max": 3.0}],
         )
-        model = build_model(cfg)
+        N = model.N
         goal = np.array([*rng.uniform(-0.05, 0.05, 2), rng.uniform(-0.2, 0.2)])  # m, m, rad
         ref = np.linspace(0.0, 1.0, model.K + 1)[:, None] * goal
         planner = Planner(model)
@@ -591,22 +598,10 @@ def test_wedge_qp_is_the_conic_solvers_optimum() -> None:
     kinds = set()
     unsolved = 0
     for trial in range(600):
-        N = int(rng.integers(2, 9))
-        cfg = parse_config(
-            {
-                "robot": {
-                    "name": "w",
-                    "wheels": [
-                        {"name": f"w{i}", "position": list(rng.uniform(-0.5, 0.5, 2))}
-                        for i in range(N)
-                    ],
-                },
-                "limits": {"steer_rate": float(rng.uniform(1.0, 20.0))},
-                "constraints": [{"type": "wheel_speed", "max": 5.0}],
-            },
-            "t",
+        model = _random_layout(
+            rng, (2, 9), (1.0, 20.0), constraints=[{"type": "wheel_speed", "max": 5.0}]
         )
-        model = build_model(cfg)
+        N = model.N
         angles = rng.uniform(-np.pi, np.pi, N)
         inside = rng.normal(size=3)
         if trial % 3 == 0:  # aligned wheels: a wedge with a wide face
@@ -661,21 +656,8 @@ def test_wedge_rows_hold_exactly_the_velocities_within_half_delta() -> None:
     rng = np.random.default_rng(5)
     seen = {True: 0, False: 0}
     for _ in range(300):
-        N = int(rng.integers(2, 9))
-        cfg = parse_config(
-            {
-                "robot": {
-                    "name": "w",
-                    "wheels": [
-                        {"name": f"w{i}", "position": list(rng.uniform(-0.5, 0.5, 2))}
-                        for i in range(N)
-                    ],
-                },
-                "limits": {"steer_rate": float(rng.uniform(1.0, 60.0))},
-            },
-            "t",
-        )
-        model = build_model(cfg)
+        model = _random_layout(rng, (2, 9), (1.0, 60.0))
+        N = model.N
         nu = rng.normal(size=3)
         z = (nu @ model.wheel_map).reshape(N, 2)
         # headings near the wheels' velocities, so that both answers are common
