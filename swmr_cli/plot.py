@@ -10,7 +10,7 @@ import tempfile
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeGuard
+from typing import TYPE_CHECKING, Any, TypeGuard, cast
 
 import numpy as np
 
@@ -234,8 +234,8 @@ def plan_figure(model: Model, plan: PlanData, report: Report, title: str) -> Fig
     names = list(model.wheel_names)
     row_of = {int(k): i for i, k in enumerate(s.k)}
     flagged = np.array([row_of[k] for k in report.flagged_k() if k in row_of], dtype=int)
-    fig: Figure
-    fig, axes = plt.subplots(2, 3, figsize=PLAN_SIZE, dpi=DPI)
+    made = plt.subplots(2, 3, figsize=PLAN_SIZE, dpi=DPI)
+    fig, axes = cast("Figure", made[0]), made[1]
     ax_path, ax_angle, ax_rate = axes[0]
     ax_speed, ax_pos, ax_head = axes[1]
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -345,8 +345,8 @@ def bench_figure(doc: dict[str, Any], title: str) -> Figure:
     from matplotlib.cbook import boxplot_stats
 
     results: list[dict[str, Any]] = doc["results"]
-    fig: Figure
-    fig, (ax_t, ax_m) = plt.subplots(1, 2, figsize=BENCH_SIZE, dpi=DPI)
+    made = plt.subplots(1, 2, figsize=BENCH_SIZE, dpi=DPI)
+    fig, (ax_t, ax_m) = cast("Figure", made[0]), made[1]
     stats = []
     partial = False
     for res in results:

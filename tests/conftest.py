@@ -8,8 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swmr_cli.backends import ConicProgram, SolveResult, SolverOptions, SolveStatus
 from swmr_cli.config import load_config
 from swmr_cli.model import Model, build_model
+from swmr_cli.planner import Planner
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_REF = ROOT.parent / "shared" / "reference" / "paper_bezier.csv"
@@ -158,3 +160,69 @@ def plans(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         code, text = run_cli("plan", str(LAYOUT), "--ref", str(REF), "-o", str(out[kind]), "-q")
         assert code == 0, text
     return out
+
+
+class FakeClock:
+    """A fake ``time`` module: the planner's clock advances only when something advances it
+    (a fake backend's solve, a test), so budget behaviour does not depend on the machine."""
+
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def perf_counter(self) -> float:
+        return self.now
+
+
+class SlowBackend:
+    """A backend whose every solve takes ``cost`` seconds of the fake clock, cut at its time
+    limit when ``honour`` (as Clarabel's time limit does), or not (a blocking solve)."""
+
+    name = "slow"
+
+    def __init__(self, clock: FakeClock, cost: float, honour: bool):
+        from swmr_cli.backends.clarabel_ import ClarabelBackend
+
+        self.inner, self.clock, self.cost, self.honour = ClarabelBackend(), clock, cost, honour
+        self.limits: list[float | None] = []
+
+    def setup(self, program: ConicProgram, options: SolverOptions) -> SlowBackend:
+        self.session = self.inner.setup(program, options)
+        return self
+
+    def update(self, **data: np.ndarray | None) -> None:
+        self.session.update(**data)
+
+    def solve(self, time_limit: float | None = None) -> SolveResult:
+        from dataclasses import replace
+
+        self.limits.append(time_limit)
+        result = self.session.solve(None)
+        spent = self.cost
+        if self.honour and time_limit is not None and time_limit < spent:
+            spent = time_limit
+            result = replace(result, status=SolveStatus.MAX_TIME)
+        self.clock.now += spent
+        return result
+
+
+def fake_clock(monkeypatch: pytest.MonkeyPatch) -> FakeClock:
+    """A fake clock for the planner's rooms (it advances only when something advances it)."""
+    import swmr_cli.planner
+    import swmr_cli.solve
+    import swmr_cli.strategies
+
+    clock = FakeClock()
+    for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
+        monkeypatch.setattr(module, "time", clock)
+    return clock
+
+
+def budgeted(model: Model, backend: SlowBackend) -> tuple[Planner, np.ndarray, np.ndarray]:
+    """A planner on the paper scenario, started on the reference, with the fake backend:
+    (planner, the reference samples, the start pose)."""
+    from swmr_cli.reference import paper_bezier, resample
+
+    ref = resample(paper_bezier(), model.tau)
+    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
+    planner = Planner(model, nu0, backend=backend)  # type: ignore[arg-type]
+    return planner, ref, ref[0, 1:4].copy()

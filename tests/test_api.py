@@ -16,6 +16,8 @@ from swmr_cli.errors import SolverError
 from swmr_cli.model import Model
 from swmr_cli.reference import paper_bezier
 
+from .conftest import SlowBackend, budgeted, fake_clock
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -463,69 +465,6 @@ def test_walls_between_rooms() -> None:
             assert not names & {"typer", "rich", "clarabel"}, rel
 
 
-class _Clock:
-    """A fake ``time`` module: the planner's clock advances only when the backend solves."""
-
-    def __init__(self) -> None:
-        self.now = 100.0
-
-    def perf_counter(self) -> float:
-        return self.now
-
-
-class _Slow:
-    """A backend whose every solve takes ``cost`` seconds of the fake clock, cut at its time
-    limit when ``honour`` (as Clarabel's time limit does), or not (a blocking solve)."""
-
-    name = "slow"
-
-    def __init__(self, clock: _Clock, cost: float, honour: bool):
-        from swmr_cli.backends.clarabel_ import ClarabelBackend
-
-        self.inner, self.clock, self.cost, self.honour = ClarabelBackend(), clock, cost, honour
-        self.limits: list[float | None] = []
-
-    def setup(self, program: ConicProgram, options: SolverOptions) -> _Slow:
-        self.session = self.inner.setup(program, options)
-        return self
-
-    def update(self, **data: np.ndarray | None) -> None:
-        self.session.update(**data)
-
-    def solve(self, time_limit: float | None = None) -> SolveResult:
-        from dataclasses import replace
-
-        self.limits.append(time_limit)
-        result = self.session.solve(None)
-        spent = self.cost
-        if self.honour and time_limit is not None and time_limit < spent:
-            spent = time_limit
-            result = replace(result, status=SolveStatus.MAX_TIME)
-        self.clock.now += spent
-        return result
-
-
-def _fake_clock(monkeypatch: pytest.MonkeyPatch) -> _Clock:
-    """A fake clock for the planner's rooms (it advances only when something advances it)."""
-    import swmr_cli.planner
-    import swmr_cli.solve
-    import swmr_cli.strategies
-
-    clock = _Clock()
-    for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
-        monkeypatch.setattr(module, "time", clock)
-    return clock
-
-
-def _budgeted(model: Model, backend: _Slow) -> tuple[swmr.Planner, np.ndarray, np.ndarray]:
-    """A planner on the paper scenario, started on the reference, with the fake backend:
-    (planner, the reference samples, the start pose)."""
-    ref = swmr.resample(paper_bezier(), model.tau)
-    nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
-    planner = swmr.Planner(model, nu0, backend=backend)  # type: ignore[arg-type]
-    return planner, ref, ref[0, 1:4].copy()
-
-
 @pytest.mark.parametrize("check_ms", [0.05, 0.15, 0.3])
 def test_the_work_after_each_solve_counts_against_the_budget(
     imoro: Model, monkeypatch: pytest.MonkeyPatch, check_ms: float
@@ -536,7 +475,7 @@ def test_the_work_after_each_solve_counts_against_the_budget(
     import swmr_cli.solve
     import swmr_cli.strategies
 
-    clock = _fake_clock(monkeypatch)
+    clock = fake_clock(monkeypatch)
     real = swmr_cli.solve.is_feasible
 
     def slow_check(*args: object) -> bool:
@@ -546,8 +485,8 @@ def test_the_work_after_each_solve_counts_against_the_budget(
     for module in (swmr_cli.solve, swmr_cli.strategies):
         monkeypatch.setattr(module, "is_feasible", slow_check)
     model = imoro.with_settings(max_iterations=3, time_budget_ms=2.0, cost_tolerance=0.0)
-    backend = _Slow(clock, cost=0.5e-3, honour=True)
-    planner, ref, pose = _budgeted(model, backend)
+    backend = SlowBackend(clock, cost=0.5e-3, honour=True)
+    planner, ref, pose = budgeted(model, backend)
     late = []
     for k in range(12):
         res = planner.step(pose, swmr.window(ref, k, model.K))
@@ -567,7 +506,7 @@ def test_one_slow_period_does_not_starve_the_next(
     import swmr_cli.solve
     import swmr_cli.strategies
 
-    clock = _fake_clock(monkeypatch)
+    clock = fake_clock(monkeypatch)
     real = swmr_cli.solve.is_feasible
     period = {"k": 0, "calls": 0}
 
@@ -580,8 +519,8 @@ def test_one_slow_period_does_not_starve_the_next(
     for module in (swmr_cli.solve, swmr_cli.strategies):
         monkeypatch.setattr(module, "is_feasible", check)
     model = imoro.with_settings(max_iterations=3, time_budget_ms=2.0)
-    backend = _Slow(clock, cost=0.5e-3, honour=True)
-    planner, ref, pose = _budgeted(model, backend)
+    backend = SlowBackend(clock, cost=0.5e-3, honour=True)
+    planner, ref, pose = budgeted(model, backend)
     for k in range(12):
         period["k"], period["calls"] = k, 0
         res = planner.step(pose, swmr.window(ref, k, model.K))
@@ -597,11 +536,11 @@ def test_the_budget_counts_every_solve(
     imoro: Model, monkeypatch: pytest.MonkeyPatch, honour: bool
 ) -> None:
 
-    clock = _fake_clock(monkeypatch)
+    clock = fake_clock(monkeypatch)
     # cost_tolerance 0: every iteration runs until the budget stops it
     model = imoro.with_settings(max_iterations=3, time_budget_ms=1.0, cost_tolerance=0.0)
-    backend = _Slow(clock, cost=0.6e-3, honour=honour)
-    planner, ref, pose = _budgeted(model, backend)
+    backend = SlowBackend(clock, cost=0.6e-3, honour=honour)
+    planner, ref, pose = budgeted(model, backend)
     for k in range(10):
         backend.limits.clear()
         res = planner.step(pose, swmr.window(ref, k, model.K))

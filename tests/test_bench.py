@@ -178,7 +178,12 @@ def test_missing_package_is_skipped_with_a_note(imoro, monkeypatch: pytest.Monke
     )
     run, notes = bench.select_methods(imoro, None)
     assert "cvxpy" not in run and "proposed" in run
-    assert notes == ['cvxpy: skipped, cvxpy is not installed (pip install "swmr[bench]")']
+    assert 'cvxpy: skipped, cvxpy is not installed (pip install "swmr[bench]")' in notes
+    # any other note is about a package that is really missing here (the bench extra is
+    # optional: the quick start's install has neither casadi nor cvxpy)
+    for note in notes:
+        package = note.split(", ")[1].split(" is not installed")[0]
+        assert package == "cvxpy" or real(package) is None, note
 
 
 def test_unsupported_layout(tmp_path: Path, short_ref: Path) -> None:

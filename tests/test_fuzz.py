@@ -201,6 +201,7 @@ def fuzz_ref(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.mark.slow
 @settings(max_examples=examples(20))
 @given(doc=layouts(), start=st.sampled_from(["rest", "reference"]))
 def test_fuzz_layouts(
@@ -279,6 +280,7 @@ def references(draw: st.DrawFn) -> bytes:
     return b"\xef\xbb\xbf" + data if breakage == "bom" else data
 
 
+@pytest.mark.slow
 @settings(max_examples=examples(30))
 @given(
     data=references(),
@@ -368,6 +370,7 @@ def requests(draw: st.DrawFn, N: int, K: int) -> str:
     return line
 
 
+@pytest.mark.slow
 @settings(max_examples=examples(100))
 @given(data=st.data())
 def test_fuzz_serve_requests(server_model: Any, data: st.DataObject) -> None:

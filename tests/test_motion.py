@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from wpimath.geometry import Pose2d, Rotation2d, Twist2d
 
 from swmr_cli import motion
 from swmr_cli.audit import audit, euler_poses, exact_poses, load_plan
@@ -27,11 +26,31 @@ from tests.test_theorems import Q_W, R_W, TAU, K, make_case, make_model
 
 
 def wpilib_step(pose: np.ndarray, nu: np.ndarray, tau: float) -> np.ndarray:
-    """WPILib's Pose2d.exp of the twist held for tau (the oracle)."""
+    """WPILib's Pose2d.exp of the twist held for tau (the oracle; needs the interop extra,
+    imported here so that the other tests of this file run without it)."""
+    geometry = pytest.importorskip(
+        "wpimath.geometry", reason='WPILib is the oracle: pip install -e ".[interop]"'
+    )
+    Pose2d, Rotation2d, Twist2d = geometry.Pose2d, geometry.Rotation2d, geometry.Twist2d
     p = Pose2d(pose[0], pose[1], Rotation2d(pose[2])).exp(
         Twist2d(nu[0] * tau, nu[1] * tau, nu[2] * tau)
     )
     return np.array([p.X(), p.Y(), pose[2] + nu[2] * tau])
+
+
+def se2_step(pose: np.ndarray, nu: np.ndarray, tau: float) -> np.ndarray:
+    """The SE(2) exponential of the twist held for tau, in closed form (the tests' own oracle,
+    held to WPILib's in test_exponential_matches_wpilib)."""
+    x, y, psi = pose
+    vx, vy, om = nu
+    th = om * tau
+    if abs(th) < 1e-9:
+        a, b = 1.0 - th * th / 6.0, th / 2.0
+    else:
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th
+    dx, dy = tau * (a * vx - b * vy), tau * (b * vx + a * vy)
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([x + c * dx - s * dy, y + s * dx + c * dy, psi + th])
 
 
 # -- the exponential ------------------------------------------------------------------------
@@ -44,7 +63,9 @@ def test_exponential_matches_wpilib() -> None:
         turn = 10 ** rng.uniform(-3, math.log10(1.5)) * rng.choice([-1.0, 1.0])
         nu = np.r_[rng.uniform(-3, 3, 2), turn / tau]
         mine = motion.integrate(pose, nu, tau, "exact")
-        np.testing.assert_allclose(mine, wpilib_step(pose, nu, tau), rtol=0, atol=1e-12)
+        oracle = wpilib_step(pose, nu, tau)
+        np.testing.assert_allclose(mine, oracle, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(se2_step(pose, nu, tau), oracle, rtol=0, atol=1e-12)
         # the batched forms agree with the single step
         np.testing.assert_allclose(
             motion.moves(np.array([pose[2]]), nu[None], tau, "exact")[0], mine - pose, atol=1e-15
@@ -143,12 +164,12 @@ def test_an_overflow_in_the_short_horizon_kernels_is_nan_not_an_exception() -> N
 
 # -- the exact prediction: a convex subproblem per iterate, and descent -----------------------
 def own_exact_cost(nu0: np.ndarray, nu: np.ndarray, pose0: np.ndarray, ref: np.ndarray) -> float:
-    """g of eq. (18) with the poses of WPILib's exponential along the plan's own headings."""
+    """g of eq. (18) with the poses of the SE(2) exponential along the plan's own headings."""
     nus = np.vstack([nu0, nu])
     u = np.diff(nus, axis=0)
     pose, total = pose0.copy(), 0.0
     for k in range(1, nus.shape[0]):
-        pose = wpilib_step(pose, nus[k - 1], TAU)
+        pose = se2_step(pose, nus[k - 1], TAU)
         e = pose - ref[k]
         total += float(e @ (Q_W * e) + u[k - 1] @ (R_W * u[k - 1]))
     return total
@@ -164,7 +185,7 @@ def _spun(seed: int, tight: bool) -> tuple[np.ndarray, ...]:
     nu_ref = np.r_[nu0[:2] * rng.uniform(0.8, 1.4), nu0[2] + rng.uniform(-25, 25)]
     ref = [pose0]
     for _ in range(K):
-        ref.append(wpilib_step(ref[-1], nu_ref, TAU))
+        ref.append(se2_step(ref[-1], nu_ref, TAU))
     return pos, nu0, pose0, np.array(ref), vmax
 
 

@@ -14,7 +14,7 @@ from swmr_cli.planner import Planner
 from swmr_cli.reference import paper_bezier, resample
 from swmr_cli.simulate import Simulation, simulate
 
-from .conftest import check_simulation, imoro_variant
+from .conftest import SlowBackend, check_simulation, fake_clock, imoro_variant
 
 
 def _line(duration: float = 1.0, speed: float = 1.0, heading: float = 0.0) -> np.ndarray:
@@ -112,12 +112,20 @@ def test_initial_velocity_over_limit_brakes_feasibly() -> None:
     assert res.status.startswith("brake")
 
 
-def test_time_budget_is_anytime(imoro: Model) -> None:
+def test_time_budget_is_anytime(imoro: Model, monkeypatch: pytest.MonkeyPatch) -> None:
     # a budget of a few subproblems: the step stops early yet returns a tracking plan
     # (about 6 subproblems reach solver noise, where Algorithm 1 stops on its own: the budget
-    # must end the iterations before that, on a quiet machine as on a loaded one)
+    # must end the iterations before that). On a fake clock every solve costs 0.4 ms, so the
+    # test does not depend on how fast or busy the machine is.
+    clock = fake_clock(monkeypatch)
+    backend = SlowBackend(clock, cost=0.4e-3, honour=True)
     tight = imoro.with_settings(max_iterations=50, tolerance=0.0, time_budget_ms=1.5)
-    sim = simulate(tight, resample(paper_bezier(), tight.tau), "reference")
+    sim = simulate(
+        tight,
+        resample(paper_bezier(), tight.tau),
+        "reference",
+        make_planner=lambda m, nu0, a: Planner(m, nu0, a, backend=backend),  # type: ignore[arg-type]
+    )
     _no_violation(sim, tight)
     used = sim.iterations[1:]
     assert used.max() < 50 and np.median(used) >= 1
@@ -576,7 +584,8 @@ def test_a_wheel_at_the_centre_of_rotation_is_a_stopped_wheel(
     check_simulation(model, sim, tmp_path / "plan.csv")
 
 
-def test_wedge_qp_is_the_conic_solvers_optimum() -> None:
+@pytest.mark.parametrize("trials", [60, pytest.param(600, marks=pytest.mark.slow)])
+def test_wedge_qp_is_the_conic_solvers_optimum(trials: int) -> None:
     """The held velocity within the wedge (every wheel within delta/2 of its heading) is solved
     without a solver by enumerating the cone's faces; on random wedges of random layouts and
     random positive definite costs its optimum is Clarabel's on the same QP (the free minimiser
@@ -597,7 +606,7 @@ def test_wedge_qp_is_the_conic_solvers_optimum() -> None:
     rng = np.random.default_rng(11)
     kinds = set()
     unsolved = 0
-    for trial in range(600):
+    for trial in range(trials):
         model = _random_layout(
             rng, (2, 9), (1.0, 20.0), constraints=[{"type": "wheel_speed", "max": 5.0}]
         )
@@ -645,17 +654,18 @@ def test_wedge_qp_is_the_conic_solvers_optimum() -> None:
         rank = np.linalg.matrix_rank(G[np.abs(G @ x) <= 1e-9 * scale], tol=1e-6)
         kinds.add(3 if np.linalg.norm(x) <= 1e-12 else int(rank))
     assert kinds == {0, 1, 2, 3}  # inside, on a face, on an edge, at the apex: all were met
-    assert unsolved <= 30
+    assert unsolved <= trials // 20
 
 
-def test_wedge_rows_hold_exactly_the_velocities_within_half_delta() -> None:
+@pytest.mark.parametrize("trials", [60, pytest.param(300, marks=pytest.mark.slow)])
+def test_wedge_rows_hold_exactly_the_velocities_within_half_delta(trials: int) -> None:
     """G nu >= 0 (strategies.wedge) iff every wheel's velocity H_n nu lies within delta/2 of
     its heading d_n, on random layouts, headings and velocities (angles from atan2)."""
     from swmr_cli.strategies import wedge
 
     rng = np.random.default_rng(5)
     seen = {True: 0, False: 0}
-    for _ in range(300):
+    for _ in range(trials):
         model = _random_layout(rng, (2, 9), (1.0, 60.0))
         N = model.N
         nu = rng.normal(size=3)
@@ -670,7 +680,7 @@ def test_wedge_rows_hold_exactly_the_velocities_within_half_delta() -> None:
         inside = bool(np.all(off < 0.5 * model.delta))
         assert bool(np.all(G @ nu >= 0.0)) == inside
         seen[inside] += 1
-    assert min(seen.values()) >= 30
+    assert min(seen.values()) >= trials // 10
 
 
 def test_held_qp_solve_is_numpys_on_positive_definite_and_nan_otherwise() -> None:

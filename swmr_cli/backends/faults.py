@@ -93,7 +93,10 @@ class _FaultSession:
             except BaseException as err:  # wrapped as clarabel_.py wraps a real one
                 raise SolverError(f"injected fault: {err}") from None
         started = time.perf_counter()
-        real = self.session.solve(time_limit)
+        # a blocking SLOW fault ignores the limit, its real solve too (whose own cut would
+        # depend on the machine's speed)
+        blocking = fault is Fault.SLOW and not o.honour_limit
+        real = self.session.solve(None if blocking else time_limit)
         if fault is Fault.SLOW:
             wait = o.delay
             cut = o.honour_limit and time_limit is not None and time_limit < wait

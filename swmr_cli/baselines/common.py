@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -109,8 +110,9 @@ class Problem:
     # -- cost -----------------------------------------------------------------------------
     def rot(self, psi: float) -> Array:
         """tau * blockdiag(R(psi), 1) of eq. (19)."""
-        c, s = np.cos(psi), np.sin(psi)
-        return self.model.tau * np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        c, s = math.cos(psi), math.sin(psi)
+        rot: Array = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return self.model.tau * rot
 
     def offsets(self, nu0: Array, pose: Array, reference: Array) -> Array:
         """c of e = c + S x: the errors with nu^1..nu^K = 0, shape (3K,)."""
