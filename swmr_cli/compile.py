@@ -28,11 +28,11 @@ import scipy.sparse as sp
 
 from . import motion
 from .backends import ConeKind, ConeSpec, ConicProgram
-from .errors import STOPPING, PluginError
+from .errors import Inputs, PluginError, plugin_call
 from .expressions import Cone, Horizon, Square
 from .kinematics import steer_rotations
 from .model import Model
-from .terms import Array
+from .terms import Array, CostTerm
 
 #: Matrices with at most this many entries are kept dense: for the small blocks of a typical
 #: horizon a dense numpy product is several times faster than a scipy sparse one.
@@ -688,31 +688,35 @@ def cost_squares(model: Model, h: Horizon) -> tuple[Square, ...]:
     """Squares of every cost term (g is their sum), checked against the contract."""
     out: list[Square] = []
     for i, term in enumerate(model.costs):
-        try:
-            squares = list(term.squares(h))
-        except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-            if isinstance(err, STOPPING):
-                raise
-            problem = f"failed in squares(): {type(err).__name__}: {err}"
-            raise model.blame("cost", i, problem) from None
-        for sq in squares:
-            if not isinstance(sq, Square) or sq.expr.M.shape[1] != h.n:
-                raise model.blame("cost", i, "returned something that is not a Square of h")
-        out.extend(squares)
+        inputs = Inputs()
+        mine = h.guarded(inputs)
+
+        def squares(term: CostTerm = term, mine: Horizon = mine) -> list[Square] | None:
+            got = list(term.squares(mine))
+            ok = all(isinstance(sq, Square) and sq.expr.M.shape[1] == h.n for sq in got)
+            return got if ok else None
+
+        got = plugin_call(squares, model._blamer("cost", i), "squares()", inputs)
+        if got is None:
+            raise model.blame("cost", i, "returned something that is not a Square of h")
+        out.extend(got)
     return tuple(out)
 
 
 def _term_blocks_one(model: Model, t: int, h: Horizon) -> list[Block]:
     term = model.constraints[t]
-    try:
-        blocks = _blocks(list(term.cones(h)), h.n)
-    except PluginError as err:
-        raise model.blame("constraint", t, err.message) from None
-    except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-        if isinstance(err, STOPPING):
-            raise
-        problem = f"failed in cones(): {type(err).__name__}: {err}"
-        raise model.blame("constraint", t, problem) from None
+    inputs = Inputs()
+    mine = h.guarded(inputs)
+
+    def cones() -> list[Block] | str:
+        try:
+            return _blocks(list(term.cones(mine)), h.n)
+        except PluginError as err:  # what _blocks found wrong with the cones returned
+            return err.message
+
+    blocks = plugin_call(cones, model._blamer("constraint", t), "cones()", inputs)
+    if isinstance(blocks, str):
+        raise model.blame("constraint", t, blocks)
     for b in blocks:
         if b.cols.size and b.cols.max() >= h.n:
             raise model.blame("constraint", t, "wrote outside the decision vector")

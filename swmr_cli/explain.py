@@ -6,9 +6,11 @@ import math
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from .errors import plugin_call
 from .model import Model
 from .simulate import PlanRow, blocks
 from .summary import PlanFigures
+from .terms import ConstraintTerm
 
 #: ``swmr plan --explain`` relaxes each binding limit by this factor (10 %).
 RELAX_FACTOR = 1.1
@@ -36,7 +38,12 @@ def relaxed_model(model: Model, term: dict[str, Any], factor: float = RELAX_FACT
         if not rate * model.tau < 0.5 * math.pi:
             return "steer_rate * tau would reach pi/2"
         return model.with_settings(steer_rate=rate)
-    relaxed = model.constraints[index].relaxed(factor)
+    term_obj = model.constraints[index]
+    relaxed = plugin_call(
+        lambda: term_obj.relaxed(factor), model._blamer("constraint", index), "relaxed()"
+    )
+    if relaxed is not None and not isinstance(relaxed, ConstraintTerm):
+        raise model.blame("constraint", index, "returned no ConstraintTerm from relaxed()")
     if relaxed is None:
         return "the term defines no relaxed() (a plugin, or a bound of 0)"
     terms = list(model.constraints)

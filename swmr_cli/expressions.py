@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
@@ -11,6 +11,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from . import motion
+from .errors import Inputs
 
 Array = NDArray[np.float64]
 
@@ -162,7 +163,9 @@ class Horizon:
     """The quantities of one planning horizon as affine handles (eq. 8, 9 and 19).
 
     The decision vector stacks nu^1..nu^K and the tracking errors e^1..e^K; terms reach it only
-    through the methods below.
+    through the methods below. A plugin receives a guarded copy (:meth:`guarded`): read-only
+    copies of the arrays, and handles whose matrices are shared read-only with every caller
+    (the planner compiles them once), all compared byte for byte after the call.
 
     Attributes:
         K: Horizon length (steps).
@@ -187,6 +190,35 @@ class Horizon:
     reference: Array
     turn_rates: Array | None = None
     plant: str = "euler"
+    #: For a guarded copy: where the shared matrices it hands out are recorded, and the
+    #: horizon it copies (whose cached pose handles it shares).
+    _inputs: Inputs | None = field(default=None, repr=False, compare=False)
+    _source: Horizon | None = field(default=None, repr=False, compare=False)
+
+    def guarded(self, inputs: Inputs) -> Horizon:
+        """A copy for one call of plugin code (``cones()``, ``squares()``): its arrays are
+        read-only copies and the matrices of its handles are shared read-only, all recorded
+        in ``inputs`` for the check after the call."""
+        return Horizon(
+            self.K,
+            float(self.tau),
+            inputs.give("h.positions", self.positions),
+            inputs.give("h.nu0", self.nu0),
+            inputs.give("h.pose0", self.pose0),
+            inputs.give("h.reference", self.reference),
+            None if self.turn_rates is None else inputs.give("h.turn_rates", self.turn_rates),
+            self.plant,
+            inputs,
+            self,
+        )
+
+    def _shared(self, name: str, entry: tuple[sp.csr_array, tuple[Array, ...]]) -> sp.csr_array:
+        """A cached read-only matrix, recorded in the guarded copy's inputs."""
+        M, pristine = entry
+        if self._inputs is not None:
+            for part, own in zip((M.data, M.indices, M.indptr), pristine, strict=True):
+                self._inputs.share(name, part, own)
+        return M
 
     @property
     def n(self) -> int:
@@ -199,21 +231,23 @@ class Horizon:
         return int(self.positions.shape[0])
 
     def _select(self, start: int) -> sp.csr_array:
-        return _selector(self.K, start, 3)
+        return self._shared("a handle's matrix", _selector(self.K, start, 3))
 
     def nus(self) -> Affine:
         """nu^1..nu^K stacked, shape (3K,)."""
-        return Affine(_selector(self.K, 0, 3 * self.K), np.zeros(3 * self.K))
+        M = self._shared("h.nus().M", _selector(self.K, 0, 3 * self.K))
+        return Affine(M, np.zeros(3 * self.K))
 
     def increments(self) -> Affine:
         """u^1..u^K stacked (eq. 9), shape (3K,)."""
         c = np.zeros(3 * self.K)
         c[:3] = -self.nu0
-        return Affine(_difference(self.K), c)
+        return Affine(self._shared("h.increments().M", _difference(self.K)), c)
 
     def errors(self) -> Affine:
         """e^1..e^K stacked (eq. 19), shape (3K,)."""
-        return Affine(_selector(self.K, 3 * self.K, 3 * self.K), np.zeros(3 * self.K))
+        M = self._shared("h.errors().M", _selector(self.K, 3 * self.K, 3 * self.K))
+        return Affine(M, np.zeros(3 * self.K))
 
     def poses(self) -> Affine:
         """Predicted world poses xi^1..xi^K stacked, shape (3K,) [m, m, rad].
@@ -226,9 +260,25 @@ class Horizon:
         this is eq. (19).
         The tracking cost keeps eq. (19) through :meth:`errors`.
         """
-        cached: Affine | None = self.__dict__.get("_poses")
+        if self._source is not None:  # a guarded copy: the source's handles, shared read-only
+            entry, (c, pristine) = self._source._poses_entry()
+            assert self._inputs is not None
+            self._inputs.share("h.poses().c", c, pristine)
+            return Affine(self._shared("h.poses().M", entry), c)
+        (M, _), (c, _) = self._poses_entry()
+        return Affine(M, c)
+
+    def _poses_entry(
+        self,
+    ) -> tuple[tuple[sp.csr_array, tuple[Array, ...]], tuple[Array, Array]]:
+        """The pose handles' matrix and constant, read-only, with their pristine copies."""
+        cached: tuple[tuple[sp.csr_array, tuple[Array, ...]], tuple[Array, Array]] | None
+        cached = self.__dict__.get("_poses")
         if cached is None:
-            cached = self._build_poses()
+            built = self._build_poses()
+            c = built.c
+            c.flags.writeable = False
+            cached = (_read_only(sp.csr_array(built.M)), (c, c.copy()))
             self.__dict__["_poses"] = cached
         return cached
 
@@ -239,11 +289,18 @@ class Horizon:
     def pose_steps(self) -> Array:
         """tau * Rot(psi-hat^l) (times V(omega-hat^l tau) with the exact plant) for
         l = 0..K-1, shape (K, 3, 3) (see :meth:`poses`)."""
-        cached: Array | None = self.__dict__.get("_pose_steps")
+        if self._source is not None:
+            steps = self._source.pose_steps()
+            assert self._inputs is not None
+            self._inputs.share("h.pose_steps()", steps, self._source.__dict__["_pose_steps"][1])
+            return steps
+        cached: tuple[Array, Array] | None = self.__dict__.get("_pose_steps")
         if cached is None:
-            cached = motion.step_maps(self.headings(), self.tau, self.turn_rates, self.plant)
+            steps = motion.step_maps(self.headings(), self.tau, self.turn_rates, self.plant)
+            steps.flags.writeable = False
+            cached = (steps, steps.copy())
             self.__dict__["_pose_steps"] = cached
-        return cached
+        return cached[0]
 
     def _build_poses(self) -> Affine:
         K = self.K
@@ -289,16 +346,25 @@ class Horizon:
             raise IndexError(f"step {k} outside {lo}..{self.K}")
 
 
+def _read_only(M: sp.csr_array) -> tuple[sp.csr_array, tuple[Array, ...]]:
+    """A matrix shared by every caller: its arrays made read-only, with pristine copies for
+    the check after a plugin's call (:class:`swmr_cli.errors.Inputs`)."""
+    parts = (M.data, M.indices, M.indptr)
+    for part in parts:
+        part.flags.writeable = False
+    return M, tuple(part.copy() for part in parts)
+
+
 @lru_cache(maxsize=64)
-def _selector(K: int, start: int, size: int) -> sp.csr_array:
+def _selector(K: int, start: int, size: int) -> tuple[sp.csr_array, tuple[Array, ...]]:
     rows = np.arange(size)
-    return sp.csr_array((np.ones(size), (rows, start + rows)), shape=(size, 6 * K))
+    return _read_only(sp.csr_array((np.ones(size), (rows, start + rows)), shape=(size, 6 * K)))
 
 
 @lru_cache(maxsize=16)
-def _difference(K: int) -> sp.csr_array:
+def _difference(K: int) -> tuple[sp.csr_array, tuple[Array, ...]]:
     """Rows u^k = nu^k - nu^(k-1) over the nu block (nu^0 enters through the constant)."""
     n = 3 * K
     main = sp.eye_array(n, 6 * K, format="csr")
     sub = sp.eye_array(n, 6 * K, k=-3, format="csr")
-    return sp.csr_array(main - sub)
+    return _read_only(sp.csr_array(main - sub))

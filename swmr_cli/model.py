@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -10,9 +11,9 @@ import numpy as np
 from pydantic import ValidationError
 
 from .config import Config, TermSpec, Wheel, format_validation_error, wheel_problem
-from .errors import STOPPING, ConfigError, PluginError
+from .errors import ConfigError, Inputs, PluginError, plugin_call
 from .kinematics import characteristic_matrices
-from .registry import find, resolve
+from .registry import Found, find, resolve
 from .terms import (
     Array,
     ConstraintTerm,
@@ -21,6 +22,7 @@ from .terms import (
     LayoutTerm,
     Trajectory,
     evaluation_problem,
+    plain,
 )
 
 
@@ -47,6 +49,7 @@ class Model:
         constraint_refs: Per constraint term, (field in the file, "plugin 'x' from dist v"),
             so errors found later while compiling still name their origin.
         cost_refs: The same for the cost terms.
+        constraint_types, cost_types: Per term, the plugin's name (its table's ``type``).
         contraction: Convex inner approximation of the steering cones for k >= 2: ``cone``
             (a second-order cone tangent at the iterate) or ``ball`` (Prop. 1's ball).
         step_extension: Longest step tried along an accepted answer's direction (1: none).
@@ -80,6 +83,8 @@ class Model:
     initial_angles: Array | None
     constraint_refs: tuple[tuple[str, str], ...] = ()
     cost_refs: tuple[tuple[str, str], ...] = ()
+    constraint_types: tuple[str, ...] = ()
+    cost_types: tuple[str, ...] = ()
     contraction: str = "ball"
     step_extension: float = 4.0
     cost_tolerance: float = 1e-4
@@ -122,21 +127,33 @@ class Model:
         field, origin = (
             refs[index] if index < len(refs) else (f"{kind}[{index}]", type(terms[index]).__name__)
         )
-        return PluginError(f"{origin} {problem}; fix or update that plugin", field=field)
+        err = PluginError(f"{origin} {problem}; fix or update that plugin", field=field)
+        types = self.constraint_types if kind == "constraint" else self.cost_types
+        err.plugin = types[index] if index < len(types) else type(terms[index]).__name__
+        return err
 
     def evaluate(self, index: int, traj: Trajectory) -> list[Evaluation]:
-        """Constraint term ``index`` evaluated on ``traj``; a plugin that fails is named."""
-        try:
-            evaluations = list(self.constraints[index].evaluate(traj))
-        except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-            if isinstance(err, STOPPING):
-                raise
-            problem = f"failed in evaluate(): {type(err).__name__}: {err}"
-            raise self.blame("constraint", index, problem) from None
-        wrong = evaluation_problem(evaluations, traj.nu.shape[0])
-        if wrong is not None:
-            raise self.blame("constraint", index, wrong)
-        return evaluations
+        """Constraint term ``index`` evaluated on a guarded copy of ``traj``; a plugin that
+        fails, breaks the contract (:func:`~swmr_cli.terms.evaluation_problem`) or changes
+        its input is named. The evaluations are the plugin's, as plain float arrays."""
+        term = self.constraints[index]
+        inputs = Inputs()
+        mine = traj.guarded(inputs)
+        rows = traj.nu.shape[0]
+
+        def run() -> list[Evaluation] | str:
+            evaluations = list(term.evaluate(mine))
+            wrong = evaluation_problem(evaluations, rows)
+            return wrong if wrong is not None else [plain(ev) for ev in evaluations]
+
+        out = plugin_call(run, self._blamer("constraint", index), "evaluate()", inputs)
+        if isinstance(out, str):
+            raise self.blame("constraint", index, out)
+        return out
+
+    def _blamer(self, kind: str, index: int) -> Callable[[str], PluginError]:
+        """:meth:`blame` for one term, as :func:`~swmr_cli.errors.plugin_call` takes it."""
+        return lambda problem: self.blame(kind, index, problem)
 
     def with_settings(self, **changes: object) -> Model:
         """A copy with some settings replaced (e.g. ``K``, ``max_iterations``, ``rho``).
@@ -161,6 +178,46 @@ class Model:
         return replace(self, **changes)  # type: ignore[arg-type]
 
 
+def _checked_class(
+    group: str, name: str, base: type, source: str, field: str, at: str | None = None
+) -> tuple[Found, Any, Callable[[str], PluginError]]:
+    """The plugin class ``name`` of ``group``, checked to subclass ``base`` (else an error on
+    ``field``), with the blame that names it on ``at`` (default ``field``) of ``source``."""
+    found, cls_obj = resolve(group, name)
+    origin = f"plugin {name!r} from {found.distribution} {found.version}"
+
+    def blame(problem: str) -> PluginError:
+        return PluginError(
+            f"{origin} {problem}; fix or reinstall that package", source=source, field=at or field
+        )
+
+    if not (isinstance(cls_obj, type) and issubclass(cls_obj, base)):
+        raise PluginError(
+            f"{origin} is not a {base.__name__} subclass; fix the entry point",
+            source=source,
+            field=field,
+        )
+    return found, cls_obj, blame
+
+
+def _options(
+    cls: Any, spec: TermSpec, source: str, field: str, blame: Callable[[str], PluginError]
+) -> Any:
+    """The plugin's options validated by its own model (whose validators are plugin code)."""
+
+    def validate() -> Any:
+        try:
+            return cls.Options.model_validate(spec.options)
+        except ValidationError as err:
+            return err
+
+    options = plugin_call(validate, blame, "its Options model")
+    if isinstance(options, ValidationError):
+        loc, msg = format_validation_error(options)
+        raise ConfigError(msg, source=source, field=f"{field}.{loc}" if loc else field)
+    return options
+
+
 def _term(
     spec: TermSpec,
     group: str,
@@ -170,33 +227,30 @@ def _term(
     positions: Array,
     names: tuple[str, ...],
 ) -> object:
-    found, cls_obj = resolve(group, spec.type)
-    if not (isinstance(cls_obj, type) and issubclass(cls_obj, base)):
-        raise PluginError(
-            f"plugin {spec.type!r} from {found.distribution} {found.version} is not a "
-            f"{base.__name__} subclass; fix the entry point",
-            source=source,
-            field=field,
-        )
-    cls: Any = cls_obj
-    try:
-        options = cls.Options.model_validate(spec.options)
-    except ValidationError as err:
-        loc, msg = format_validation_error(err)
-        raise ConfigError(msg, source=source, field=f"{field}.{loc}" if loc else field) from None
-    try:
-        return cls(options, positions, names)
-    except ValueError as err:  # the plugin's own word on options that do not fit this robot
-        raise ConfigError(str(err), source=source, field=field) from None
-    except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-        if isinstance(err, STOPPING):
-            raise
-        raise PluginError(
-            f"plugin {spec.type!r} from {found.distribution} {found.version} failed to start: "
-            f"{type(err).__name__}: {err}; fix or reinstall that package",
-            source=source,
-            field=field,
-        ) from None
+    _, cls, blame = _checked_class(group, spec.type, base, source, field)
+    options = _options(cls, spec, source, field, blame)
+    inputs = Inputs()
+    mine = inputs.give("positions", positions)
+
+    def start() -> object:
+        try:
+            return cls(options, mine, tuple(names))
+        except ValueError as err:  # the plugin's own word on options that do not fit this robot
+            if "read-only" in str(err):  # numpy refusing a write to a read-only input
+                raise
+            return _Refused(str(err))
+
+    term = plugin_call(start, blame, "its constructor", inputs)
+    if isinstance(term, _Refused):
+        raise ConfigError(term.message, source=source, field=field)
+    return term
+
+
+@dataclass(frozen=True)
+class _Refused:
+    """A plugin's constructor refused its options (a ValueError): the user's to fix."""
+
+    message: str
 
 
 def _layout_wheels(config: Config, source: str) -> list[Wheel]:
@@ -206,45 +260,27 @@ def _layout_wheels(config: Config, source: str) -> list[Wheel]:
     assert robot.layout is not None
     spec = robot.layout
     try:
-        found, cls_obj = resolve("swmr.layouts", spec.type)
+        _, cls, blame = _checked_class(
+            "swmr.layouts", spec.type, LayoutTerm, source, "robot.layout.type", "robot.layout"
+        )
     except PluginError as err:
         raise PluginError(err.message, source=source, field="robot.layout.type") from None
-    if not (isinstance(cls_obj, type) and issubclass(cls_obj, LayoutTerm)):
-        raise PluginError(
-            f"plugin {spec.type!r} from {found.distribution} {found.version} is not a "
-            "LayoutTerm subclass; fix the entry point",
-            source=source,
-            field="robot.layout.type",
-        )
-    cls: Any = cls_obj
-    try:
-        options = cls.Options.model_validate(spec.options)
-    except ValidationError as err:
-        loc, msg = format_validation_error(err)
-        raise ConfigError(msg, source=source, field=f"robot.layout.{loc}") from None
-    try:
-        wheels = [Wheel(name=n, position=p) for n, p in cls(options).wheels()]
-    except ValidationError as err:
-        loc, msg = format_validation_error(err)
-        raise PluginError(
-            f"layout {spec.type!r} from {found.distribution} {found.version} returned a bad "
-            f"wheel ({loc}: {msg}); fix the plugin",
-            source=source,
-            field="robot.layout",
-        ) from None
-    except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-        if isinstance(err, STOPPING):
-            raise
-        raise PluginError(
-            f"layout {spec.type!r} from {found.distribution} {found.version} failed: "
-            f"{type(err).__name__}: {err}",
-            source=source,
-            field="robot.layout",
-        ) from None
-    problem = wheel_problem(wheels)
+    options = _options(cls, spec, source, "robot.layout", blame)
+
+    def wheels() -> list[Wheel] | ValidationError:
+        try:
+            return [Wheel(name=n, position=p) for n, p in cls(options).wheels()]
+        except ValidationError as err:
+            return err
+
+    made = plugin_call(wheels, blame, "wheels()")
+    if isinstance(made, ValidationError):
+        loc, msg = format_validation_error(made)
+        raise blame(f"returned a bad wheel ({loc}: {msg})")
+    problem = wheel_problem(made)
     if problem:
         raise ConfigError(problem, source=source, field="robot.layout")
-    return wheels
+    return made
 
 
 def build_model(config: Config, source: str = "<config>") -> Model:
@@ -327,6 +363,8 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         initial_angles=None if angles is None else np.array(angles, dtype=float),
         constraint_refs=constraint_refs,
         cost_refs=cost_refs,
+        constraint_types=tuple(c.type for c in config.constraints),
+        cost_types=tuple(c.type for c in cost_specs),
         prediction=p.prediction,
         reversible=config.robot.reversible,
         warnings=tuple(warnings),

@@ -10,7 +10,7 @@ from importlib.metadata import EntryPoint, entry_points
 from types import UnionType
 from typing import Annotated, Any, Union, get_args, get_origin
 
-from .errors import STOPPING, PluginError
+from .errors import PluginError, plugin_call
 
 GROUPS = ("swmr.constraints", "swmr.costs", "swmr.layouts")
 #: The environment variable naming the third-party distributions whose plugins load.
@@ -105,16 +105,12 @@ def load(found: Found) -> Any:
     Raises:
         PluginError: naming the distribution, its version and the original error.
     """
-    try:
-        return found.entry_point.load()
-    except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-        if isinstance(err, STOPPING):
-            raise
-        raise PluginError(
-            f"plugin {found.name!r} from {found.distribution} {found.version} failed to import: "
-            f"{type(err).__name__}: {err}; reinstall or fix that package",
-            field=found.group,
-        ) from None
+    origin = f"plugin {found.name!r} from {found.distribution} {found.version}"
+
+    def blame(problem: str) -> PluginError:
+        return PluginError(f"{origin} {problem}; reinstall or fix that package", field=found.group)
+
+    return plugin_call(found.entry_point.load, blame, "import")
 
 
 def resolve(group: str, name: str) -> tuple[Found, Any]:

@@ -22,7 +22,7 @@ from .compile import (
     relinearise,
     step_directions_rows,
 )
-from .errors import STOPPING, SolverError
+from .errors import Inputs, SolverError, plugin_call
 from .kinematics import STOP_SPEED, stacked_rotations
 from .model import Model
 from .status import Outcome
@@ -276,17 +276,16 @@ def terms_satisfied(
         Z = (nu @ model.wheel_map).reshape(nu.shape[0], model.N, 2)
     traj = _prediction(model, step, nu, Z)
     for t, term in enumerate(model.constraints):
-        try:
-            ok = bool(term.satisfied(traj, margin))
-        except BaseException as err:  # a plugin may fail in any way, sys.exit() included
-            if isinstance(err, STOPPING):
-                raise
-            method = (
-                "evaluate()" if type(term).satisfied is ConstraintTerm.satisfied else "satisfied()"
-            )
-            problem = f"failed in {method}: {type(err).__name__}: {err}"
-            raise model.blame("constraint", t, problem) from None
-        if not ok:
+        # the term sees read-only copies, checked after the call: what passes here is the
+        # candidate the caller holds, whatever the plugin did to its own
+        inputs = Inputs()
+        mine = traj.guarded(inputs)
+        method = "evaluate()" if type(term).satisfied is ConstraintTerm.satisfied else "satisfied()"
+
+        def run(term: ConstraintTerm = term, mine: Trajectory = mine) -> bool:
+            return bool(term.satisfied(mine, margin))
+
+        if not plugin_call(run, model._blamer("constraint", t), method, inputs):
             return False
     return True
 

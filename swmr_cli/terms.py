@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
+from .errors import Inputs
 from .expressions import Cone, Horizon, Square
 
 Array = NDArray[np.float64]
@@ -24,7 +25,10 @@ class TermOptions(BaseModel):
 
 
 class Trajectory:
-    """A velocity sequence with its poses, as terms evaluate it (read-only by convention).
+    """A velocity sequence with its poses, as terms evaluate it.
+
+    A plugin receives a guarded copy (:meth:`guarded`): its arrays are read-only copies of
+    the planner's or the audit's own, compared with them byte for byte after the call.
 
     Used both on a predicted horizon (by the planner's feasibility check) and on a finished plan
     (by ``swmr check``).
@@ -74,6 +78,20 @@ class Trajectory:
         if callable(self._poses):
             self._poses = np.asarray(self._poses(), dtype=float)
         return self._poses
+
+    def guarded(self, inputs: Inputs) -> Trajectory:
+        """A copy for one call of plugin code: every array a read-only copy recorded in
+        ``inputs`` (``u`` and ``poses`` are computed here once, on first use, and copied)."""
+        z = None if self.z is None else inputs.give("traj.z", self.z)
+        return Trajectory(
+            nu=inputs.give("traj.nu", self.nu),
+            u=lambda: inputs.give("traj.u", self.u),
+            poses=lambda: inputs.give("traj.poses", self.poses),
+            positions=inputs.give("traj.positions", self.positions),
+            tau=float(self.tau),
+            z=z,
+            fixed_rows=int(self.fixed_rows),
+        )
 
     def wheels(self) -> Array:
         """Wheel velocities z_n = H_n nu at every row, shape (T, N, 2) [m/s]."""
@@ -152,10 +170,11 @@ class ConstraintTerm(ABC):
         """
         rows = traj.nu.shape[0]
         for ev in self.evaluate(traj):
-            used = np.asarray(ev.used)
-            if used.shape != (rows,):
+            used = np.asarray(ev.used, dtype=float)
+            limit = float(ev.limit)
+            if used.shape != (rows,) or not math.isfinite(limit):
                 raise ValueError(evaluation_problem([ev], rows))
-            if not used.max() <= ev.limit - margin * abs(ev.limit):
+            if not used.max() <= limit - margin * abs(limit):
                 # NaN from a sane trajectory is the term's fault, not the candidate's
                 problem = evaluation_problem([ev], rows)
                 if problem and bool(np.abs(traj.nu).max() < 1e100):
@@ -166,19 +185,31 @@ class ConstraintTerm(ABC):
 
 def evaluation_problem(evaluations: Sequence[Evaluation], rows: int) -> str | None:
     """What is wrong with a term's evaluations of ``rows`` rows (None when nothing is): one
-    value per row, no NaN in them or in the limit."""
+    value per row, no NaN in them, a finite limit (the one rule for the planner and the audit:
+    a limit of inf or NaN is refused, never read as "no limit"; a check with nothing to bound
+    returns no Evaluation, or -inf as the value of a row with nothing to check)."""
     for ev in evaluations:
         if not isinstance(ev, Evaluation):
             return f"returned {type(ev).__name__} from evaluate(), not an Evaluation"
+        name = ev.name if isinstance(ev.name, str) else repr(ev.name)
         used = np.asarray(ev.used, dtype=float)
         if used.shape != (rows,):
-            return f"{ev.name}: evaluate() returned shape {used.shape} for {rows} rows"
+            return f"{name}: evaluate() returned shape {used.shape} for {rows} rows"
         # -inf is allowed: "nothing to check in this row" (e.g. a pose the decision cannot move)
         if np.isnan(used).any():
-            return f"{ev.name}: evaluate() returned NaN"
-        if math.isnan(float(ev.limit)):
-            return f"{ev.name}: evaluate() returned a limit of NaN"
+            return f"{name}: evaluate() returned NaN"
+        limit = float(ev.limit)
+        if not math.isfinite(limit):
+            return f"{name}: evaluate() returned a limit of {limit}; return a finite limit"
     return None
+
+
+def plain(ev: Evaluation) -> Evaluation:
+    """An evaluation (already checked by :func:`evaluation_problem`) as plain values: the
+    used values a float array of its own, the limit a float, the name and unit strings."""
+    wheel = None if ev.wheel is None else str(ev.wheel)
+    used = np.array(ev.used, dtype=float)
+    return Evaluation(str(ev.name), used, float(ev.limit), str(ev.unit), wheel)
 
 
 class CostTerm(ABC):
