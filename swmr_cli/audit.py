@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import PlanError, PluginError
+from .errors import PlanError, PluginError, quoted
 from .terms import Array, Trajectory
 
 if TYPE_CHECKING:  # the audit needs only the model's attributes, not the planner's code
@@ -287,7 +287,7 @@ def load_plan(path: str | Path) -> PlanData:
     for i in range(k.size):
         if k[i] != round(k[i]):
             raise PlanError(
-                f"k = {k[i]!r} is not an integer", source=src, field=f"{where[i]}, column k"
+                f"k = {float(k[i])!r} is not an integer", source=src, field=f"{where[i]}, column k"
             )
         if i and k[i] != k[i - 1] + 1:
             raise PlanError(
@@ -297,7 +297,7 @@ def load_plan(path: str | Path) -> PlanData:
             )
         if i and not t[i] > t[i - 1]:
             raise PlanError(
-                f"t = {t[i]!r} follows t = {t[i - 1]!r}; t must increase strictly",
+                f"t = {float(t[i])!r} follows t = {float(t[i - 1])!r}; t must increase strictly",
                 source=src,
                 field=f"{where[i]}, column t",
             )
@@ -735,7 +735,7 @@ def _split_name(name: str, wheels: Sequence[str]) -> tuple[str, str | None]:
 
 
 def _wheels_text(name: str, wheels: Sequence[str]) -> str:
-    return f"{name} ({len(wheels)} wheels: {', '.join(wheels)})"
+    return f"{quoted(name)} ({len(wheels)} wheels: {', '.join(quoted(w) for w in wheels)})"
 
 
 def check_layout(model: Model, plan: PlanData) -> None:
@@ -771,8 +771,9 @@ def check_layout(model: Model, plan: PlanData) -> None:
                 continue
             if not np.allclose(given, d[n], rtol=0, atol=1e-9):
                 raise PlanError(
-                    f"plan is for {label} with wheel {names[n]} at ({given[0]:g}, {given[1]:g}) "
-                    f"m, layout {model.name} has it at ({d[n, 0]:g}, {d[n, 1]:g}) m; {fix}",
+                    f"plan is for {quoted(label)} with wheel {names[n]} at ({given[0]:g}, "
+                    f"{given[1]:g}) m, layout {quoted(model.name)} has it at ({d[n, 0]:g}, "
+                    f"{d[n, 1]:g}) m; {fix}",
                     source=plan.path,
                     field="header.robot",
                 )

@@ -17,11 +17,15 @@ from pydantic import (
     model_validator,
 )
 
+from .bounds import MAX_HEADING, MAX_SPEED
 from .errors import ConfigError
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 #: A physical magnitude of a robot: finite and far from overflow in squares and products.
 Physical = Annotated[float, Field(allow_inf_nan=False, ge=-1e6, le=1e6)]
+#: A wheel angle [rad] and a velocity component [m/s or rad/s], within :mod:`swmr_cli.bounds`.
+Angle = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_HEADING, le=MAX_HEADING)]
+Speed = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_SPEED, le=MAX_SPEED)]
 
 
 class Strict(BaseModel):
@@ -160,8 +164,8 @@ class Initial(Strict):
             velocity (0 at rest).
     """
 
-    velocity: tuple[Physical, Physical, Physical] = (0.0, 0.0, 0.0)
-    angles: list[Finite] | None = None
+    velocity: tuple[Speed, Speed, Speed] = (0.0, 0.0, 0.0)
+    angles: list[Angle] | None = None
 
 
 class Config(Strict):

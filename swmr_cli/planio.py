@@ -11,10 +11,10 @@ import shutil
 import stat
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any, TextIO
+from typing import IO, Any, TextIO, cast
 
 import numpy as np
 
@@ -38,14 +38,21 @@ _NOT_REGULAR = (
 )
 
 
-def writable_target(path: str | Path) -> Path:
+#: The option that lets a command replace a file whose mode has no write bit.
+REPLACE_READ_ONLY = "--replace-read-only"
+
+
+def writable_target(path: str | Path, replace_read_only: bool = False) -> Path:
     """The file a write to ``path`` replaces: ``path`` itself, or the file a symlink points to.
 
     A symlink is followed (a write goes to its target, atomically, and the link stays); a
-    device, FIFO or socket is never replaced.
+    device, FIFO or socket is never replaced; a file whose mode has no write bit (0444) is
+    replaced only with ``replace_read_only`` (the mode bits are read, not ``os.access``,
+    which says yes to root whatever the mode).
 
     Raises:
-        OutputError: naming the path when it is a folder, not a regular file, or unreadable.
+        OutputError: naming the path when it is a folder, not a regular file, read-only, or
+            unreadable.
     """
     p = Path(path)
     try:
@@ -60,6 +67,12 @@ def writable_target(path: str | Path) -> Path:
         kind = next((what for test, what in _NOT_REGULAR if test(st.st_mode)), "not a file")
         raise OutputError(
             f"is {kind}, not a regular file; swmr writes only regular files, give a file name",
+            source=str(p),
+        )
+    if st is not None and not st.st_mode & 0o222 and not replace_read_only:
+        raise OutputError(
+            f"is read-only (mode {stat.S_IMODE(st.st_mode):04o}); choose another file, or "
+            f"pass {REPLACE_READ_ONLY} to replace it",
             source=str(p),
         )
     return Path(os.path.realpath(p)) if p.is_symlink() else p
@@ -107,8 +120,11 @@ def refuse_overwriting_inputs(
 
 
 def _write_error(err: OSError, path: str | Path) -> OutputError:
-    """An OSError while writing (a full disk, a lost drive) as one line; nothing is replaced."""
+    """An OSError while writing (a full disk, a lost drive) as one line; nothing is replaced
+    (standard output has no old file to keep: what was written of it is gone)."""
     why = err.strerror or str(err) or type(err).__name__
+    if is_stdout(path):
+        return OutputError(f"cannot write to standard output: {why}", source=STDOUT)
     return OutputError(
         f"cannot write: {why}; the old file (if any) is left as it was", source=str(path)
     )
@@ -254,6 +270,7 @@ class PlanWriter:
         json_format: Write the JSON plan format instead of CSV.
         predictions: Also write every step's planned horizon (JSON: in the document; CSV:
             to :func:`predictions_path`).
+        replace_read_only: Replace a target whose mode has no write bit (else refused).
     """
 
     def __init__(
@@ -262,12 +279,14 @@ class PlanWriter:
         wheel_names: Sequence[str],
         json_format: bool = False,
         predictions: bool = False,
+        replace_read_only: bool = False,
     ):
         self.path = Path(path)
         self.wheel_names = list(wheel_names)
         self.json_format = json_format
         self.predictions = predictions
-        self._temps: list[tuple[str, Path]] = []
+        self.replace_read_only = replace_read_only
+        self._temps: list[_Temp] = []
         self._handles: list[TextIO] = []
         self._stream: _PlanStream | None = None
 
@@ -297,10 +316,11 @@ class PlanWriter:
     def _open(self, path: Path) -> TextIO:
         if is_stdout(path):  # streamed as it comes: no temporary file, nothing to rename
             return sys.stdout
-        tmp, fh, target = _temp_beside(path)
-        self._temps.append((tmp, target))
-        self._handles.append(fh)
-        return fh
+        tmp = _Temp(path, replace_read_only=self.replace_read_only)
+        self._temps.append(tmp)
+        handle = cast(TextIO, tmp.handle)  # opened in text mode (binary=False)
+        self._handles.append(handle)
+        return handle
 
     def _spool(self) -> TextIO:
         try:  # closed by __exit__ or commit, like the temporary files
@@ -353,80 +373,125 @@ class PlanWriter:
         for fh in self._handles:
             with contextlib.suppress(OSError):  # a full disk while flushing: discarded below
                 fh.close()
-        for tmp, _ in self._temps:  # not committed: leave every target as it was
-            Path(tmp).unlink(missing_ok=True)
+        for tmp in self._temps:  # not committed: leave every target as it was
+            tmp.discard()
         self._temps = []
 
 
-def _temp_beside(path: Path) -> tuple[str, TextIO, Path]:
-    """A temporary file beside the file that ``path`` names (a symlink's target), open for
-    writing text, with a plain file's mode.
+class _Temp:
+    """A temporary file beside the file a path names (a symlink's target), open for writing,
+    and how it takes that file's place.
 
-    Returns:
-        (temporary path, its handle, the target to rename it onto).
+    The new file gets the old one's mode (a new file: a plain file's mode under the umask).
+    A target with several hard links is written in place once the temporary file is
+    complete, so that every name sees the new content (a rename would leave the others on the
+    old file); that write is not atomic. Any other target is replaced by a rename.
 
     Raises:
-        OutputError: naming the path when it is a folder, not a regular file
+        OutputError: naming the path when it is a folder, not a regular file, read-only
             (:func:`writable_target`), or its folder cannot be written.
     """
-    target = writable_target(path)
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or "."
+
+    def __init__(self, path: Path, binary: bool = False, replace_read_only: bool = False):
+        self.target = writable_target(path, replace_read_only)
+        try:
+            st: os.stat_result | None = os.stat(self.target)
+        except OSError:
+            st = None
+        umask = os.umask(0)
+        os.umask(umask)
+        self.mode = stat.S_IMODE(st.st_mode) if st is not None else 0o666 & ~umask
+        self.in_place = st is not None and st.st_nlink > 1
+        try:
+            fd, self.path = tempfile.mkstemp(
+                prefix=f".{self.target.name}.", suffix=".tmp", dir=self.target.parent or "."
+            )
+        except OSError as err:
+            raise OutputError(f"cannot write there: {err.strerror}", source=str(path)) from None
+        os.chmod(self.path, self.mode)  # mkstemp makes 0600
+        self.handle: IO[Any] = (
+            os.fdopen(fd, "wb") if binary else os.fdopen(fd, "w", encoding="utf-8", newline="")
         )
-    except OSError as err:
-        raise OutputError(f"cannot write there: {err.strerror}", source=str(path)) from None
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a plan is an ordinary file
-    return tmp, os.fdopen(fd, "w", encoding="utf-8", newline=""), target
+
+    def commit(self) -> None:
+        """Put the (closed, complete) temporary file in the target's place."""
+        if self.in_place:
+            shutil.copyfile(self.path, self.target)  # same inode: every link sees it
+            Path(self.path).unlink(missing_ok=True)
+        else:
+            os.replace(self.path, self.target)
+
+    def discard(self) -> None:
+        """Remove the temporary file (the target stays as it was)."""
+        with contextlib.suppress(OSError):
+            self.handle.close()
+        Path(self.path).unlink(missing_ok=True)
 
 
-def _rename_all(temps: Sequence[tuple[str, Path]]) -> None:
-    """Rename every temporary file onto its target (the temporary files are gone after)."""
+def _rename_all(temps: Sequence[_Temp]) -> None:
+    """Put every temporary file in its target's place (the temporary files are gone after)."""
     try:
-        for tmp, path in temps:
+        for tmp in temps:
             try:
-                os.replace(tmp, path)
+                tmp.commit()
             except OSError as err:
-                raise _write_error(err, path) from None
+                raise _write_error(err, tmp.target) from None
     finally:
-        for tmp, _ in temps:
-            Path(tmp).unlink(missing_ok=True)
+        for tmp in temps:
+            Path(tmp.path).unlink(missing_ok=True)
 
 
-def atomic_write(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see the old file or the whole new one.
+@contextlib.contextmanager
+def replacing(path: Path, replace_read_only: bool = False) -> Iterator[IO[bytes]]:
+    """A binary handle whose content replaces ``path`` when the block ends without an error
+    (as :func:`atomic_write`; for writers that want a file object, e.g. matplotlib)."""
+    tmp = _Temp(path, binary=True, replace_read_only=replace_read_only)
+    try:
+        with tmp.handle:
+            yield tmp.handle
+        _rename_all([tmp])
+    except OSError as err:
+        raise _write_error(err, path) from None
+    finally:
+        tmp.discard()
 
-    ``-`` writes to standard output; a symlink is written through to its target.
+
+def atomic_write(path: str | Path, text: str, replace_read_only: bool = False) -> None:
+    """Write ``text`` to ``path`` so that readers see the old file or the whole new one
+    (a hard-linked file is written in place once the new content is complete: see
+    :class:`_Temp`); the file keeps its mode.
+
+    ``-`` writes to standard output; a symlink is written through to its target; a file whose
+    mode has no write bit is replaced only with ``replace_read_only``.
     """
-    atomic_write_all([(Path(path), text)])
+    atomic_write_all([(Path(path), text)], replace_read_only)
 
 
-def atomic_write_all(files: Sequence[tuple[Path, str]]) -> None:
+def atomic_write_all(files: Sequence[tuple[Path, str]], replace_read_only: bool = False) -> None:
     """Write several files all-or-nothing: every temporary file first, then the renames
     (a path ``-`` is standard output, written after the files).
 
     Raises:
-        OutputError: naming the path that cannot be written (a folder, a device, a full
-            disk); no target is touched then and no temporary file is left.
+        OutputError: naming the path that cannot be written (a folder, a device, a
+            read-only file, a full disk); no target is touched then and no temporary file
+            is left.
     """
-    temps: list[tuple[str, Path]] = []
+    temps: list[_Temp] = []
     to_stdout = [text for path, text in files if is_stdout(path)]
     try:
         for path, text in files:
             if is_stdout(path):
                 continue
-            tmp, fh, target = _temp_beside(path)
-            temps.append((tmp, target))
+            tmp = _Temp(path, replace_read_only=replace_read_only)
+            temps.append(tmp)
             try:
-                with fh:
-                    fh.write(text)
+                with tmp.handle:
+                    tmp.handle.write(text)
             except OSError as err:
                 raise _write_error(err, path) from None
     except BaseException:
-        for tmp, _ in temps:
-            Path(tmp).unlink(missing_ok=True)
+        for tmp in temps:
+            tmp.discard()
         raise
     _rename_all(temps)
     for text in to_stdout:

@@ -10,8 +10,9 @@ from functools import cached_property
 import numpy as np
 
 from .backends import Backend, default_backend
+from .bounds import MAX_COORDINATE, MAX_HEADING, MAX_SPEED
 from .compile import Structure, build_structure, horizon_for
-from .errors import StateError
+from .errors import WATCHDOG, PluginTimeout, StateError
 from .kinematics import STOP_SPEED, next_angles, signed_speeds, wheel_velocities, wrap_half_pi
 from .model import Model
 from .solve import (
@@ -22,7 +23,7 @@ from .solve import (
     learned,
     subproblem_options,
 )
-from .status import Status, status
+from .status import First, Outcome, Status, status
 from .strategies import Period, WheelState, first_iterate, price_reversal, price_stop
 from .terms import Array
 
@@ -132,6 +133,9 @@ class Planner:
             ``angles`` the layout's ``[initial]`` state; with only ``angles``, at rest.
         angles: Initial steering angles [rad]; default aligned with ``nu0`` (0 at rest).
         backend: Solver backend (default Clarabel).
+        watchdog: Under a time budget, stop plugin code that would take a step past twice
+            the budget and command the last plan's next velocity (see :meth:`step`); needs
+            the main thread (SIGALRM), elsewhere it is off.
     """
 
     def __init__(
@@ -140,8 +144,10 @@ class Planner:
         nu0: Array | None = None,
         angles: Array | None = None,
         backend: Backend | None = None,
+        watchdog: bool = True,
     ):
         self.model = model
+        self.watchdog = watchdog
         self.backend = default_backend() if backend is None else backend
         self._start = (nu0, angles)  # what warm_up() returns to
         self.reset(nu0, angles)
@@ -183,16 +189,17 @@ class Planner:
         m = self.model
         if nu0 is None and angles is None:
             nu0, angles = m.initial_velocity, m.initial_angles
-        v = np.zeros(3) if nu0 is None else _vector(nu0, 3, "nu0")
+        v = np.zeros(3) if nu0 is None else _vector(nu0, 3, "nu0", VELOCITY_BOUNDS)
         z0 = np.einsum("nij,j->ni", m.H, v)
         if angles is None:
             a = next_angles(np.zeros(m.N), z0)
         else:
-            a = _vector(angles, m.N, "angles").copy()
+            a = _vector(angles, m.N, "angles", MAX_HEADING).copy()
         a.flags.writeable = False
         self._state = WheelState(m, v.copy(), a, np.where(signed_speeds(z0, a) < 0, -1.0, 1.0))
         self._psi: float | None = None  # the last pose's yaw, to unwrap the next one
         self._tail_s = 0.0  # recent time from Algorithm 1's end to the step's [s]
+        self._checked_ahead = 0  # checked steps of the last plan after its command
         if hasattr(self, "_structure"):  # a new solver session: a reset replays a fresh start
             self._solver = self._new_solver()
 
@@ -226,11 +233,15 @@ class Planner:
         """Re-plan from measured velocity and/or angles (the cones are built about them)."""
         s, m = self._state, self.model
         # both parts validated before either is taken: a refused step changes nothing
-        a = None if measured.angles is None else _vector(measured.angles, m.N, "measured.angles")
+        a = (
+            None
+            if measured.angles is None
+            else _vector(measured.angles, m.N, "measured.angles", MAX_HEADING)
+        )
         v = (
             None
             if measured.velocity is None
-            else _vector(measured.velocity, 3, "measured.velocity")
+            else _vector(measured.velocity, 3, "measured.velocity", VELOCITY_BOUNDS)
         )
         if a is not None:
             a = a.copy()
@@ -285,6 +296,29 @@ class Planner:
         if measured is not None:
             self._measure(measured)
         pose = self._unwrap(pose, reference)
+        watched = deadline is not None and self.watchdog and WATCHDOG.usable()
+        if watched:
+            # plugin code that would take the step past twice its budget is stopped there
+            budget = 1e-3 * float(m.time_budget_ms or 0.0)
+            WATCHDOG.arm(2.0 * budget - (time.perf_counter() - t0), budget)
+        try:
+            return self._plan(t0, pose, reference, deadline, trace)
+        except PluginTimeout as late:
+            return self._reserve(late, t0)
+        finally:
+            if watched:
+                WATCHDOG.disarm()
+
+    def _plan(
+        self,
+        t0: float,
+        pose: Array,
+        reference: Array,
+        deadline: float | None,
+        trace: list[IterationRecord] | None,
+    ) -> StepResult:
+        """The step once its inputs are checked: first iterate, Algorithm 1, pricing, commit."""
+        m = self.model
         s = self._state
         h = horizon_for(m, s.nu0, pose, reference, s.turn_rates())
         p = Period(m, self._structure, h, s, pose, reference, deadline, self.backend)
@@ -319,6 +353,31 @@ class Planner:
         self._tail_s = learned(self._tail_s, time.perf_counter() - ended)
         return result
 
+    def _reserve(self, late: PluginTimeout, t0: float) -> StepResult:
+        """A plugin hung (the watchdog stopped it): the command is the next of the last plan
+        (``warm:plugin_timeout:<term>``), whose horizon passed the exact check when it was
+        planned. Once the checked part of that horizon is used up (K - 1 periods in a row),
+        or with no plan at all, nothing checked is left: the robot stops, as an emergency stop
+        would (``infeasible:stop:<term>``; at rest it stays at rest, ``rest:plugin_timeout``)."""
+        s, m = self._state, self.model
+        name = (late.plugin.plugin if late.plugin is not None else None) or "plugin"
+        plan = s.previous
+        stop = np.zeros((m.K, 3))
+        if plan is not None and self._checked_ahead > 0:
+            self._checked_ahead -= 1
+            text = status(First.WARM, Outcome.PLUGIN_TIMEOUT, name)
+            ahead = self._checked_ahead
+            result = self._finish(np.concatenate([plan[1:], plan[-1:]]), None, text, t0)
+            self._checked_ahead = ahead
+            return result
+        if not s.moving.any():
+            text = status(First.REST, Outcome.PLUGIN_TIMEOUT, name)
+        else:
+            text = status(First.INFEASIBLE, Outcome.STOP, name)
+        result = self._finish(stop, None, text, t0)
+        self._checked_ahead = 0  # a stop nobody checked: nothing ahead of it to fall back on
+        return result
+
     def _finish(
         self,
         plan: Array,
@@ -350,6 +409,7 @@ class Planner:
         s.angles = new_angles
         s.nu0 = plan[0]
         s.previous = plan
+        self._checked_ahead = m.K - 1  # steps of this plan after its first, all checked
         s.moving = moving
         s.all_moving = bool(all_moving)
         elapsed = 1e3 * (time.perf_counter() - t0)
@@ -377,32 +437,60 @@ class Planner:
         )
 
 
+#: The bounds of a pose's (x, y, psi) [m, m, rad] and of a velocity's (vx, vy, omega)
+#: [m/s, m/s, rad/s] (:mod:`swmr_cli.bounds`).
+POSE_BOUNDS = np.array([MAX_COORDINATE, MAX_COORDINATE, MAX_HEADING])
+VELOCITY_BOUNDS = np.full(3, MAX_SPEED)
+
+
 def check_window(pose: object, reference: object, K: int) -> tuple[Array, Array]:
-    """A pose (3,) and a reference window (K+1, 3) as finite float arrays.
+    """A pose (3,) and a reference window (K+1, 3) as finite float arrays within the physical
+    bounds (|x|, |y| <= 1e6 m, |psi| <= 1e6 rad).
 
     Raises:
-        StateError: a wrong shape or a value that is not finite.
+        StateError: a wrong shape, a value that is not finite or one beyond its bound.
     """
-    p = np.asarray(pose, dtype=float)
-    r = np.asarray(reference, dtype=float)
+    try:
+        p = np.asarray(pose, dtype=float)
+        r = np.asarray(reference, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise StateError("pose and reference must be numbers (x, y, psi)") from None
     if p.shape != (3,) or r.shape != (K + 1, 3):
         raise StateError(
             f"pose must have shape (3,) and reference ({K + 1}, 3), got {p.shape} "
             f"and {r.shape}; pass x, y, psi and the horizon's K+1 reference poses"
         )
-    if not (np.isfinite(p).all() and np.isfinite(r).all()):
-        raise StateError("pose or reference is not finite; pass finite x, y, psi values")
+    # written so that NaN fails too
+    if not (np.abs(p) <= POSE_BOUNDS).all():
+        raise StateError(_beyond("pose", p, POSE_BOUNDS))
+    if not (np.abs(r) <= POSE_BOUNDS).all():
+        raise StateError(_beyond("reference", r, POSE_BOUNDS))
     return p, r
 
 
-def _vector(value: object, size: int, name: str) -> Array:
-    """A finite float vector of ``size`` entries, or a StateError naming ``name``."""
+def _beyond(name: str, values: Array, bounds: Array) -> str:
+    """What a StateError says of the first entry of ``values`` that is not finite or beyond
+    its bound (``bounds`` per last axis)."""
+    bad = ~(np.abs(values) <= bounds)
+    at = tuple(int(i) for i in np.argwhere(bad)[0])
+    where = name + "".join(f"[{i}]" for i in at)
+    value = float(values[at])
+    if not math.isfinite(value):
+        return f"{where} is not finite; pass finite values"
+    limit = float(np.broadcast_to(bounds, values.shape)[at])
+    return f"{where} = {value:.6g} is beyond the physical bound {limit:g}; check the units"
+
+
+def _vector(value: object, size: int, name: str, bound: float | Array) -> Array:
+    """A finite float vector of ``size`` entries within ``bound`` (per entry), or a
+    StateError naming ``name``."""
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise StateError(f"{name} must be {size} numbers") from None
     if arr.shape != (size,):
         raise StateError(f"{name} must have shape ({size},), got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise StateError(f"{name} is not finite; pass finite values")
+    bounds = np.broadcast_to(np.asarray(bound, dtype=float), (size,))
+    if not (np.abs(arr) <= bounds).all():
+        raise StateError(_beyond(name, arr, bounds))
     return arr

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import tempfile
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +25,7 @@ from .audit import (
 from .config import parse_config
 from .errors import ConfigError, OutputError, PlanError, SwmrError
 from .model import Model, build_model
+from .planio import replacing
 from .terms import Array
 
 if TYPE_CHECKING:  # matplotlib is optional (the ``plot`` extra) and imported on first use
@@ -403,29 +402,18 @@ def bench_figure(doc: dict[str, Any], title: str) -> Figure:
     return fig
 
 
-def _save(fig: Figure, output: Path) -> None:
-    """Write the figure atomically (temporary file in the same folder, then rename)."""
+def _save(fig: Figure, output: Path, replace_read_only: bool = False) -> None:
+    """Write the figure atomically (planio's temporary file beside it, then its place)."""
     plt = _pyplot()
     fmt = FORMATS[output.suffix.lower()]
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{output.name}.", suffix=".tmp", dir=output.parent)
-    except OSError as err:
-        raise OutputError(f"cannot write there: {err.strerror}", source=str(output)) from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
+        with replacing(output, replace_read_only) as fh:
             fig.savefig(fh, format=fmt, dpi=DPI)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, output)
-    except OSError as err:
-        raise OutputError(f"cannot write: {err.strerror}", source=str(output)) from None
     finally:
         plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
 
 
-def plot(path: Path, output: Path, layout: Model | None) -> str:
+def plot(path: Path, output: Path, layout: Model | None, replace_read_only: bool = False) -> str:
     """Draw a plan or bench file into ``output`` (.png, .svg or .pdf).
 
     Args:
@@ -456,7 +444,7 @@ def plot(path: Path, output: Path, layout: Model | None) -> str:
     bench = read_bench(path)
     if bench is not None:
         n = len(bench["results"])
-        _save(bench_figure(bench, f"swmr bench: {path.name}"), output)
+        _save(bench_figure(bench, f"swmr bench: {path.name}"), output, replace_read_only)
         return f"{n} results, 2 panels"
     if path.suffix.lower() == ".traj":  # a Choreo trajectory, sampled as swmr check reads it
         if layout is None:
@@ -482,5 +470,7 @@ def plot(path: Path, output: Path, layout: Model | None) -> str:
         model = layout
         check_layout(model, plan)
     report = audit(model, plan)
-    _save(plan_figure(model, plan, report, f"{model.name}: {path.name}"), output)
+    _save(
+        plan_figure(model, plan, report, f"{model.name}: {path.name}"), output, replace_read_only
+    )
     return f"{plan.n_rows} rows, 6 panels, {len(report.flagged_k())} flagged steps"

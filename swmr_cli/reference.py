@@ -8,18 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .bounds import MAX_COORDINATE, MAX_HEADING, MAX_SPEED, MAX_STEPS
 from .errors import ReferenceFileError
 from .terms import Array
 
 COLUMNS = ("t", "x", "y", "psi")
-#: Longest closed loop one run plans (about 2.8 h at tau = 0.01 s).
-MAX_STEPS = 1_000_000
-#: Physical bounds of a reference: |x|, |y| [m], |psi| [rad], and the speed between two
-#: samples [m/s]; beyond them a file is refused, not planned in overflow (t is bounded by
-#: ``MAX_STEPS``, so epoch times are fine).
-MAX_COORDINATE = 1e6
-MAX_HEADING = 1e6
-MAX_SPEED = 1e3
 
 
 def unwrap_psi(data: Array) -> tuple[Array, list[int]]:

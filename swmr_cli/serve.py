@@ -10,6 +10,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from .bounds import MAX_COORDINATE, MAX_HEADING, MAX_SPEED
 from .errors import SwmrError
 from .model import Model
 from .planner import Measured, Planner
@@ -64,8 +65,17 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return seen
 
 
-def _number(value: Any, field: str) -> float:
-    """A finite JSON number (not a boolean) as float."""
+def _echo(value: Any) -> str:
+    """A value as an error line quotes it: its JSON text, cut to 40 characters."""
+    try:
+        text = json.dumps(value)
+    except (TypeError, ValueError):  # a number beyond what json writes
+        text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _number(value: Any, field: str, bound: float = math.inf) -> float:
+    """A finite JSON number (not a boolean) within ``bound`` in magnitude, as float."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _MalformedError(f"{field}: expected a number, got {_kind(value)}")
     try:
@@ -73,17 +83,28 @@ def _number(value: Any, field: str) -> float:
     except OverflowError:
         x = math.inf
     if not math.isfinite(x):
-        raise _MalformedError(f"{field}: {value!r} is not finite; send finite numbers (no NaN)")
+        raise _MalformedError(
+            f"{field}: {_echo(value)} is not finite; send finite numbers (no NaN)"
+        )
+    if not abs(x) <= bound:
+        raise _MalformedError(
+            f"{field}: {_echo(value)} is beyond the physical bound {bound:g}; check the units"
+        )
     return x
 
 
-def _vector(value: Any, field: str, size: int, what: str) -> Array:
-    """A list of ``size`` finite numbers."""
+def _vector(value: Any, field: str, size: int, what: str, bounds: Sequence[float]) -> Array:
+    """A list of ``size`` finite numbers, each within its bound of ``bounds``."""
     if not isinstance(value, list):
         raise _MalformedError(f"{field}: expected a list {what}, got {_kind(value)}")
     if len(value) != size:
         raise _MalformedError(f"{field}: expected {size} numbers {what}, got {len(value)}")
-    return np.array([_number(v, f"{field}[{i}]") for i, v in enumerate(value)])
+    return np.array([_number(v, f"{field}[{i}]", bounds[i]) for i, v in enumerate(value)])
+
+
+#: Bounds of a pose (x, y, psi) and of a velocity (vx, vy, omega) (see :mod:`swmr_cli.bounds`).
+POSE_BOUNDS = (MAX_COORDINATE, MAX_COORDINATE, MAX_HEADING)
+VELOCITY_BOUNDS = (MAX_SPEED, MAX_SPEED, MAX_SPEED)
 
 
 def _key(key: str) -> str:
@@ -148,11 +169,19 @@ def _validate(doc: Any, wheels: int, horizon: int, with_reference: bool) -> Requ
     t = _number(doc["t"], "t")
     if "pose" not in doc:
         raise _MalformedError("pose: missing; every request needs t and pose [x, y, psi]")
-    pose = _vector(doc["pose"], "pose", 3, "[x, y, psi]")
+    pose = _vector(doc["pose"], "pose", 3, "[x, y, psi]", POSE_BOUNDS)
     velocity = doc.get("velocity")
-    v = None if velocity is None else _vector(velocity, "velocity", 3, "[vx, vy, omega]")
+    v = (
+        None
+        if velocity is None
+        else _vector(velocity, "velocity", 3, "[vx, vy, omega]", VELOCITY_BOUNDS)
+    )
     angles = doc.get("angles")
-    a = None if angles is None else _vector(angles, "angles", wheels, "(one per wheel)")
+    a = (
+        None
+        if angles is None
+        else _vector(angles, "angles", wheels, "(one per wheel)", (MAX_HEADING,) * wheels)
+    )
     ref: Array | None = None
     if with_reference:
         if "reference" in doc:
@@ -170,7 +199,10 @@ def _validate(doc: Any, wheels: int, horizon: int, with_reference: bool) -> Requ
                 f"reference: expected a list of {horizon + 1} poses [x, y, psi], got {got}"
             )
         ref = np.array(
-            [_vector(r, f"reference[{i}]", 3, "[x, y, psi]") for i, r in enumerate(rows)]
+            [
+                _vector(r, f"reference[{i}]", 3, "[x, y, psi]", POSE_BOUNDS)
+                for i, r in enumerate(rows)
+            ]
         )
     return Request(t=t, pose=pose, velocity=v, angles=a, reference=ref)
 
@@ -199,16 +231,32 @@ def window_index(t: float, t0: float, tau: float, last: int) -> int:
     return max(math.floor(x), 0) if x > 0 else 0
 
 
+#: ``swmr serve``'s time budget when the layout sets none: this fraction of tau, so that a
+#: reply leaves the rest of the control period to the robot's own loop.
+SERVE_BUDGET_FRACTION = 0.5
+
+
+def default_budget_ms(model: Model) -> float:
+    """The budget ``swmr serve`` plans on when the layout has no ``time_budget_ms`` [ms]."""
+    return SERVE_BUDGET_FRACTION * model.tau * 1e3
+
+
 class Server:
     """One planner answering requests (the state between requests is the planner's).
 
     Args:
-        model: The planner model.
+        model: The planner model; without a ``time_budget_ms`` it plans on
+            :func:`default_budget_ms` (half of tau), and the watchdog stops a plugin that
+            hangs (see :class:`~swmr_cli.planner.Planner`).
         samples: The reference on the planner's grid (rows t, x, y, psi), or None when every
             request brings its own reference window.
+        budget: False plans without a budget when the layout has none (and so without the
+            watchdog).
     """
 
-    def __init__(self, model: Model, samples: Array | None = None):
+    def __init__(self, model: Model, samples: Array | None = None, budget: bool = True):
+        if budget and model.time_budget_ms is None:  # a process serving a robot: on a budget
+            model = model.with_settings(time_budget_ms=default_budget_ms(model))
         self.model = model
         self.samples = samples
         self.planner = Planner(model)  # the layout's [initial] state
@@ -216,7 +264,7 @@ class Server:
 
     def answer(self, line: str) -> dict[str, Any] | None:
         """The answer to one request line (None for a blank line, which is no request)."""
-        if not line.strip():
+        if not line.strip(" \t\r\n"):  # JSON's whitespace only: any other line is a request
             return None
         m = self.model
         parsed = parse_request(line, m.N, m.K, self.samples is not None)
@@ -258,10 +306,13 @@ class Server:
             "status": res.status,
             "solve_ms": float(res.solve_ms),
             "iterations": int(res.iterations),
+            "over_budget": bool(res.over_budget),
         }
 
 
-def serve(model: Model, samples: Array | None, stdin: TextIO, stdout: TextIO) -> None:
+def serve(
+    model: Model, samples: Array | None, stdin: TextIO, stdout: TextIO, budget: bool = True
+) -> None:
     """Answer request lines from ``stdin`` on ``stdout``, one line each, flushed at once,
     until end of input.
 
@@ -270,8 +321,9 @@ def serve(model: Model, samples: Array | None, stdin: TextIO, stdout: TextIO) ->
         samples: The reference on the planner's grid, or None (requests bring windows).
         stdin: Request lines.
         stdout: Answer lines.
+        budget: See :class:`Server`.
     """
-    server = Server(model, samples)
+    server = Server(model, samples, budget)
     for line in iter(stdin.readline, ""):
         ans = server.answer(line)
         if ans is None:

@@ -31,6 +31,7 @@ class Outcome(StrEnum):
     STOP = "stop"  # standing still cost less than the plan, or nothing else was feasible
     IDLE = "idle"  # at rest with nothing to gain by moving
     TURNING = "turning"  # wheels turning in place, the chassis at rest
+    PLUGIN_TIMEOUT = "plugin_timeout"  # a plugin hung: the last plan's next command (detail)
     GIVEN = "given"  # row 0: the start state
 
 

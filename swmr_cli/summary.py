@@ -346,6 +346,8 @@ class PlanFigures:
         self._binding: LimitUse | None = None
         self._table = BindingTable(model)
         self._origins: dict[str, Origin] = {}
+        # per limit group: rows over the limit, the first such k (rows of row 0 included)
+        self._broken: dict[str, list[int]] = {}
 
     def add(self, rows: Rows) -> None:
         """Take the next block of rows (blocks in order, starting with row 0)."""
@@ -365,10 +367,14 @@ class PlanFigures:
         self._table.add(rows, uses, self._origins)
         for name, (used, limit, unit) in uses.items():
             i = int(np.argmax(used))
+            group = name.split("[")[0]
             old = self._worst.get(name)
             if old is None or used[i] > old.worst:
-                group = name.split("[")[0]
                 self._worst[name] = LimitUse(group, float(used[i]), limit, unit, name, rows.k0 + i)
+            over = np.flatnonzero(used > limit)  # an executed row over a limit: a violation
+            if over.size:
+                seen = self._broken.setdefault(group, [0, rows.k0 + int(over[0])])
+                seen[0] += int(over.size)
         k0, recent = self._with_tail(rows, uses)
         k = self._position.add(np.hypot(d[:, 0], d[:, 1]), rows)
         if k is not None:
@@ -440,7 +446,24 @@ class PlanFigures:
                 "outcome": dict(sorted(self._outcome.items())),
             },
             "binding": self._table.result(),
+            "violations": {
+                name: {"rows": count, "first_k": first, **limits[name].to_dict()}
+                for name, (count, first) in sorted(self._broken.items())
+            },
         }
+
+
+def violation_lines(summary: dict[str, Any]) -> list[str]:
+    """One phrase per broken limit of a plan's summary: ``wheel_speed in 158 rows (first k =
+    31; worst 15 m/s against 5 m/s, at wheel_speed[fl], k = 40)``; empty when none is."""
+    out = []
+    for name, v in summary.get("violations", {}).items():
+        out.append(
+            f"{name} in {v['rows']} row(s) (first k = {v['first_k']}; worst "
+            f"{v['worst']:.6g} {v['unit']} against {v['limit']:.6g} {v['unit']}, at "
+            f"{v['at']}, k = {v['k']})".replace("  ", " ")
+        )
+    return out
 
 
 def plan_summary(model: Model, sim: Simulation) -> dict[str, Any]:
@@ -479,11 +502,15 @@ def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
         )
     )
     rows.append(("heading error max / RMS", f"{h['max']:.4f} / {h['rms']:.4f} rad"))
+    broken = summary.get("violations", {})
     for name, use in summary["limits"].items():
         if use["use"] is not None:
-            rows.append((f"worst {name}", f"{percent(use['use'])} of limit"))
+            text = f"{percent(use['use'])} of limit"
         else:
-            rows.append((f"worst {name}", f"margin {use['margin']:.6g} {use['unit']}".rstrip()))
+            text = f"margin {use['margin']:.6g} {use['unit']}".rstrip()
+        if name in broken:
+            text = f"BROKEN in {broken[name]['rows']} row(s): {text}"
+        rows.append((f"worst {name}", text))
     ms = summary["solve_ms"]
     if ms is not None:
         rows.append(

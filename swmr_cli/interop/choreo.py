@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..audit import STOP_SPEED, PlanData, derive_angles
+from ..bounds import MAX_STEPS
 from ..errors import ConfigError, PlanError, ReferenceFileError, SwmrError
-from ..reference import MAX_STEPS
 from ..terms import Array
 
 if TYPE_CHECKING:  # only the model's attributes are read; no planner code is imported
@@ -162,8 +162,8 @@ def read_traj(path: str | Path, error: type[SwmrError] = ReferenceFileError) -> 
             data[i, j] = v
         if i and data[i, 0] < data[i - 1, 0]:
             raise error(
-                f"t = {data[i, 0]!r} follows t = {data[i - 1, 0]!r}; sample times must not "
-                "decrease",
+                f"t = {float(data[i, 0])!r} follows t = {float(data[i - 1, 0])!r}; sample times "
+                "must not decrease",
                 source=src,
                 field=f"{where}.t",
             )
@@ -545,7 +545,8 @@ def read_robot(path: str | Path) -> ChoreoRobot:
         corners.append((x, y))
     if not corners[0][0] > corners[1][0]:
         raise ConfigError(
-            f"frontLeft.x = {corners[0][0]!r} is not ahead of backLeft.x = {corners[1][0]!r}",
+            f"frontLeft.x = {float(corners[0][0])!r} is not ahead of backLeft.x = "
+            f"{float(corners[1][0])!r}",
             source=src,
             field=f"{where}.frontLeft.x",
         )
