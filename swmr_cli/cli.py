@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import io
 import json
+import os
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -19,7 +21,16 @@ from rich.table import Table
 
 from . import __version__
 from .config import Config, load_config
-from .errors import ConfigError, PluginError, ReferenceFileError, SwmrError, Terminated
+from .errors import (
+    ConfigError,
+    OutputError,
+    PluginError,
+    ReferenceFileError,
+    SwmrError,
+    Terminated,
+    one_line,
+    quoted,
+)
 from .explain import binding_lines, sensitivity
 from .model import Model, build_model
 from .planio import (
@@ -43,6 +54,7 @@ from .summary import (
     percent,
     plan_summary,
     summary_rows,
+    violation_lines,
 )
 
 #: The options of ``plan`` and ``bench`` that choose the motion model (see motion.py).
@@ -63,6 +75,15 @@ PredictionOption = Annotated[
     ),
 ]
 
+#: The option of every command that writes files: replace a file whose mode has no write bit.
+ReplaceReadOnlyOption = Annotated[
+    bool,
+    typer.Option(
+        "--replace-read-only",
+        help="Replace an output file even when its mode has no write bit (it keeps its mode).",
+    ),
+]
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
@@ -70,6 +91,14 @@ app = typer.Typer(
 )
 out = Console()
 err = Console(stderr=True)
+
+
+@app.callback()
+def _numbers_stay_quiet() -> None:
+    """Every command: numpy's floating-point warnings (an overflow in a plan with 1e308 in
+    it, a request's huge velocity) are not the user's business; the code checks finiteness
+    where it matters, and what reaches the user is a message of its own."""
+    np.seterr(all="ignore")
 
 
 def _flags_take_no_value() -> None:
@@ -124,7 +153,9 @@ def _load(layout: Path) -> tuple[Config, Model]:
     config = load_config(layout)
     model = build_model(config, str(layout))
     for warning in model.warnings:  # one line each, before anything the command prints
-        err.print(f"[bold yellow]warning:[/] {escape(warning)}", highlight=False, soft_wrap=True)
+        err.print(
+            f"[bold yellow]warning:[/] {escape(one_line(warning))}", highlight=False, soft_wrap=True
+        )
     return config, model
 
 
@@ -308,6 +339,7 @@ def plan(
     ] = False,
     plant: PlantOption = "exact",
     prediction: PredictionOption = None,
+    replace_read_only: ReplaceReadOnlyOption = False,
 ) -> None:
     """Plan a closed-loop run of LAYOUT along a reference and write the plan.
 
@@ -327,7 +359,7 @@ def plan(
             model = model.with_settings(K=horizon)
         make_planner = _method_planner(method.value, model, iterations, layout)
         kind = _plan_format(fmt, output)
-        _plan_outputs(output, kind, predictions, layout, ref, choreo_config)
+        _plan_outputs(output, kind, predictions, layout, ref, choreo_config, replace_read_only)
         try:
             samples = _reference(ref, model.tau, not no_unwrap, unwrapped)
         except ReferenceFileError as e:
@@ -352,7 +384,9 @@ def plan(
                 # streamed: rows go to the file block by block and into the summary; the
                 # JSON header (with the summary) comes last
                 json_format = kind is Format.json
-                with PlanWriter(output, model.wheel_names, json_format, predictions) as w:
+                with PlanWriter(
+                    output, model.wheel_names, json_format, predictions, replace_read_only
+                ) as w:
                     for block in blocks(rows, PLAN_BLOCK, model.K):
                         w.write(block)
                         acc.add(block)
@@ -373,7 +407,7 @@ def plan(
                 files = [(output, _interop_text(kind, config, model, sim, output, interop))]
                 if predictions:
                     files.append((predictions_path(output), predictions_csv(sim)))
-                atomic_write_all(files)
+                atomic_write_all(files, replace_read_only)
     except SwmrError as e:
         raise _fail(e) from None
     _notes(unwrapped)
@@ -388,13 +422,27 @@ def plan(
             shown.print(line, highlight=False, soft_wrap=True, markup=False)
     off = _tracking_warning(figures, acc.binding(), max_error)
     if off:
-        err.print(f"[bold yellow]warning:[/] {escape(off)}", highlight=False, soft_wrap=True)
+        err.print(
+            f"[bold yellow]warning:[/] {escape(one_line(off))}", highlight=False, soft_wrap=True
+        )
+    broken = violation_lines(figures)
+    if broken and not stops.count:
+        # every row the planner commands passes its exact check: a broken limit is a bug, or
+        # a baseline's (--method elmpc plans may break limits by design)
+        err.print(
+            f"[bold red]error:[/] the plan breaks {len(broken)} limit(s): "
+            f"{escape('; '.join(broken))}; run swmr check {escape(quoted(layout))} "
+            f"{escape(quoted(output))}",
+            highlight=False,
+            soft_wrap=True,
+        )
+        raise typer.Exit(code=1)
     if stops.count:
         why = f"; made infeasible by {escape(stops.named())}" if stops.limits else ""
         err.print(
             f"[bold red]warning:[/] {stops.count} step(s) had no feasible command (first: "
             f"k = {stops.first}{why}); the planner commanded a stop there and the plan breaks "
-            f"a limit: run swmr check {escape(str(layout))} {escape(str(output))}",
+            f"a limit: run swmr check {escape(quoted(layout))} {escape(quoted(output))}",
             highlight=False,
             soft_wrap=True,
         )
@@ -478,7 +526,7 @@ def _reference(ref: Path, tau: float, unwrap: bool, notes: list[str]) -> Any:
 def _notes(notes: list[str]) -> None:
     """Print ``note:`` lines on stderr."""
     for note in notes:
-        err.print(f"note: {note}", highlight=False, soft_wrap=True, markup=False)
+        err.print(f"note: {one_line(note)}", highlight=False, soft_wrap=True, markup=False)
 
 
 def _plan_outputs(
@@ -488,6 +536,7 @@ def _plan_outputs(
     layout: Path,
     ref: Path,
     choreo_config: Path | None,
+    replace_read_only: bool = False,
 ) -> None:
     """Refuse outputs of ``swmr plan`` that would replace an input or cannot be written."""
     if is_stdout(output):
@@ -513,7 +562,8 @@ def _plan_outputs(
         inputs.append((choreo_config, "the --choreo-config file"))
     refuse_overwriting_inputs(outputs, inputs)
     for path, _ in outputs:
-        writable_target(path)  # a device, FIFO or socket is refused before planning
+        # a device, FIFO, socket or read-only file is refused before planning
+        writable_target(path, replace_read_only)
 
 
 _EXTENSIONS = {".csv": Format.csv, ".json": Format.json, ".traj": Format.traj}
@@ -595,7 +645,10 @@ def _tracking_warning(figures: dict[str, Any], bind: LimitUse, max_error: float)
         return None
     k = int(pos["max_k"])
     use = bind.use
-    if use is not None and use < BINDING_USE:
+    if bind.margin < 0.0:  # over its limit: a violation, never "binding"
+        amount = f"{percent(use)} of its limit" if use is not None else f"by {-bind.margin:.6g}"
+        why = f"{bind.where} was BROKEN there ({amount} at k = {bind.k})"
+    elif use is not None and use < BINDING_USE:
         why = f"no limit was binding there (most used: {bind.where} at {percent(use)})"
     elif use is not None:
         why = f"{bind.where} was binding there ({percent(use)} of its limit at k = {bind.k})"
@@ -697,7 +750,7 @@ def check(
                 table.add_row(*(escape(c) for c in row), style=None if res.ok else "bold red")
             out.print(table)
         for note in report.notes:
-            out.print(f"note: {escape(note)}", highlight=False, soft_wrap=True)
+            out.print(f"note: {escape(one_line(note))}", highlight=False, soft_wrap=True)
     if not report.ok:
         raise typer.Exit(code=1)
 
@@ -715,6 +768,7 @@ def plot_cmd(
         Path | None,
         typer.Option(help="The plan's layout TOML; required for CSV and .traj plans."),
     ] = None,
+    replace_read_only: ReplaceReadOnlyOption = False,
 ) -> None:
     """Draw a plan (path, steering, wheel speeds, tracking error) or a bench comparison.
 
@@ -727,7 +781,8 @@ def plot_cmd(
         if layout is not None:
             inputs.append((layout, "the layout (--layout)"))
         refuse_overwriting_inputs([(output, "--output")], inputs)
-        target = writable_target(output)  # a symlink's target; a device or FIFO is refused
+        # a symlink's target; a device, FIFO or read-only file is refused
+        target = writable_target(output, replace_read_only)
         if target.suffix.lower() != output.suffix.lower():
             raise ConfigError(
                 f"links to {target}, whose extension differs; give the figure's own path",
@@ -735,10 +790,10 @@ def plot_cmd(
                 field="--output",
             )
         model = None if layout is None else _load(layout)[1]
-        what = plot(plan_file, target, model)
+        what = plot(plan_file, target, model, replace_read_only)
     except SwmrError as e:
         raise _fail(e) from None
-    out.print(f"wrote {output} ({what})", highlight=False, soft_wrap=True)
+    out.print(f"wrote {escape(quoted(output))} ({what})", highlight=False, soft_wrap=True)
 
 
 @app.command()
@@ -911,6 +966,7 @@ def ref_cmd(
         float | None,
         typer.Option(help=_ref_help("spinning: rate; sweep: omega \\[rad/s].", "spin_rate")),
     ] = None,
+    replace_read_only: ReplaceReadOnlyOption = False,
 ) -> None:
     """Write a reference trajectory CSV (t,x,y,psi) that swmr plan --ref reads.
 
@@ -943,7 +999,7 @@ def ref_cmd(
                 source=str(output.parent),
                 field="--output",
             )
-        atomic_write(output, to_csv_text(data))
+        atomic_write(output, to_csv_text(data), replace_read_only)
     except SwmrError as e:
         if e.field and e.field not in ("NAME", "--output") and not e.field.startswith("--"):
             e.field = "--" + e.field.replace("_", "-")
@@ -991,6 +1047,7 @@ def init(
         float | None,
         typer.Option("--steer-rate", min=0.0, help="--from-choreo: steering-rate limit \\[rad/s]."),
     ] = None,
+    replace_read_only: ReplaceReadOnlyOption = False,
 ) -> None:
     """Write a commented starter layout TOML."""
     from .starter import starter_layout
@@ -1006,8 +1063,12 @@ def init(
             refuse_overwriting_inputs([(path, "PATH")], [(from_choreo, "the --from-choreo file")])
         if from_choreo is not None or steer_rate is not None:
             text = _layout_from_choreo(path, from_choreo, steer_rate)
-            atomic_write(path, text)
-            out.print(f"wrote {path}; try: swmr plan {path} --ref PATH.traj", highlight=False)
+            atomic_write(path, text, replace_read_only)
+            out.print(
+                f"wrote {escape(quoted(path))}; try: swmr plan {escape(quoted(path))} "
+                "--ref PATH.traj",
+                highlight=False,
+            )
             return
         try:
             text = starter_layout(
@@ -1023,10 +1084,13 @@ def init(
             leaf = (e.field or "").rsplit(".", 1)[-1]
             e.source, e.field = None, f"--{leaf}" if leaf else None
             raise
-        atomic_write(path, text)
+        atomic_write(path, text, replace_read_only)
     except SwmrError as e:
         raise _fail(e) from None
-    out.print(f"wrote {path}; try: swmr plan {path} --ref REF.csv", highlight=False)
+    out.print(
+        f"wrote {escape(quoted(path))}; try: swmr plan {escape(quoted(path))} --ref REF.csv",
+        highlight=False,
+    )
 
 
 def _method_planner(method: str, model: Model, iterations: int | None, layout: Path) -> Any:
@@ -1084,6 +1148,7 @@ def bench_cmd(
     no_unwrap: Annotated[bool, typer.Option("--no-unwrap", help=_NO_UNWRAP_HELP)] = False,
     plant: PlantOption = "exact",
     prediction: PredictionOption = None,
+    replace_read_only: ReplaceReadOnlyOption = False,
 ) -> None:
     """Run the planner and the paper's baselines on one closed loop, timed side by side.
 
@@ -1131,14 +1196,15 @@ def bench_cmd(
         refuse_overwriting_inputs(written, inputs)
         for target, _ in written:
             if not is_stdout(target):
-                writable_target(target)  # a device, FIFO or socket is refused before the runs
+                # a device, FIFO, socket or read-only file is refused before the runs
+                writable_target(target, replace_read_only)
         try:  # a start state that breaks a limit is refused before any note is printed
             start_state(model, samples, start.value)
         except SwmrError as e:
             e.source = e.source or (str(ref) if e.field == "--start" else str(layout))
             raise
         for note in notes:
-            err.print(f"note: {escape(note)}", highlight=False, soft_wrap=True)
+            err.print(f"note: {escape(one_line(note))}", highlight=False, soft_wrap=True)
         with Progress(
             TextColumn("{task.description}"),
             TimeElapsedColumn(),
@@ -1190,7 +1256,7 @@ def bench_cmd(
             files.append((output, bench.json_text(doc)))
         if markdown_path is not None:
             files.append((markdown_path, bench.markdown(doc, outcomes)))
-        atomic_write_all(files)
+        atomic_write_all(files, replace_read_only)
     except SwmrError as e:
         raise _fail(e) from None
     if not quiet and shown.is_terminal:
@@ -1233,19 +1299,28 @@ def serve_cmd(
         typer.Option("--ref", help="Reference CSV (t,x,y,psi); a request's t picks its window."),
     ] = None,
     no_unwrap: Annotated[bool, typer.Option("--no-unwrap", help=_NO_UNWRAP_HELP)] = False,
+    budget_ms: Annotated[
+        float | None,
+        typer.Option(
+            "--budget-ms",
+            min=0.0,
+            help="Time budget per request \\[ms] (default: the layout's time_budget_ms, else "
+            "half of tau); 0 plans without one (and without the plugin watchdog).",
+        ),
+    ] = None,
 ) -> None:
     """Run the planner as a process: JSON requests on stdin, one JSON answer per line on stdout.
 
     Each request line gets one answer line, flushed at once; a malformed request gets
     {"error": ...} and the process keeps serving; end of input ends it with exit code 0.
     """
-    import os
-
     from .serve import serve
 
     unwrapped: list[str] = []
     try:
         _, model = _load(layout)
+        if budget_ms is not None:  # 0: no budget at all
+            model = model.with_settings(time_budget_ms=budget_ms or None)
         samples = None
         if ref is not None:
             try:
@@ -1256,13 +1331,35 @@ def serve_cmd(
     except SwmrError as e:
         raise _fail(e) from None
     _notes(unwrapped)
+    if sys.stdout is None or sys.stdin is None:  # started with >&- or <&-
+        which = "output" if sys.stdout is None else "input"
+        raise _fail(
+            OutputError(
+                f"standard {which} is closed; start swmr serve with both connected",
+                source="-",
+            )
+        )
+    # a byte that is not UTF-8 is a malformed request (answered), not the end of the server
+    if isinstance(sys.stdin, io.TextIOWrapper):
+        sys.stdin.reconfigure(errors="replace")
     try:
-        serve(model, samples, sys.stdin, sys.stdout)
+        serve(model, samples, sys.stdin, sys.stdout, budget=budget_ms != 0)
     except BrokenPipeError:  # the client closed our stdout: it is gone, as at end of input
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes at exit
+        _stdout_gone()
+    except OSError as e:  # a full device, a lost terminal: say so once, on stderr
+        _stdout_gone()
+        raise _fail(
+            OutputError(f"cannot write to standard output: {e.strerror or e}", source="-")
+        ) from None
     except KeyboardInterrupt:
         raise typer.Exit(code=130) from None
+
+
+def _stdout_gone() -> None:
+    """Point standard output at /dev/null, so that Python's flush at exit raises no second
+    error about the same lost output."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
 
 
 @app.command()
