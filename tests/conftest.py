@@ -210,10 +210,13 @@ def fake_clock(monkeypatch: pytest.MonkeyPatch) -> FakeClock:
     import swmr_cli.planner
     import swmr_cli.solve
     import swmr_cli.strategies
+    from swmr_cli.errors import WATCHDOG
 
     clock = FakeClock()
     for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
         monkeypatch.setattr(module, "time", clock)
+    # the watchdog keeps real time (its timer is the kernel's): off under the fake clock
+    monkeypatch.setattr(WATCHDOG, "usable", lambda: False)
     return clock
 
 

@@ -383,7 +383,7 @@ def test_fuzz_serve_requests(server_model: Any, data: st.DataObject) -> None:
             warnings.simplefilter("error")
             ans = server.answer(line)
             if ans is None:
-                assert not line.strip()
+                assert not line.strip(" \t\r\n")
                 continue
             text = json.dumps(ans, allow_nan=False)  # always a finite JSON object
             assert isinstance(ans, dict)
@@ -391,7 +391,7 @@ def test_fuzz_serve_requests(server_model: Any, data: st.DataObject) -> None:
                 assert isinstance(ans["error"], str) and ans["error"] and "\n" not in ans["error"]
             else:
                 assert set(ans) in ({"reset"}, {"t", "command", "wheels", "status", "solve_ms",
-                                                "iterations"}), text  # fmt: skip
+                                                "iterations", "over_budget"}), text  # fmt: skip
             after = server.answer(good)  # and the server keeps serving
         assert after is not None and "command" in after, after
 

@@ -245,7 +245,13 @@ def _compare(answers: list[dict[str, Any]], plan: dict[str, np.ndarray]) -> None
 def test_paper_scenario_through_serve_matches_plan(
     paper_plan: dict[str, np.ndarray], with_windows: bool
 ) -> None:
-    server = Server(str(LAYOUT)) if with_windows else Server(str(LAYOUT), "--ref", str(REF))
+    # no budget: the commands must be plan's, bit for bit, whatever the machine's speed
+    free = ("--budget-ms", "0")
+    server = (
+        Server(str(LAYOUT), *free)
+        if with_windows
+        else Server(str(LAYOUT), "--ref", str(REF), *free)
+    )
     answers = _drive(server, paper_plan, with_windows)
     code, rest, err = server.close()
     assert code == 0 and rest == "", err
@@ -253,10 +259,11 @@ def test_paper_scenario_through_serve_matches_plan(
 
 
 def test_malformed_requests_keep_the_server_serving() -> None:
-    server = Server(str(LAYOUT), "--ref", str(REF))
+    server = Server(str(LAYOUT), "--ref", str(REF), "--budget-ms", "0")
     good = json.dumps({"t": 0.0, "pose": [0, 0, 0]})
     first = server.ask(good)
-    assert set(first) == {"t", "command", "wheels", "status", "solve_ms", "iterations"}
+    keys = {"t", "command", "wheels", "status", "solve_ms", "iterations", "over_budget"}
+    assert set(first) == keys
     assert [w["name"] for w in first["wheels"]] == ["fl", "rl", "fr", "rr"]
     for line, field in [
         ('{"t": NaN, "pose": [0, 0, 0]}', "t"),
@@ -291,6 +298,21 @@ def test_blank_lines_get_no_answer_and_eof_exits_0() -> None:
     assert json.loads(lines[1]) == {"reset": True}
 
 
+def test_serve_plans_on_a_budget_by_default() -> None:
+    """Without time_budget_ms in the layout, serve plans on half of tau (5 ms at 100 Hz), and
+    every reply says whether it overran it; --budget-ms sets another, 0 none."""
+    import swmr_cli as swmr
+    from swmr_cli.serve import Server as InProcess
+
+    model = swmr.load_layout(LAYOUT)
+    assert InProcess(model).model.time_budget_ms == pytest.approx(0.5 * model.tau * 1e3)
+    assert InProcess(model, budget=False).model.time_budget_ms is None
+    answer = InProcess(model).answer(
+        json.dumps({"t": 0, "pose": [0, 0, 0], "reference": [[0.001 * k, 0, 0] for k in range(7)]})
+    )
+    assert answer is not None and isinstance(answer["over_budget"], bool)
+
+
 def test_bad_layout_or_reference_exit_2_with_one_line(tmp_path: Path) -> None:
     code, text = run("serve", str(tmp_path / "missing.toml"))
     assert code == 2 and "missing.toml" in text and "Traceback" not in text
@@ -311,7 +333,7 @@ def test_wrapped_reference_windows_are_continued() -> None:
 
     model = swmr.load_layout(LAYOUT)
     ref = swmr.resample(swmr.read_reference(REF), model.tau)
-    plain, wrapped = InProcess(model), InProcess(model)
+    plain, wrapped = InProcess(model, budget=False), InProcess(model, budget=False)
     pose = ref[0, 1:4].copy()
     nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau
     c, s = math.cos(pose[2]), math.sin(pose[2])
