@@ -15,14 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-import swmr_cli.planner as planner_mod
+import swmr_cli.planner.stateful as planner_mod
 from swmr_cli.backends import Backend, SolverOptions
-from swmr_cli.compile import Structure
-from swmr_cli.config import load_config, parse_config
-from swmr_cli.model import Model, build_model
-from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.model.build import Model, build_model
+from swmr_cli.model.config import load_config, parse_config
+from swmr_cli.planner.session import SubproblemSolver
+from swmr_cli.program.structure import Structure
+from swmr_cli.references.samples import paper_bezier, resample
 from swmr_cli.simulate import Simulation, simulate
-from swmr_cli.solve import SubproblemSolver
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -23,11 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from swmr_cli.bench import Config, Outcome, evaluate, measure, planner_factory
-from swmr_cli.config import load_config
-from swmr_cli.generators import generate
-from swmr_cli.model import Model, build_model
-from swmr_cli.reference import resample
+from swmr_cli.baselines.factory import planner_factory
+from swmr_cli.bench.measures import evaluate, measure
+from swmr_cli.bench.methods import Config
+from swmr_cli.bench.run import Outcome
+from swmr_cli.model.build import Model, build_model
+from swmr_cli.model.config import load_config
+from swmr_cli.references.generators import generate
+from swmr_cli.references.samples import resample
 from swmr_cli.simulate import Simulation, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +46,7 @@ def layout(name: str, **planner: object) -> Model:
     limits = {k: planner.pop(k) for k in ("steer_rate",) if k in planner}
     data["planner"].update(planner)
     data["limits"].update(limits)
-    from swmr_cli.config import parse_config
+    from swmr_cli.model.config import parse_config
 
     # P^K as the paper and IPOPT's baseline state it: eq. (19) on the Euler plant
     model = build_model(parse_config(data, name), name)

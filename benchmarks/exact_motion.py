@@ -20,11 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from swmr_cli.bench import Config, evaluate, measure, planner_factory
-from swmr_cli.config import load_config
-from swmr_cli.generators import generate
-from swmr_cli.model import build_model
-from swmr_cli.reference import resample
+from swmr_cli.baselines.factory import planner_factory
+from swmr_cli.bench.measures import evaluate, measure
+from swmr_cli.bench.methods import Config
+from swmr_cli.model.build import build_model
+from swmr_cli.model.config import load_config
+from swmr_cli.references.generators import generate
+from swmr_cli.references.samples import resample
 from swmr_cli.simulate import Simulation, simulate
 
 ROOT = Path(__file__).resolve().parents[1]

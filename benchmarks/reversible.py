@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from swmr_cli.config import load_config
-from swmr_cli.generators import polyline, sweep
-from swmr_cli.model import Model, build_model
-from swmr_cli.reference import resample
+from swmr_cli.model.build import Model, build_model
+from swmr_cli.model.config import load_config
+from swmr_cli.references.generators import polyline, sweep
+from swmr_cli.references.samples import resample
 from swmr_cli.simulate import Simulation, simulate
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 
 import swmr_cli as swmr
-from swmr_cli.audit import PlanData
-from swmr_cli.bench import audited
-from swmr_cli.generators import lemniscate
+from swmr_cli.audit.planfile import PlanData
+from swmr_cli.bench.measures import audited
 from swmr_cli.kinematics import signed_speeds, wheel_velocities
-from swmr_cli.model import Model
-from swmr_cli.reference import window
+from swmr_cli.model.build import Model
+from swmr_cli.references.generators import lemniscate
+from swmr_cli.references.samples import window
 from swmr_cli.simulate import start_state
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,7 +9,7 @@ The public API, for a control loop of your own::
     result = planner.step(pose, reference_window, swmr.Measured(velocity=v, angles=a))
     result.command, result.modules  # chassis velocity; per-wheel angle, speed, rate
 
-See the README's "Use from Python" for a complete 100 Hz loop.
+docs/python-api.md has a complete 100 Hz loop.
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -26,10 +26,11 @@ from .errors import (
     StateError,
     SwmrError,
 )
-from .model import Model, build_model
+from .model.build import Model, build_model
 from .motion import integrate
-from .planner import Measured, ModuleState, Planner, StepResult
-from .reference import read_reference, resample, window
+from .planner.results import Measured, ModuleState, StepResult
+from .planner.stateful import Planner
+from .references.samples import read_reference, resample, window
 from .simulate import Simulation, simulate
 from .status import First, Outcome, Status
 
@@ -50,7 +51,7 @@ def load_layout(path: str | Path) -> Model:
             file, the field and the fix).
         PluginError: a plugin it names is unknown or broken.
     """
-    from .config import load_config
+    from .model.config import load_config
 
     return build_model(load_config(path), str(path))
 

@@ -12,9 +12,10 @@ import numpy as np
 
 from .bounds import MAX_COORDINATE, MAX_HEADING, MAX_SPEED
 from .errors import SwmrError
-from .model import Model
-from .planner import Measured, Planner
-from .reference import window
+from .model.build import Model
+from .planner.results import Measured
+from .planner.stateful import Planner
+from .references.samples import window
 from .terms import Array
 
 #: The fields a request may have.

@@ -10,10 +10,10 @@ import numpy as np
 
 from .errors import ConfigError
 from .kinematics import signed_speeds, wheel_velocities
-from .model import Model
+from .model.build import Model
 from .motion import integrate, to_body
-from .planner import Planner
-from .reference import window
+from .planner.stateful import Planner
+from .references.samples import window
 from .status import START
 from .terms import Array, Trajectory
 

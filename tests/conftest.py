@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from swmr_cli.backends import ConicProgram, SolveResult, SolverOptions, SolveStatus
-from swmr_cli.config import load_config
-from swmr_cli.model import Model, build_model
-from swmr_cli.planner import Planner
+from swmr_cli.model.build import Model, build_model
+from swmr_cli.model.config import load_config
+from swmr_cli.planner.stateful import Planner
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_REF = ROOT.parent / "shared" / "reference" / "paper_bezier.csv"
@@ -105,7 +106,7 @@ IMORO_WHEELS = [
 def imoro_variant(constraints: list[dict[str, object]] | None = None, cost: object = None) -> Model:
     """The paper's robot (5*pi rad/s, defaults elsewhere) with other terms; ``constraints``
     empty or None means wheel_speed 5 m/s alone."""
-    from swmr_cli.config import parse_config
+    from swmr_cli.model.config import parse_config
 
     doc: dict[str, object] = {
         "robot": {"wheels": IMORO_WHEELS},
@@ -121,8 +122,9 @@ def imoro_variant(constraints: list[dict[str, object]] | None = None, cost: obje
 
 def check_simulation(model: Model, sim: object, path: Path) -> None:
     """Write ``sim`` as a plan CSV and audit it as ``swmr check`` does; fail on any violation."""
-    from swmr_cli.audit import audit, load_plan
-    from swmr_cli.planio import write_plan_csv
+    from swmr_cli.audit.checks import audit
+    from swmr_cli.audit.planfile import load_plan
+    from swmr_cli.plans.writer import write_plan_csv
 
     write_plan_csv(path, sim, model.wheel_names)  # type: ignore[arg-type]
     report = audit(model, load_plan(path))
@@ -205,16 +207,33 @@ class SlowBackend:
         return result
 
 
+def planner_modules() -> list[Any]:
+    """Every module of the planner (swmr_cli.planner and its starts)."""
+    import importlib
+    import pkgutil
+
+    import swmr_cli.planner
+
+    return [
+        importlib.import_module(m.name)
+        for m in pkgutil.walk_packages(swmr_cli.planner.__path__, "swmr_cli.planner.")
+    ]
+
+
+def patch_planner(monkeypatch: pytest.MonkeyPatch, name: str, value: object) -> None:
+    """Set ``name`` to ``value`` in every planner module that has it (a module-level import
+    binds its own name: each must be patched)."""
+    for module in planner_modules():
+        if hasattr(module, name):
+            monkeypatch.setattr(module, name, value)
+
+
 def fake_clock(monkeypatch: pytest.MonkeyPatch) -> FakeClock:
     """A fake clock for the planner's rooms (it advances only when something advances it)."""
-    import swmr_cli.planner
-    import swmr_cli.solve
-    import swmr_cli.strategies
     from swmr_cli.errors import WATCHDOG
 
     clock = FakeClock()
-    for module in (swmr_cli.planner, swmr_cli.solve, swmr_cli.strategies):
-        monkeypatch.setattr(module, "time", clock)
+    patch_planner(monkeypatch, "time", clock)
     # the watchdog keeps real time (its timer is the kernel's): off under the fake clock
     monkeypatch.setattr(WATCHDOG, "usable", lambda: False)
     return clock
@@ -223,7 +242,7 @@ def fake_clock(monkeypatch: pytest.MonkeyPatch) -> FakeClock:
 def budgeted(model: Model, backend: SlowBackend) -> tuple[Planner, np.ndarray, np.ndarray]:
     """A planner on the paper scenario, started on the reference, with the fake backend:
     (planner, the reference samples, the start pose)."""
-    from swmr_cli.reference import paper_bezier, resample
+    from swmr_cli.references.samples import paper_bezier, resample
 
     ref = resample(paper_bezier(), model.tau)
     nu0 = (ref[1, 1:4] - ref[0, 1:4]) / model.tau

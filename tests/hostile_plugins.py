@@ -17,7 +17,7 @@ from typing import Any, Literal
 import numpy as np
 
 from swmr_cli.expressions import Affine, Cone, Horizon, Square, soc, soc_batch
-from swmr_cli.model import Model
+from swmr_cli.model.build import Model
 from swmr_cli.terms import ConstraintTerm, CostTerm, Evaluation, TermOptions, Trajectory
 
 #: Where a ConstraintTerm can be attacked, and through which input.

@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 
 import swmr_cli as swmr
-from swmr_cli.audit import PlanData, audit
+from swmr_cli.audit.checks import audit
+from swmr_cli.audit.planfile import PlanData
 from swmr_cli.backends import ConicProgram, SolveResult, SolverOptions, SolveStatus
 from swmr_cli.errors import SolverError
-from swmr_cli.model import Model
-from swmr_cli.reference import paper_bezier
+from swmr_cli.model.build import Model
+from swmr_cli.references.samples import paper_bezier
 
-from .conftest import SlowBackend, budgeted, fake_clock
+from .conftest import SlowBackend, budgeted, fake_clock, patch_planner
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -472,18 +473,16 @@ def test_the_work_after_each_solve_counts_against_the_budget(
     """Every exact check of a candidate costs ``check_ms`` of the fake clock (more than the
     fixed reserve once it is 0.15 ms or more): the planner learns what the work after a solve
     costs and keeps that back, so no step ends past its budget."""
-    import swmr_cli.solve
-    import swmr_cli.strategies
+    import swmr_cli.planner.feasibility
 
     clock = fake_clock(monkeypatch)
-    real = swmr_cli.solve.is_feasible
+    real = swmr_cli.planner.feasibility.is_feasible
 
     def slow_check(*args: object) -> bool:
         clock.now += 1e-3 * check_ms
         return real(*args)  # type: ignore[arg-type]
 
-    for module in (swmr_cli.solve, swmr_cli.strategies):
-        monkeypatch.setattr(module, "is_feasible", slow_check)
+    patch_planner(monkeypatch, "is_feasible", slow_check)
     model = imoro.with_settings(max_iterations=3, time_budget_ms=2.0, cost_tolerance=0.0)
     backend = SlowBackend(clock, cost=0.5e-3, honour=True)
     planner, ref, pose = budgeted(model, backend)
@@ -503,11 +502,10 @@ def test_one_slow_period_does_not_starve_the_next(
     """One exact check after a solve takes 5 ms (a collector pause, a loaded machine) in
     period 3: the learned reserve does not then keep later periods from solving (every
     period from 4 on solves), and the step over its budget says so."""
-    import swmr_cli.solve
-    import swmr_cli.strategies
+    import swmr_cli.planner.feasibility
 
     clock = fake_clock(monkeypatch)
-    real = swmr_cli.solve.is_feasible
+    real = swmr_cli.planner.feasibility.is_feasible
     period = {"k": 0, "calls": 0}
 
     def check(*args: object) -> bool:
@@ -516,8 +514,7 @@ def test_one_slow_period_does_not_starve_the_next(
         clock.now += 5e-3 if (period["k"], period["calls"]) == (3, 2) else 0.05e-3
         return real(*args)  # type: ignore[arg-type]
 
-    for module in (swmr_cli.solve, swmr_cli.strategies):
-        monkeypatch.setattr(module, "is_feasible", check)
+    patch_planner(monkeypatch, "is_feasible", check)
     model = imoro.with_settings(max_iterations=3, time_budget_ms=2.0)
     backend = SlowBackend(clock, cost=0.5e-3, honour=True)
     planner, ref, pose = budgeted(model, backend)

@@ -13,12 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swmr_cli import audit as audit_module
-from swmr_cli.audit import TABLE_COLUMNS, CheckResult, PlanData, Report, audit, load_plan
+from swmr_cli.audit.checks import audit
+from swmr_cli.audit.planfile import PlanData, load_plan
+from swmr_cli.audit.report import TABLE_COLUMNS, CheckResult, Report
 from swmr_cli.errors import PlanError
-from swmr_cli.model import Model
-from swmr_cli.planio import write_plan_csv
-from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.model.build import Model
+from swmr_cli.plans.writer import write_plan_csv
+from swmr_cli.references.samples import paper_bezier, resample
 from swmr_cli.simulate import simulate
 from swmr_cli.terms import ConstraintTerm, Evaluation, Trajectory
 
@@ -143,16 +144,31 @@ def test_report_forms(imoro: Model, planned: PlanData) -> None:
     assert all(len(r) == len(TABLE_COLUMNS) and all(isinstance(c, str) for c in r) for r in rows)
 
 
-def test_audit_imports_nothing_of_the_planner() -> None:
-    tree = ast.parse(Path(audit_module.__file__).read_text())
-    imported: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom):
-            imported |= {f"{node.module}", *(f"{node.module}.{a.name}" for a in node.names)}
-        elif isinstance(node, ast.Import):
-            imported |= {a.name for a in node.names}
-    forbidden = ("compile", "solve", "planner", "kinematics", "simulate")
-    assert not [m for m in imported if m.split(".")[-1] in forbidden], imported
+def test_the_audit_imports_only_its_allow_list() -> None:
+    """The wall between planner and audit: every file of swmr_cli/audit/ imports, of the
+    package, only errors, terms, planformat and the audit's own files (an audit that reused
+    the planner's formulas could not catch their mistakes); a type-checking import of the
+    model's class, for annotations, is allowed."""
+    allowed = {"errors", "terms", "planformat"}
+    folder = Path(__file__).resolve().parents[1] / "swmr_cli" / "audit"
+    files = sorted(folder.glob("*.py"))
+    assert len(files) >= 5
+    for path in files:
+        tree = ast.parse(path.read_text())
+        checked = [n for n in tree.body if not _type_checking(n)]
+        for node in (sub for top in checked for sub in ast.walk(top)):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:  # the audit's own
+                continue
+            if isinstance(node, ast.ImportFrom) and node.level == 2:
+                assert (node.module or "").split(".")[0] in allowed, (path.name, node.module)
+            elif isinstance(node, ast.ImportFrom):
+                assert not (node.module or "").startswith("swmr_cli"), (path.name, node.module)
+            elif isinstance(node, ast.Import):
+                assert not any(a.name.startswith("swmr_cli") for a in node.names), path.name
+
+
+def _type_checking(node: ast.stmt) -> bool:
+    return isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swmr_cli import bench
 from swmr_cli.baselines.elmpc import ELMPC
+from swmr_cli.bench import measures, methods, report, run, scaling
 from swmr_cli.errors import ConfigError
-from swmr_cli.reference import read_reference, resample
+from swmr_cli.references.samples import read_reference, resample
 from swmr_cli.simulate import simulate
 
 from .conftest import REF, ROOT, imoro_variant, run_cli
@@ -51,10 +51,12 @@ def test_bench_command_writes_a_valid_report(short_ref: Path, tmp_path: Path) ->
     )
     assert code == 0, text
     doc = json.loads(out.read_text())
-    assert bench.validate(doc) == []
-    have = [bench.missing_package(m) is None for m in bench.METHODS]
+    assert report.validate(doc) == []
+    have = [methods.missing_package(m) is None for m in methods.METHODS]
     expected = sum(
-        (2 if m in bench.ITERATED else 1) for m, ok in zip(bench.METHODS, have, strict=True) if ok
+        (2 if m in methods.ITERATED else 1)
+        for m, ok in zip(methods.METHODS, have, strict=True)
+        if ok
     )
     assert len(doc["results"]) == expected
     steps = doc["scenario"]["steps"]
@@ -92,7 +94,7 @@ def test_validate_catches_schema_breaks() -> None:
         "step_ms": [1.0, 2.0],
     }
     doc = {"swmr_bench": 1, "machine": {}, "versions": {}, "scenario": {}, "results": [entry]}
-    assert bench.validate(doc) == []
+    assert report.validate(doc) == []
     for key, bad in (
         ("feasible", 1),
         ("violating_steps", True),
@@ -102,17 +104,17 @@ def test_validate_catches_schema_breaks() -> None:
         ("step_ms", ["a"]),
     ):
         broken = {**doc, "results": [{**entry, key: bad}]}
-        assert bench.validate(broken), key
+        assert report.validate(broken), key
     missing = {k: v for k, v in entry.items() if k != "metric"}
-    assert bench.validate({**doc, "results": [missing]})
-    assert bench.validate({**doc, "swmr_bench": 2})
+    assert report.validate({**doc, "results": [missing]})
+    assert report.validate({**doc, "swmr_bench": 2})
 
 
 def test_audited_counts_what_check_counts(imoro, paper) -> None:  # type: ignore[no-untyped-def]
     """e-LMPC's executed wheel speeds over 5 m/s: the steps the audit flags are exactly those
     rows, and the worst violation is the worst speed's excess over 5 m/s relative to it."""
     sim = simulate(imoro, paper, "reference", make_planner=ELMPC)
-    steps, worst, failed = bench.audited(imoro, bench.plan_data(imoro, sim, "elmpc"))
+    steps, worst, failed = measures.audited(imoro, measures.plan_data(imoro, sim, "elmpc"))
     z = (sim.nu @ imoro.wheel_map).reshape(-1, imoro.N, 2)
     speed = np.hypot(z[..., 0], z[..., 1]).max(axis=1)
     rate = np.abs(np.diff(sim.angles, axis=0)).max(axis=1) / imoro.tau
@@ -126,7 +128,7 @@ def test_predicted_measures_a_known_turn(imoro, paper) -> None:  # type: ignore[
     """A planned wheel turn of 2 * delta in one step: steering fraction 2, and the cone is
     missed by sin(delta) (the excess angle is delta)."""
     sim = simulate(imoro, paper[:11], "reference")
-    base = bench.predicted(imoro, sim)
+    base = measures.predicted(imoro, sim)
     assert base.bilinear == 0.0 and base.steering <= 1.0 + 1e-9
     # step 3's plan: nu^0 = (1, 0, 0) with the wheels at 0, then a velocity 2 * delta to the left
     angles = sim.angles.copy()
@@ -137,7 +139,7 @@ def test_predicted_measures_a_known_turn(imoro, paper) -> None:  # type: ignore[
     d = 2 * imoro.delta
     pred[3] = np.tile([np.cos(d), np.sin(d), 0.0], (imoro.K, 1))
     turned = dataclasses.replace(sim, angles=angles, nu=nu, predictions=pred)
-    got = bench.predicted(imoro, turned)
+    got = measures.predicted(imoro, turned)
     assert got.steering == pytest.approx(2.0, rel=1e-9)
     assert got.bilinear == pytest.approx(np.sin(imoro.delta), rel=1e-9)
 
@@ -145,29 +147,29 @@ def test_predicted_measures_a_known_turn(imoro, paper) -> None:  # type: ignore[
 def test_refinability(imoro, paper) -> None:  # type: ignore[no-untyped-def]
     """proposed refines from 1 to 3 iterations on the paper scenario (lower metric, nothing
     broken); a family with one iteration count gets null."""
-    outcomes = bench.run_bench(imoro, paper[:31], "reference", ["proposed", "elmpc"], [1, 3], 1)
+    outcomes = run.run_bench(imoro, paper[:31], "reference", ["proposed", "elmpc"], [1, 3], 1)
     by = {o.config.label: o for o in outcomes}
     assert by["proposed x3"].metric < by["proposed x1"].metric
     assert by["proposed x1"].refines is True and by["proposed x3"].refines is True
     assert by["elmpc"].refines is None
     worse = dataclasses.replace(by["proposed x3"], violating_steps=1)
-    bench._refinability([by["proposed x1"], worse])
+    measures._refinability([by["proposed x1"], worse])
     assert worse.refines is False
 
 
 def test_growth_exponent_known_answer() -> None:
     sizes = [6, 12, 25, 50]
-    assert bench.growth_exponent(sizes, [2.0 * s**1.5 for s in sizes]) == pytest.approx(1.5)
+    assert scaling.growth_exponent(sizes, [2.0 * s**1.5 for s in sizes]) == pytest.approx(1.5)
 
 
 def test_scaling_runs_every_size(imoro, paper) -> None:  # type: ignore[no-untyped-def]
-    res = bench.run_scaling(imoro, paper[:6], "reference", 1, 1)
-    assert res["K"]["sizes"] == list(bench.SCALING_K)
-    assert res["N"]["sizes"] == list(bench.SCALING_N)
+    res = scaling.run_scaling(imoro, paper[:6], "reference", 1, 1)
+    assert res["K"]["sizes"] == list(scaling.SCALING_K)
+    assert res["N"]["sizes"] == list(scaling.SCALING_N)
     for axis in ("K", "N"):
         assert all(v > 0 for v in res[axis]["median_ms"])
         assert np.isfinite(res[axis]["exponent"])
-    model = bench.polygon_model(imoro, 6, 0.37)
+    model = scaling.polygon_model(imoro, 6, 0.37)
     assert model.N == 6 and np.allclose(np.hypot(*model.positions.T), 0.37)
 
 
@@ -176,7 +178,7 @@ def test_missing_package_is_skipped_with_a_note(imoro, monkeypatch: pytest.Monke
     monkeypatch.setattr(
         importlib.util, "find_spec", lambda name, *a: None if name == "cvxpy" else real(name, *a)
     )
-    run, notes = bench.select_methods(imoro, None)
+    run, notes = methods.select_methods(imoro, None)
     assert "cvxpy" not in run and "proposed" in run
     assert 'cvxpy: skipped, cvxpy is not installed (pip install "swmr[bench]")' in notes
     # any other note is about a package that is really missing here (the bench extra is
@@ -190,11 +192,11 @@ def test_unsupported_layout(tmp_path: Path, short_ref: Path) -> None:
     """rover6 has an acceleration limit: named baselines are refused (exit 2, one line), by
     default they are skipped with a note and proposed runs."""
     model = imoro_variant([{"type": "wheel_speed", "max": 5.0}, {"type": "acceleration", "max": 3}])
-    run, notes = bench.select_methods(model, None)
-    assert run == ["proposed"] and len(notes) == len(bench.METHODS) - 1
+    run, notes = methods.select_methods(model, None)
+    assert run == ["proposed"] and len(notes) == len(methods.METHODS) - 1
     assert all(": skipped, " in note for note in notes)
     with pytest.raises(ConfigError):
-        bench.select_methods(model, ["proposed", "elmpc"])
+        methods.select_methods(model, ["proposed", "elmpc"])
     rover = str(ROOT / "layouts" / "rover6.toml")
     code, text = run_cli(
         "bench",
@@ -231,10 +233,8 @@ def test_bench_json_never_holds_a_non_finite_number() -> None:
     import json as _json
     import math as _math
 
-    from swmr_cli import bench as _bench
-
     doc = {"results": [{"metric": _math.nan, "max_ms": _math.inf, "step_ms": [1.0, -_math.inf]}]}
-    text = _bench.json_text(doc)
+    text = report.json_text(doc)
     back = _json.loads(text)
     assert back["results"][0] == {"metric": None, "max_ms": None, "step_ms": [1.0, None]}
     assert "NaN" not in text and "Infinity" not in text

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swmr_cli.audit import load_plan
-from swmr_cli.registry import describe_all
+from swmr_cli.audit.planfile import load_plan
+from swmr_cli.model.registry import describe_all
 
 from .conftest import LAYOUT, ROOT, read_plan, run_cli
 
@@ -215,9 +215,9 @@ def test_help_without_markup_and_flags_without_value(command: str) -> None:
 
 
 def test_report_dict_matches_plain_listing(plans: dict[str, Path]) -> None:
-    from swmr_cli.audit import audit
-    from swmr_cli.config import load_config
-    from swmr_cli.model import build_model
+    from swmr_cli.audit.checks import audit
+    from swmr_cli.model.build import build_model
+    from swmr_cli.model.config import load_config
 
     model = build_model(load_config(LAYOUT))
     report = audit(model, load_plan(plans["csv"]))

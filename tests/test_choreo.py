@@ -12,21 +12,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from swmr_cli.audit import audit
-from swmr_cli.config import load_config, parse_config
+from swmr_cli.audit.checks import audit
 from swmr_cli.errors import PlanError, ReferenceFileError
-from swmr_cli.interop.choreo import (
-    config_from_layout,
-    load_traj_plan,
-    modules_by_position,
-    read_traj,
-    reference_samples,
-    sample_at,
-    traj_text,
-)
+from swmr_cli.interop.choreo.robot import modules_by_position
+from swmr_cli.interop.choreo.traj import read_traj, reference_samples, sample_at
+from swmr_cli.interop.choreo.traj_plan import load_traj_plan
+from swmr_cli.interop.choreo.traj_write import config_from_layout, traj_text
 from swmr_cli.interop.ros import joint_names, ros_text, stamp
-from swmr_cli.model import build_model
-from swmr_cli.reference import resample
+from swmr_cli.model.build import build_model
+from swmr_cli.model.config import load_config, parse_config
+from swmr_cli.references.samples import resample
 from swmr_cli.simulate import simulate
 
 from .conftest import LAYOUT, ROOT, run_cli
@@ -129,7 +124,7 @@ def test_sample_at_uses_the_earlier_samples_acceleration_and_the_close_rule() ->
         (1.0, 5.0, 0.0, 0.0, 3.0, 0.0, 0.0, -1.0, 0.0, 0.0),
         (1.0 + 1e-7, 7.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     ]
-    from swmr_cli.interop.choreo import ChoreoTrajectory
+    from swmr_cli.interop.choreo.traj import ChoreoTrajectory
 
     traj = ChoreoTrajectory("x", np.array(rows), None, "mem")
     got = sample_at(traj, np.array([-1.0, 0.0, 0.5, 1.0, 1.0 + 5e-8, 2.0]))
@@ -497,7 +492,7 @@ def test_stamp_splits_seconds() -> None:
 
 def test_ros_text_matches_the_simulation() -> None:
     model = build_model(load_config(LAYOUT))
-    from swmr_cli.reference import paper_bezier
+    from swmr_cli.references.samples import paper_bezier
 
     sim = simulate(model, resample(paper_bezier(duration=0.5, samples=51), model.tau), "rest")
     r = 0.05

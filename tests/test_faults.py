@@ -13,16 +13,15 @@ import numpy as np
 import pytest
 
 import swmr_cli as swmr
-import swmr_cli.strategies
 from swmr_cli.backends import default_backend
 from swmr_cli.backends.faults import Fault, FaultBackend
 from swmr_cli.errors import PluginError
 from swmr_cli.expressions import Horizon, nonneg, soc
-from swmr_cli.model import Model
-from swmr_cli.reference import paper_bezier
+from swmr_cli.model.build import Model
+from swmr_cli.references.samples import paper_bezier
 from swmr_cli.terms import ConstraintTerm, Evaluation, Trajectory
 
-from .conftest import check_simulation, imoro_variant
+from .conftest import check_simulation, imoro_variant, patch_planner
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -179,9 +178,10 @@ def test_plugin_cones_with_bad_numbers_are_refused(
 def test_plugin_evaluations_get_one_verdict_from_plan_and_check(
     imoro: Model, mode: str, tmp_path: Path
 ) -> None:
-    from swmr_cli.audit import audit as run_audit
-    from swmr_cli.audit import load_plan
-    from swmr_cli.planio import atomic_write, plan_csv
+    from swmr_cli.audit.checks import audit as run_audit
+    from swmr_cli.audit.planfile import load_plan
+    from swmr_cli.outputs import atomic_write
+    from swmr_cli.plans.writer import plan_csv
 
     model = _with_bad(imoro, mode)
     ref = swmr.resample(paper_bezier(), model.tau)
@@ -234,13 +234,13 @@ def test_plan_mostly_failed_warns_and_exits_1(
 ) -> None:
     from typer.testing import CliRunner
 
-    import swmr_cli.planner
+    import swmr_cli.planner.stateful
     from swmr_cli.cli import app
 
     def raising() -> FaultBackend:
         return FaultBackend(default_backend(), lambda call: Fault.RAISE)
 
-    monkeypatch.setattr(swmr_cli.planner, "default_backend", raising)
+    monkeypatch.setattr(swmr_cli.planner.stateful, "default_backend", raising)
     out = tmp_path / "plan.csv"
     args = [
         "plan",
@@ -279,7 +279,7 @@ def test_turning_because_the_drive_problem_failed_says_why(
     res = swmr.Planner(imoro, np.zeros(3), angles, backend=backend).step(np.zeros(3), ref)
     assert res.status == "turn:turning" and backend.calls == 0, res.status
     # ... unless its answer breaks a term: then it is a conic problem; make every solve raise
-    monkeypatch.setattr(swmr_cli.strategies, "wedge_qp", lambda *args: None)
+    patch_planner(monkeypatch, "wedge_qp", lambda *args: None)
     backend = FaultBackend(default_backend(), lambda call: Fault.RAISE)
     res = swmr.Planner(imoro, np.zeros(3), angles, backend=backend).step(np.zeros(3), ref)
     assert res.status == "turn:turning:raised", res.status

@@ -25,10 +25,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from swmr_cli import planio
+from swmr_cli import outputs
 from swmr_cli.cli import app
 from swmr_cli.errors import OutputError, ReferenceFileError
-from swmr_cli.reference import read_reference, unwrap_psi
+from swmr_cli.plans import writer as plan_writer
+from swmr_cli.references.samples import read_reference, unwrap_psi
 
 from .conftest import LAYOUT, ROOT
 from .test_plugins import FAKE_CONSTRAINTS, fakes  # noqa: F401  (fakes: the fixture)
@@ -301,7 +302,7 @@ def full_disk(monkeypatch: pytest.MonkeyPatch) -> None:
         fh.write = write
         return fh
 
-    monkeypatch.setattr(planio.os, "fdopen", fdopen)
+    monkeypatch.setattr(outputs.os, "fdopen", fdopen)
 
 
 @pytest.mark.parametrize("writer", WRITERS)
@@ -322,7 +323,7 @@ def test_full_disk_while_committing_a_json_plan(
     def finish(self: Any, header: Any) -> None:
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(planio._PlanStream, "finish", finish)
+    monkeypatch.setattr(plan_writer._PlanStream, "finish", finish)
     out = tmp_path / "p.json"
     res = cli("plan", str(LAYOUT), "--ref", str(short_ref), "-q", "-o", str(out))
     one_line_error(res, "p.json", "No space left on device")
@@ -340,7 +341,7 @@ def test_json_plan_never_holds_a_non_finite_number(tmp_path: Path) -> None:
         cost=np.array([math.inf]), status=["start"], predictions=np.full((1, 2, 3), np.nan),
     )  # fmt: skip
     out = tmp_path / "p.json"
-    writer = planio.PlanWriter(out, ["w"], True)
+    writer = plan_writer.PlanWriter(out, ["w"], True)
     with pytest.raises(OutputError, match="not JSON compliant") as exc, writer as w:
         w.write(rows)
         w.commit({})
@@ -547,7 +548,7 @@ def test_plan_writer_to_stdout_streams(monkeypatch: pytest.MonkeyPatch) -> None:
     buf = io.StringIO()
     monkeypatch.setattr(sys, "stdout", buf)
     with pytest.raises(OutputError, match="standard output"):
-        planio.PlanWriter("-", ["w"], False, True).__enter__()
+        plan_writer.PlanWriter("-", ["w"], False, True).__enter__()
     assert buf.getvalue() == ""
 
 
@@ -558,7 +559,7 @@ def test_plan_writer_to_stdout_streams(monkeypatch: pytest.MonkeyPatch) -> None:
 
 @pytest.mark.usefixtures("fakes")
 def test_swmr_plugins_loads_only_named_distributions(monkeypatch: pytest.MonkeyPatch) -> None:
-    from swmr_cli.registry import find, skipped
+    from swmr_cli.model.registry import find, skipped
 
     monkeypatch.setenv("SWMR_PLUGINS", "swmr-fakespeed, Zzz_Swmr_First")  # canonical names
     names = {f.name: f.distribution for f in find("swmr.constraints")}

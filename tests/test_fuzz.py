@@ -26,8 +26,8 @@ from hypothesis import event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from swmr_cli.cli import app  # noqa: E402
-from swmr_cli.config import load_config  # noqa: E402
-from swmr_cli.model import build_model  # noqa: E402
+from swmr_cli.model.build import build_model  # noqa: E402
+from swmr_cli.model.config import load_config  # noqa: E402
 from swmr_cli.serve import Server  # noqa: E402
 
 from .conftest import LAYOUT, ROOT  # noqa: E402

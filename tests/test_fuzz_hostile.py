@@ -20,11 +20,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import swmr_cli as swmr
-from swmr_cli.audit import audit
+from swmr_cli.audit.checks import audit
 from swmr_cli.errors import PluginError
-from swmr_cli.model import Model
-from swmr_cli.planio import plan_csv
-from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.model.build import Model
+from swmr_cli.plans.writer import plan_csv
+from swmr_cli.references.samples import paper_bezier, resample
 from swmr_cli.serve import Server
 
 from .hostile_plugins import MISDEEDS, TARGETS, hostile_model
@@ -50,7 +50,7 @@ def hostile_options(draw: st.DrawFn) -> dict[str, Any]:
 
 
 def _audit(model: Model, sim: swmr.Simulation, tmp: Path) -> bool:
-    from swmr_cli.audit import load_plan
+    from swmr_cli.audit.planfile import load_plan
 
     path = tmp / "plan.csv"
     path.write_text(plan_csv(sim, model.wheel_names))

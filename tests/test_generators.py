@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from swmr_cli import reference
 from swmr_cli.errors import SwmrError
-from swmr_cli.generators import (
+from swmr_cli.references import samples as reference
+from swmr_cli.references.generators import (
     GENERATORS,
     _tangent,
     circle,

@@ -9,9 +9,9 @@ import pytest
 from typer.testing import CliRunner
 
 from swmr_cli.cli import app
-from swmr_cli.config import load_config, parse_config
 from swmr_cli.errors import ConfigError
-from swmr_cli.model import build_model
+from swmr_cli.model.build import build_model
+from swmr_cli.model.config import load_config, parse_config
 
 from .conftest import ROOT, read_plan
 

@@ -11,14 +11,18 @@ import numpy as np
 import pytest
 
 from swmr_cli import motion
-from swmr_cli.audit import audit, euler_poses, exact_poses, load_plan
-from swmr_cli.bench import plan_data
-from swmr_cli.compile import build_step, build_structure, complete, horizon_for, relinearise
+from swmr_cli.audit.checks import audit
+from swmr_cli.audit.formulas import euler_poses, exact_poses
+from swmr_cli.audit.planfile import load_plan
+from swmr_cli.bench.measures import plan_data
 from swmr_cli.expressions import Horizon, nonneg
-from swmr_cli.generators import line
-from swmr_cli.model import Model
-from swmr_cli.planner import Planner
-from swmr_cli.reference import resample, window
+from swmr_cli.model.build import Model
+from swmr_cli.planner.stateful import Planner
+from swmr_cli.program.iteration import complete, relinearise
+from swmr_cli.program.step import build_step
+from swmr_cli.program.structure import build_structure, horizon_for
+from swmr_cli.references.generators import line
+from swmr_cli.references.samples import resample, window
 from swmr_cli.simulate import simulate, start_state
 from swmr_cli.terms import ConstraintTerm, Evaluation, Trajectory
 from tests.conftest import LAYOUT, REF, run_cli

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swmr_cli.reference import read_reference
+from swmr_cli.references.samples import read_reference
 
 from .conftest import LAYOUT, REF, read_plan
 from .conftest import run_cli as run

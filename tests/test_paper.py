@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swmr_cli.model import Model
-from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.model.build import Model
+from swmr_cli.references.samples import paper_bezier, resample
 from swmr_cli.simulate import Simulation, simulate
 
 Q = np.array([30.0, 30.0, 1.0])

@@ -7,14 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swmr_cli.config import parse_config
 from swmr_cli.kinematics import wheel_velocities
-from swmr_cli.model import Model, build_model
-from swmr_cli.planner import Planner
-from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.model.build import Model, build_model
+from swmr_cli.model.config import parse_config
+from swmr_cli.planner.stateful import Planner
+from swmr_cli.references.samples import paper_bezier, resample
 from swmr_cli.simulate import Simulation, simulate
 
-from .conftest import SlowBackend, check_simulation, fake_clock, imoro_variant
+from .conftest import SlowBackend, check_simulation, fake_clock, imoro_variant, patch_planner
 
 
 def _line(duration: float = 1.0, speed: float = 1.0, heading: float = 0.0) -> np.ndarray:
@@ -161,7 +161,7 @@ def test_roll_direction_state_follows_the_commands(seed: int) -> None:
     moving wheel points along its velocity. The run starts rolling backward: the wheels point
     against the first velocity."""
     from swmr_cli.kinematics import signed_speeds
-    from swmr_cli.reference import window
+    from swmr_cli.references.samples import window
     from swmr_cli.simulate import integrate
 
     rng = np.random.default_rng(seed)
@@ -272,9 +272,13 @@ def test_drive_off_profile_is_the_best_profile_and_feasible() -> None:
     and references ahead (first-order prediction, where g is quadratic in alpha) it passes the
     exact check, every alpha_k >= 0, and no random non-negative profile along the same drive,
     nor the drive held, has a lower g."""
-    from swmr_cli.compile import StepData, build_step, complete, cost_value, horizon_for
-    from swmr_cli.solve import is_feasible
-    from swmr_cli.strategies import Period, drive_profile, held_qp
+    from swmr_cli.planner.feasibility import is_feasible
+    from swmr_cli.planner.starts.held import held_qp
+    from swmr_cli.planner.starts.period import Period
+    from swmr_cli.planner.starts.rest import drive_profile
+    from swmr_cli.program.iteration import complete, cost_value
+    from swmr_cli.program.step import StepData, build_step
+    from swmr_cli.program.structure import horizon_for
 
     rng = np.random.default_rng(12)
     found = 0
@@ -343,20 +347,19 @@ def test_a_period_checks_the_point_beyond_instead_of_the_answer() -> None:
     that passes stands on its own: over the paper scenario (1 iteration) the exact checks
     number under 2.6 a period (the warm start, then one), where checking the answer first
     took 3.3; every plan still passes the check."""
-    from swmr_cli import solve, strategies
+    from swmr_cli.planner import feasibility
 
     model = imoro_variant().with_settings(max_iterations=1, prediction="first_order")
     ref = resample(paper_bezier(), model.tau)
     calls = [0]
-    real = solve.is_feasible
+    real = feasibility.is_feasible
 
     def counted(*args: object) -> bool:
         calls[0] += 1
         return real(*args)  # type: ignore[arg-type]
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(solve, "is_feasible", counted)
-    mp.setattr(strategies, "is_feasible", counted)
+    patch_planner(mp, "is_feasible", counted)
     try:
         sim = simulate(model, ref, "reference")
     finally:
@@ -374,11 +377,11 @@ def test_the_check_estimate_leaves_out_the_extensions_tries() -> None:
     enter it."""
     import time
 
-    from swmr_cli import solve
+    from swmr_cli.planner import extension
 
     model = imoro_variant().with_settings(max_iterations=1, prediction="first_order")
     ref = resample(paper_bezier(), model.tau)
-    real = solve._extended
+    real = extension._extended
 
     def slow(*args: object, **kwargs: object) -> None:
         real(*args, **kwargs)  # type: ignore[arg-type]
@@ -386,11 +389,11 @@ def test_the_check_estimate_leaves_out_the_extensions_tries() -> None:
         return None
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(solve, "_extended", slow)
+    patch_planner(mp, "_extended", slow)
     try:
         planner = Planner(model, (ref[1, 1:4] - ref[0, 1:4]) / model.tau)
         pose = ref[0, 1:4].copy()
-        from swmr_cli.reference import window
+        from swmr_cli.references.samples import window
         from swmr_cli.simulate import integrate
 
         for k in range(12):
@@ -406,7 +409,7 @@ def test_a_stop_reports_its_own_cost(imoro: Model) -> None:
     t = np.arange(0.0, 1.5001, imoro.tau)
     s = 0.4 * np.sin(2 * np.pi * t / 1.5)
     ref = np.column_stack([t, s, np.zeros_like(t), np.zeros_like(t)])
-    from swmr_cli.reference import window
+    from swmr_cli.references.samples import window
     from swmr_cli.simulate import integrate
 
     planner = Planner(imoro, (ref[1, 1:4] - ref[0, 1:4]) / imoro.tau)
@@ -442,7 +445,7 @@ def test_step_refuses_unusable_state(imoro: Model, pose: np.ndarray, reference: 
 
 
 def test_results_and_traces_do_not_alias_the_planner_state(imoro: Model) -> None:
-    from swmr_cli.reference import window
+    from swmr_cli.references.samples import window
 
     planner = Planner(imoro, np.array([0.5, 0.0, 0.0]))
     ref = resample(paper_bezier(), imoro.tau)
@@ -459,9 +462,11 @@ def test_results_and_traces_do_not_alias_the_planner_state(imoro: Model) -> None
 
 def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
     """The small problems' plans x0 + T theta equal the exact completion of sum theta_j B_j."""
-    from swmr_cli.compile import build_step, complete, horizon_for
-    from swmr_cli.reference import window
-    from swmr_cli.strategies import hold_basis, plan_map
+    from swmr_cli.planner.starts.held import hold_basis, plan_map
+    from swmr_cli.program.iteration import complete
+    from swmr_cli.program.step import build_step
+    from swmr_cli.program.structure import horizon_for
+    from swmr_cli.references.samples import window
 
     imoro = imoro.with_settings(prediction="first_order")  # complete() is affine with eq. (19)
     ref = resample(paper_bezier(), imoro.tau)
@@ -490,9 +495,11 @@ def test_held_qp_is_the_cost_of_holding_a_velocity(layout: str) -> None:
     one velocity: g(held nu) = g_rest (1 - gain(nu)) for random nu with the first-order
     prediction (where g is quadratic in nu; the ridge aside), and its T is plan_map's."""
     from swmr_cli import load_layout
-    from swmr_cli.compile import build_step, complete, cost_value, horizon_for
-    from swmr_cli.reference import window
-    from swmr_cli.strategies import held_qp, hold_basis, plan_map
+    from swmr_cli.planner.starts.held import held_qp, hold_basis, plan_map
+    from swmr_cli.program.iteration import complete, cost_value
+    from swmr_cli.program.step import build_step
+    from swmr_cli.program.structure import horizon_for
+    from swmr_cli.references.samples import window
 
     model = load_layout(Path(__file__).resolve().parents[1] / "layouts" / f"{layout}.toml")
     model = model.with_settings(prediction="first_order")
@@ -519,9 +526,11 @@ def test_small_problems_drop_repeats_not_solutions(layout: str) -> None:
     once, and their optimum is the one of the problem with every repeat."""
     from swmr_cli import load_layout
     from swmr_cli.backends import SolverOptions, default_backend, solve_once
-    from swmr_cli.compile import build_step, horizon_for, small_program_data
-    from swmr_cli.reference import window
-    from swmr_cli.strategies import hold_basis, plan_map
+    from swmr_cli.planner.starts.held import hold_basis, plan_map
+    from swmr_cli.program.small import small_program_data
+    from swmr_cli.program.step import build_step
+    from swmr_cli.program.structure import horizon_for
+    from swmr_cli.references.samples import window
 
     model = load_layout(Path(__file__).resolve().parents[1] / "layouts" / f"{layout}.toml")
     ref = resample(paper_bezier(), model.tau)
@@ -601,7 +610,7 @@ def test_wedge_qp_is_the_conic_solvers_optimum(trials: int) -> None:
         default_backend,
         solve_once,
     )
-    from swmr_cli.strategies import wedge, wedge_qp
+    from swmr_cli.planner.starts.wedge import wedge, wedge_qp
 
     rng = np.random.default_rng(11)
     kinds = set()
@@ -661,7 +670,7 @@ def test_wedge_qp_is_the_conic_solvers_optimum(trials: int) -> None:
 def test_wedge_rows_hold_exactly_the_velocities_within_half_delta(trials: int) -> None:
     """G nu >= 0 (strategies.wedge) iff every wheel's velocity H_n nu lies within delta/2 of
     its heading d_n, on random layouts, headings and velocities (angles from atan2)."""
-    from swmr_cli.strategies import wedge
+    from swmr_cli.planner.starts.wedge import wedge
 
     rng = np.random.default_rng(5)
     seen = {True: 0, False: 0}
@@ -688,7 +697,7 @@ def test_held_qp_solve_is_numpys_on_positive_definite_and_nan_otherwise() -> Non
     symmetric positive definite matrices over eight orders of magnitude (a relative residual
     at rounding; numpy's answer where P is well conditioned), numpy's LU where the Cholesky
     meets a pivot <= 0, NaN for a singular or non-finite matrix (never an exception)."""
-    from swmr_cli.strategies import _spd_solve3
+    from swmr_cli.planner.starts.held import _spd_solve3
 
     rng = np.random.default_rng(8)
     for _ in range(500):

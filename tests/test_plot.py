@@ -12,13 +12,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swmr_cli.audit import audit, load_plan
+from swmr_cli.audit.checks import audit
+from swmr_cli.audit.planfile import load_plan
 
 from .conftest import LAYOUT, REF, ROOT, read_plan, run_cli
 
 pytest.importorskip("matplotlib", reason="swmr plot needs the plot extra: pip install swmr[plot]")
 
-from swmr_cli import plot as plot_module
+from swmr_cli.figures import bench_figure as bench_module
+from swmr_cli.figures import plan_figure as plan_module
 
 PLAN_PX = (1500, 900)
 BENCH_PX = (1200, 500)
@@ -161,14 +163,14 @@ def test_wrong_layout_or_extension_exit_2(plans: dict[str, Path], tmp_path: Path
 
 
 def test_plan_figure_axes_and_flagged_steps(bumped: Path) -> None:
-    from swmr_cli.config import load_config
-    from swmr_cli.model import build_model
+    from swmr_cli.model.build import build_model
+    from swmr_cli.model.config import load_config
 
     model = build_model(load_config(LAYOUT))
     plan = load_plan(bumped)
     report = audit(model, plan)
     assert 40 in report.flagged_k()
-    fig = plot_module.plan_figure(model, plan, report, "test")
+    fig = plan_module.plan_figure(model, plan, report, "test")
     try:
         assert len(fig.axes) == 6
         t40 = float(plan.columns["t"][40])
@@ -195,9 +197,9 @@ def test_bench_figure(bench_file: Path, tmp_path: Path) -> None:
     code, text = run_cli("plot", str(bench_file), "-o", str(fig_path))
     assert code == 0, text
     assert png_size(fig_path) == BENCH_PX
-    doc = plot_module.read_bench(bench_file)
+    doc = bench_module.read_bench(bench_file)
     assert doc is not None
-    fig = plot_module.bench_figure(doc, "test")
+    fig = bench_module.bench_figure(doc, "test")
     try:
         assert len(fig.axes) == 2
         ax_t, ax_m = fig.axes
@@ -225,7 +227,7 @@ def test_bench_without_step_times_uses_median_p90_max(tmp_path: Path) -> None:
         res.pop("step_ms", None)
     path = tmp_path / "b.json"
     path.write_text(json.dumps(doc))
-    fig = plot_module.bench_figure(plot_module.read_bench(path) or {}, "t")
+    fig = bench_module.bench_figure(bench_module.read_bench(path) or {}, "t")
     try:
         ys = {round(float(y), 9) for ln in fig.axes[0].get_lines() for y in ln.get_ydata()}
         for res in doc["results"]:

@@ -24,11 +24,11 @@ import pytest
 from typer.testing import CliRunner
 
 from swmr_cli.cli import app
-from swmr_cli.config import load_config
 from swmr_cli.errors import PluginError
-from swmr_cli.model import build_model
-from swmr_cli.reference import paper_bezier, resample
-from swmr_cli.registry import describe, describe_all, find, load, resolve
+from swmr_cli.model.build import build_model
+from swmr_cli.model.config import load_config
+from swmr_cli.model.registry import describe, describe_all, find, load, resolve
+from swmr_cli.references.samples import paper_bezier, resample
 from swmr_cli.simulate import simulate
 from swmr_cli.status import Status
 from swmr_cli.terms import ConstraintTerm, LayoutTerm

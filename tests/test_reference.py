@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swmr_cli.reference import paper_bezier, resample, window
+from swmr_cli.references.samples import paper_bezier, resample, window
 
 from .conftest import SHARED_REF
 

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 import swmr_cli as swmr
-from swmr_cli.config import parse_config
 from swmr_cli.errors import PluginError, quoted
-from swmr_cli.generators import generate, to_csv_text
-from swmr_cli.model import Model
-from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.model.build import Model
+from swmr_cli.model.config import parse_config
+from swmr_cli.references.generators import generate, to_csv_text
+from swmr_cli.references.samples import paper_bezier, resample
 
 from .conftest import LAYOUT, REF, ROOT, run_cli
 from .hostile_plugins import TARGETS, hostile_model, install
@@ -101,7 +101,7 @@ def test_a_plugin_that_changes_any_input_is_named_and_nothing_is_committed(
     check after the call. Either way a PluginError names it, and no command it saw is used."""
     after = 3
     samples = resample(paper_bezier(), imoro.tau)[:40]
-    from swmr_cli.summary import plan_summary
+    from swmr_cli.figures.summary import plan_summary
 
     with pytest.raises(PluginError) as exc:
         model = hostile_model(imoro, method=method, target=target, how=how, after=after)

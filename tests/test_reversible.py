@@ -15,24 +15,21 @@ import numpy as np
 import pytest
 
 from swmr_cli.backends import default_backend
-from swmr_cli.compile import (
-    build_step,
-    build_structure,
-    complete,
-    conic_program,
-    horizon_for,
-    iteration_data,
-)
-from swmr_cli.config import load_config, parse_config
 from swmr_cli.errors import ConfigError
 from swmr_cli.expressions import Horizon
-from swmr_cli.generators import sweep
 from swmr_cli.kinematics import signed_speeds, wheel_velocities
-from swmr_cli.model import Model, build_model
+from swmr_cli.model.build import Model, build_model
+from swmr_cli.model.config import load_config, parse_config
 from swmr_cli.motion import to_body
-from swmr_cli.reference import resample
+from swmr_cli.planner.algorithm1 import algorithm1
+from swmr_cli.planner.feasibility import branch_signs, is_feasible
+from swmr_cli.planner.session import SubproblemSolver
+from swmr_cli.program.iteration import complete, conic_program, iteration_data
+from swmr_cli.program.step import build_step
+from swmr_cli.program.structure import build_structure, horizon_for
+from swmr_cli.references.generators import sweep
+from swmr_cli.references.samples import resample
 from swmr_cli.simulate import simulate
-from swmr_cli.solve import SubproblemSolver, algorithm1, branch_signs, is_feasible
 from swmr_cli.terms import Trajectory
 
 from .conftest import ROOT, check_simulation, run_cli

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from swmr_cli.motion import integrate
-from swmr_cli.reference import read_reference, resample, window
+from swmr_cli.references.samples import read_reference, resample, window
 from swmr_cli.serve import Request, Reset, parse_request, window_index
 
 from .conftest import LAYOUT, REF, read_plan
@@ -196,8 +196,8 @@ def paper_plan(tmp_path_factory: pytest.TempPathFactory) -> dict[str, np.ndarray
 def _drive(server: Server, plan: dict[str, np.ndarray], with_windows: bool) -> list[dict[str, Any]]:
     """The closed loop of ``swmr plan --start reference`` through the server: the test
     integrates the poses and feeds the last command back as the measured velocity."""
-    from swmr_cli.config import load_config
-    from swmr_cli.model import build_model
+    from swmr_cli.model.build import build_model
+    from swmr_cli.model.config import load_config
 
     model = build_model(load_config(LAYOUT))
     samples = resample(read_reference(REF), model.tau)

@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swmr_cli.config import load_config
-from swmr_cli.generators import generate, to_csv_text
-from swmr_cli.model import Model, build_model
-from swmr_cli.reference import resample
+from swmr_cli.figures.summary import binding_at, plan_summary
+from swmr_cli.model.build import Model, build_model
+from swmr_cli.model.config import load_config
+from swmr_cli.references.generators import generate, to_csv_text
+from swmr_cli.references.samples import resample
 from swmr_cli.simulate import Simulation, simulate
-from swmr_cli.summary import binding_at, plan_summary
 
 from .conftest import LAYOUT, REF, ROOT, check_simulation, read_plan, run_cli
 
@@ -25,7 +25,7 @@ LAYOUTS = ROOT / "layouts"
 
 @pytest.fixture(scope="module")
 def paper(imoro: Model) -> Simulation:
-    from swmr_cli.reference import read_reference
+    from swmr_cli.references.samples import read_reference
 
     return simulate(imoro, resample(read_reference(REF), imoro.tau), "rest")
 
@@ -161,7 +161,7 @@ def test_default_circle_is_followed_by_the_slowest_layouts(layout: str, tmp_path
 def test_ref_help_shows_every_default() -> None:
     import inspect
 
-    from swmr_cli.generators import GENERATORS
+    from swmr_cli.references.generators import GENERATORS
 
     code, text = run_cli("ref", "--help")
     assert code == 0

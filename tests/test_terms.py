@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from swmr_cli.kinematics import wheel_velocities
-from swmr_cli.model import Model
-from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.model.build import Model
+from swmr_cli.references.samples import paper_bezier, resample
 from swmr_cli.simulate import Simulation, simulate
 
 from .conftest import imoro_variant

@@ -21,13 +21,15 @@ import numpy as np
 import pytest
 from scipy.optimize import nnls
 
-from swmr_cli.compile import build_step, build_structure, complete, cost_value, horizon_for
-from swmr_cli.config import parse_config
-from swmr_cli.model import build_model
-from swmr_cli.planner import Planner
-from swmr_cli.reference import paper_bezier, resample
+from swmr_cli.model.build import build_model
+from swmr_cli.model.config import parse_config
+from swmr_cli.planner.feasibility import is_feasible
+from swmr_cli.planner.stateful import Planner
+from swmr_cli.program.iteration import complete, cost_value
+from swmr_cli.program.step import build_step
+from swmr_cli.program.structure import build_structure, horizon_for
+from swmr_cli.references.samples import paper_bezier, resample
 from swmr_cli.simulate import simulate
-from swmr_cli.solve import is_feasible
 
 STEER_RATE = 15.7  # rad/s
 TAU = 0.01  # s
@@ -572,8 +574,8 @@ def test_start_from_rest_moves_within_limits(seed, kind, vmax):
 def test_reused_solver_takes_each_solves_time_limit() -> None:
     """Clarabel keeps its settings across ``update``: a later, shorter budget must reach it."""
     from swmr_cli.backends import SolveStatus, default_backend
-    from swmr_cli.compile import iteration_data
-    from swmr_cli.solve import SubproblemSolver
+    from swmr_cli.planner.session import SubproblemSolver
+    from swmr_cli.program.iteration import iteration_data
 
     pos, nu0, pose0, ref, vmax = make_case(0, False)
     m = make_model(pos, vmax)
@@ -591,8 +593,8 @@ def test_reused_solver_takes_each_solves_time_limit() -> None:
 def test_ball_map_gives_every_balls_centre() -> None:
     """Rows of the ball map are -(w, R_j' w), w = H_n nu_hat^(k-1) + R_j H_n nu_hat^k (eq. 15),
     in ball order (j, k, n), checked ball by ball on a random layout and iterate."""
-    from swmr_cli.compile import SOLVER_TIGHTEN, _ball_map
     from swmr_cli.kinematics import steer_rotations
+    from swmr_cli.program.structure import SOLVER_TIGHTEN, _ball_map
 
     rng = np.random.default_rng(3)
     m = make_model(random_layout(rng, 5), 5.0)
@@ -609,7 +611,7 @@ def test_ball_map_gives_every_balls_centre() -> None:
 
 def test_redirect_equals_a_fresh_build() -> None:
     """Changing the step-1 headings of built step data gives what building anew gives."""
-    from swmr_cli.compile import redirect
+    from swmr_cli.program.step import redirect
 
     pos, nu0, pose0, ref, vmax = make_case(2, False)
     m = make_model(pos, vmax)
@@ -717,8 +719,9 @@ def test_tangent_cone_rows_are_inside_the_steering_cone() -> None:
     """The t row of every tangent cone about an iterate: the iterate satisfies the cone, and
     random points of the cone satisfy a' R_j b >= 0 (eq. 12), the cone about the solver's
     tightened delta."""
-    from swmr_cli.compile import SOLVER_TIGHTEN, iteration_matrix
     from swmr_cli.kinematics import steer_rotations
+    from swmr_cli.program.iteration import iteration_matrix
+    from swmr_cli.program.structure import SOLVER_TIGHTEN
 
     rng = np.random.default_rng(5)
     pos = random_layout(rng, 4)
@@ -770,7 +773,7 @@ def test_cost_tolerance_stops_when_an_iteration_gains_little():
 
 def lowest_product(m, dirs, nu_hat, cand, t: float) -> float:
     """The least steering product of eq. (12) (check margin) at nu_hat + t (cand - nu_hat)."""
-    from swmr_cli.solve import _check_rotations_stacked
+    from swmr_cli.planner.feasibility import _check_rotations_stacked
 
     RR = _check_rotations_stacked(m.delta)
     nu = nu_hat + t * (cand - nu_hat)
@@ -783,7 +786,7 @@ def lowest_product(m, dirs, nu_hat, cand, t: float) -> float:
 def test_steering_reach_is_where_the_ray_leaves_a_cone() -> None:
     """_steering_reach: every steering product of eq. (12) stays >= 0 on [1, T] along the ray,
     and one turns negative just beyond T (random layouts and rays through feasible plans)."""
-    from swmr_cli.solve import _steering_reach
+    from swmr_cli.planner.extension import _steering_reach
 
     rng = np.random.default_rng(11)
     finite = 0

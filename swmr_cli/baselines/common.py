@@ -12,7 +12,7 @@ from ..constraints.wheel_speed import WheelSpeed
 from ..costs.tracking import Tracking
 from ..errors import ConfigError
 from ..kinematics import STOP_SPEED, next_angles, steer_rotations
-from ..model import Model
+from ..model.build import Model
 from ..terms import Array
 
 #: Constraint terms (entry-point names) the baselines honour; any other term is refused.
@@ -270,6 +270,6 @@ class BaselineState:
     @staticmethod
     def check_inputs(model: Model, pose: Array, reference: Array) -> tuple[Array, Array]:
         """pose (3,) and reference (K+1, 3) as float arrays, checked as the planner does."""
-        from ..planner import check_window
+        from ..planner.states import check_window
 
         return check_window(pose, reference, model.K)

@@ -8,7 +8,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..model import Model
+from ..model.build import Model
 from ..terms import Array
 from .common import BaselineResult, BaselineState
 

@@ -7,7 +7,7 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from ..model import Model
+from ..model.build import Model
 from ..terms import Array
 from .common import BaselineResult, BaselineState
 

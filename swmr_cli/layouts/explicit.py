@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..config import Wheel
+from ..model.config import Wheel
 from ..terms import LayoutTerm, TermOptions
 
 

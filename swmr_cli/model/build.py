@@ -1,0 +1,371 @@
+"""Turn a validated config into the planner's model: numbers, plugin terms and settings."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+from pydantic import ValidationError
+
+from ..errors import ConfigError, Inputs, PluginError, plugin_call
+from ..kinematics import characteristic_matrices
+from ..terms import (
+    Array,
+    ConstraintTerm,
+    CostTerm,
+    Evaluation,
+    LayoutTerm,
+    Trajectory,
+    evaluation_problem,
+    plain,
+)
+from .config import Config, TermSpec, Wheel, format_validation_error, wheel_problem
+from .registry import Found, find, resolve
+
+
+@dataclass(frozen=True)
+class Model:
+    """Everything the planner needs, independent of files.
+
+    Attributes:
+        name: Robot name.
+        wheel_names: Wheel names in layout order.
+        positions: Wheel positions d_n, shape (N, 2) [m].
+        H: Characteristic matrices of eq. (3), shape (N, 2, 3).
+        steer_rate: omega_max [rad/s].
+        tau: Step [s].
+        K: Horizon.
+        rho: Proximal weight of eq. (17).
+        max_iterations: Iteration cap of Algorithm 1.
+        tolerance: Step-size stopping threshold of Algorithm 1.
+        time_budget_ms: Wall-clock budget per step [ms], or None.
+        costs: The cost terms; g is their sum.
+        constraints: Convex constraint terms U_j.
+        initial_velocity: nu^0 of the default start [m/s, m/s, rad/s].
+        initial_angles: Steering angles of the default start [rad], or None (aligned).
+        constraint_refs: Per constraint term, (field in the file, "plugin 'x' from dist v"),
+            so errors found later while compiling still name their origin.
+        cost_refs: The same for the cost terms.
+        constraint_types, cost_types: Per term, the plugin's name (its table's ``type``).
+        contraction: Convex inner approximation of the steering cones for k >= 2: ``cone``
+            (a second-order cone tangent at the iterate) or ``ball`` (Prop. 1's ball).
+        step_extension: Longest step tried along an accepted answer's direction (1: none).
+        cost_tolerance: Stop when an iteration lowers g by less than this fraction of g.
+        solver_tolerance: Gap and feasibility tolerance of the subproblems' solver.
+        plant: The integrator the robot's motion follows (:data:`swmr_cli.motion.PLANTS`):
+            ``exact`` (the SE(2) exponential, what a rigid chassis holding a twist does) or
+            ``euler`` (the paper's simulation); the closed loop moves by it and the pose
+            handles of the constraint terms follow it.
+        prediction: The tracking cost's prediction, ``first_order`` (eq. 19) or ``exact``
+            (the plant's integrator, linearised about every iterate).
+        reversible: A wheel may take the cone about either direction of its line (eq. 12 on
+            the line, not the direction): it reverses its drive instead of steering through pi.
+        warnings: One line each about the layout that loads but may not be what was meant.
+    """
+
+    name: str
+    wheel_names: tuple[str, ...]
+    positions: Array
+    H: Array
+    steer_rate: float
+    tau: float
+    K: int
+    rho: float
+    max_iterations: int
+    tolerance: float
+    time_budget_ms: float | None
+    costs: tuple[CostTerm, ...]
+    constraints: tuple[ConstraintTerm, ...]
+    initial_velocity: Array
+    initial_angles: Array | None
+    constraint_refs: tuple[tuple[str, str], ...] = ()
+    cost_refs: tuple[tuple[str, str], ...] = ()
+    constraint_types: tuple[str, ...] = ()
+    cost_types: tuple[str, ...] = ()
+    contraction: str = "ball"
+    step_extension: float = 4.0
+    cost_tolerance: float = 1e-4
+    solver_tolerance: float = 1e-6
+    plant: str = "exact"
+    prediction: str = "exact"
+    reversible: bool = False
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def N(self) -> int:
+        """Number of wheels."""
+        return len(self.wheel_names)
+
+    @property
+    def cost(self) -> CostTerm:
+        """The first cost term (the only one in most layouts)."""
+        return self.costs[0]
+
+    @cached_property
+    def wheel_map(self) -> Array:
+        """All H_n stacked and transposed, shape (3, 2N): ``nu @ wheel_map`` is every z_n."""
+        return np.ascontiguousarray(self.H.reshape(-1, 3).T)
+
+    @property
+    def delta(self) -> float:
+        """delta_omega = omega_max * tau of eq. (11) [rad]."""
+        return self.steer_rate * self.tau
+
+    def blame(self, kind: str, index: int, problem: str) -> PluginError:
+        """A plugin-contract error naming the term's table and plugin (see ``*_refs``).
+
+        Args:
+            kind: ``constraint`` or ``cost``.
+            index: The term's index in :attr:`constraints` or :attr:`costs`.
+            problem: What the term did wrong.
+        """
+        refs = self.constraint_refs if kind == "constraint" else self.cost_refs
+        terms: tuple[object, ...] = self.constraints if kind == "constraint" else self.costs
+        field, origin = (
+            refs[index] if index < len(refs) else (f"{kind}[{index}]", type(terms[index]).__name__)
+        )
+        err = PluginError(f"{origin} {problem}; fix or update that plugin", field=field)
+        types = self.constraint_types if kind == "constraint" else self.cost_types
+        err.plugin = types[index] if index < len(types) else type(terms[index]).__name__
+        return err
+
+    def evaluate(self, index: int, traj: Trajectory) -> list[Evaluation]:
+        """Constraint term ``index`` evaluated on a guarded copy of ``traj``; a plugin that
+        fails, breaks the contract (:func:`~swmr_cli.terms.evaluation_problem`) or changes
+        its input is named. The evaluations are the plugin's, as plain float arrays."""
+        term = self.constraints[index]
+        inputs = Inputs()
+        mine = traj.guarded(inputs)
+        rows = traj.nu.shape[0]
+
+        def run() -> list[Evaluation] | str:
+            evaluations = list(term.evaluate(mine))
+            wrong = evaluation_problem(evaluations, rows)
+            return wrong if wrong is not None else [plain(ev) for ev in evaluations]
+
+        out = plugin_call(run, self._blamer("constraint", index), "evaluate()", inputs)
+        if isinstance(out, str):
+            raise self.blame("constraint", index, out)
+        return out
+
+    def _blamer(self, kind: str, index: int) -> Callable[[str], PluginError]:
+        """:meth:`blame` for one term, as :func:`~swmr_cli.errors.plugin_call` takes it."""
+        return lambda problem: self.blame(kind, index, problem)
+
+    def with_settings(self, **changes: object) -> Model:
+        """A copy with some settings replaced (e.g. ``K``, ``max_iterations``, ``rho``).
+
+        Raises:
+            ConfigError: a ``prediction``, ``plant`` or ``contraction`` that does not exist.
+        """
+        from dataclasses import replace
+
+        from ..motion import PLANTS, PREDICTIONS
+
+        for name, allowed in (
+            ("prediction", PREDICTIONS),
+            ("plant", PLANTS),
+            ("contraction", ("ball", "cone")),
+        ):
+            if name in changes and changes[name] not in allowed:
+                raise ConfigError(
+                    f"{changes[name]!r} is not a {name}; use one of {', '.join(allowed)}",
+                    field=f"planner.{name}",
+                )
+        return replace(self, **changes)  # type: ignore[arg-type]
+
+
+def _checked_class(
+    group: str, name: str, base: type, source: str, field: str, at: str | None = None
+) -> tuple[Found, Any, Callable[[str], PluginError]]:
+    """The plugin class ``name`` of ``group``, checked to subclass ``base`` (else an error on
+    ``field``), with the blame that names it on ``at`` (default ``field``) of ``source``."""
+    found, cls_obj = resolve(group, name)
+    origin = f"plugin {name!r} from {found.distribution} {found.version}"
+
+    def blame(problem: str) -> PluginError:
+        return PluginError(
+            f"{origin} {problem}; fix or reinstall that package", source=source, field=at or field
+        )
+
+    if not (isinstance(cls_obj, type) and issubclass(cls_obj, base)):
+        raise PluginError(
+            f"{origin} is not a {base.__name__} subclass; fix the entry point",
+            source=source,
+            field=field,
+        )
+    return found, cls_obj, blame
+
+
+def _options(
+    cls: Any, spec: TermSpec, source: str, field: str, blame: Callable[[str], PluginError]
+) -> Any:
+    """The plugin's options validated by its own model (whose validators are plugin code)."""
+
+    def validate() -> Any:
+        try:
+            return cls.Options.model_validate(spec.options)
+        except ValidationError as err:
+            return err
+
+    options = plugin_call(validate, blame, "its Options model")
+    if isinstance(options, ValidationError):
+        loc, msg = format_validation_error(options)
+        raise ConfigError(msg, source=source, field=f"{field}.{loc}" if loc else field)
+    return options
+
+
+def _term(
+    spec: TermSpec,
+    group: str,
+    base: type,
+    field: str,
+    source: str,
+    positions: Array,
+    names: tuple[str, ...],
+) -> object:
+    _, cls, blame = _checked_class(group, spec.type, base, source, field)
+    options = _options(cls, spec, source, field, blame)
+    inputs = Inputs()
+    mine = inputs.give("positions", positions)
+
+    def start() -> object:
+        try:
+            return cls(options, mine, tuple(names))
+        except ValueError as err:  # the plugin's own word on options that do not fit this robot
+            if "read-only" in str(err):  # numpy refusing a write to a read-only input
+                raise
+            return _Refused(str(err))
+
+    term = plugin_call(start, blame, "its constructor", inputs)
+    if isinstance(term, _Refused):
+        raise ConfigError(term.message, source=source, field=field)
+    return term
+
+
+@dataclass(frozen=True)
+class _Refused:
+    """A plugin's constructor refused its options (a ValueError): the user's to fix."""
+
+    message: str
+
+
+def _layout_wheels(config: Config, source: str) -> list[Wheel]:
+    robot = config.robot
+    if robot.wheels is not None:
+        return list(robot.wheels)
+    assert robot.layout is not None
+    spec = robot.layout
+    try:
+        _, cls, blame = _checked_class(
+            "swmr.layouts", spec.type, LayoutTerm, source, "robot.layout.type", "robot.layout"
+        )
+    except PluginError as err:
+        raise PluginError(err.message, source=source, field="robot.layout.type") from None
+    options = _options(cls, spec, source, "robot.layout", blame)
+
+    def wheels() -> list[Wheel] | ValidationError:
+        try:
+            return [Wheel(name=n, position=p) for n, p in cls(options).wheels()]
+        except ValidationError as err:
+            return err
+
+    made = plugin_call(wheels, blame, "wheels()")
+    if isinstance(made, ValidationError):
+        loc, msg = format_validation_error(made)
+        raise blame(f"returned a bad wheel ({loc}: {msg})")
+    problem = wheel_problem(made)
+    if problem:
+        raise ConfigError(problem, source=source, field="robot.layout")
+    return made
+
+
+def build_model(config: Config, source: str = "<config>") -> Model:
+    """Compile a config into a :class:`Model`, loading its plugins.
+
+    Raises:
+        ConfigError: invalid plugin options (field path included).
+        PluginError: unknown or broken plugin.
+    """
+    wheels = _layout_wheels(config, source)
+    names = tuple(w.name for w in wheels)
+    positions = np.array([w.position for w in wheels], dtype=float)
+    angles = config.initial.angles
+    if angles is not None and len(angles) != len(wheels):
+        raise ConfigError(
+            f"{len(angles)} entries for {len(wheels)} wheels; give one angle per wheel, "
+            "in wheel order",
+            source=source,
+            field="initial.angles",
+        )
+
+    def origin(spec: TermSpec, group: str) -> str:
+        found = [f for f in find(group) if f.name == spec.type]
+        return f"plugin {spec.type!r} from {found[0].distribution} {found[0].version}"
+
+    def term(spec: TermSpec, group: str, base: type, field: str) -> object:
+        try:
+            return _term(spec, group, base, field, source, positions, names)
+        except PluginError as err:
+            raise PluginError(err.message, source=source, field=f"{field}.type") from None
+
+    cost_specs = config.cost if isinstance(config.cost, list) else [config.cost]
+    if not cost_specs:
+        raise ConfigError("no cost given; add a [cost] table", source=source, field="cost")
+    cost_fields = ["cost" if len(cost_specs) == 1 else f"cost[{i}]" for i in range(len(cost_specs))]
+    costs = tuple(
+        term(c, "swmr.costs", CostTerm, f) for c, f in zip(cost_specs, cost_fields, strict=True)
+    )
+    constraints = tuple(
+        term(c, "swmr.constraints", ConstraintTerm, f"constraints[{i}]")
+        for i, c in enumerate(config.constraints)
+    )
+    constraint_refs = tuple(
+        (f"constraints[{i}]", origin(c, "swmr.constraints"))
+        for i, c in enumerate(config.constraints)
+    )
+    cost_refs = tuple(
+        (f, origin(c, "swmr.costs")) for c, f in zip(cost_specs, cost_fields, strict=True)
+    )
+    p = config.planner
+    warnings = []
+    # a chassis acceleration limit bounds every wheel's too (||H_n u|| <= ||H_n|| ||u||)
+    if config.robot.reversible and not any(
+        c.type in ("wheel_acceleration", "acceleration") for c in config.constraints
+    ):
+        warnings.append(
+            f"{source}: robot.reversible = true and no wheel_acceleration (or acceleration) "
+            "limit: a wheel could flip from +v to -v in one period; add a [[constraints]] "
+            'table with type = "wheel_acceleration" or set reversible = false'
+        )
+    return Model(
+        name=config.robot.name,
+        wheel_names=names,
+        positions=positions,
+        H=characteristic_matrices(positions),
+        steer_rate=config.limits.steer_rate,
+        tau=p.tau,
+        K=p.horizon,
+        rho=p.rho,
+        max_iterations=p.max_iterations,
+        tolerance=p.tolerance,
+        time_budget_ms=p.time_budget_ms,
+        contraction=p.contraction,
+        step_extension=p.step_extension,
+        cost_tolerance=p.cost_tolerance,
+        solver_tolerance=p.solver_tolerance,
+        costs=costs,  # type: ignore[arg-type]
+        constraints=constraints,  # type: ignore[arg-type]
+        initial_velocity=np.array(config.initial.velocity, dtype=float),
+        initial_angles=None if angles is None else np.array(angles, dtype=float),
+        constraint_refs=constraint_refs,
+        cost_refs=cost_refs,
+        constraint_types=tuple(c.type for c in config.constraints),
+        cost_types=tuple(c.type for c in cost_specs),
+        prediction=p.prediction,
+        reversible=config.robot.reversible,
+        warnings=tuple(warnings),
+    )

@@ -1,0 +1,116 @@
+"""What the first-iterate strategies see of a period, and what they propose."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...backends import Backend
+from ...expressions import Horizon
+from ...model.build import Model
+from ...program.step import StepData, build_step, redirect
+from ...program.structure import Structure
+from ...status import First, Outcome
+from ...terms import Array
+from ..feasibility import broken_limits, is_feasible
+from ..wheel_state import WheelState
+
+
+@dataclass
+class Period:
+    """What the strategies see of one control period.
+
+    Attributes:
+        model: The planner model.
+        structure: The compiled pattern.
+        horizon: This period's handles (state, pose, reference window).
+        state: The wheel state at the start of the period.
+        pose: World pose [m, m, rad].
+        reference: Reference poses at t_0..t_K, shape (K+1, 3).
+        deadline: ``time.perf_counter()`` value the step should end by, or None.
+        backend: The solver backend (for the small problems).
+    """
+
+    model: Model
+    structure: Structure
+    horizon: Horizon
+    state: WheelState
+    pose: Array
+    reference: Array
+    deadline: float | None
+    backend: Backend
+    _step: StepData | None = None
+    _dirs: Array | None = None
+    failures: list[str] = field(default_factory=list)  # why small problems went unsolved
+
+    def step_for(self, directions: Array) -> StepData:
+        """The period's step data with these step-1 headings (built once, then redirected)."""
+        if self._step is None:
+            self._step = build_step(self.model, self.structure, self.horizon, directions)
+        elif self._dirs is None or not np.array_equal(directions, self._dirs):
+            self._step = redirect(self.model, self.structure, self._step, directions)
+        self._dirs = directions
+        return self._step
+
+    def remaining(self) -> float | None:
+        """Seconds left before the deadline (None without one)."""
+        return None if self.deadline is None else self.deadline - time.perf_counter()
+
+    def expired(self) -> bool:
+        """The deadline has passed."""
+        return self.deadline is not None and time.perf_counter() >= self.deadline
+
+
+@dataclass(frozen=True)
+class Start:
+    """A period's first iterate, or the final plan when no optimisation is to run.
+
+    Attributes:
+        first: Which strategy produced it.
+        plan: nu^1..nu^K, shape (K, 3).
+        step: The step data its feasibility was checked on (None when final without one).
+        directions: The step-1 headings of that check.
+        final: When set, the plan is the command and Algorithm 1 does not run; the outcome.
+        detail: More about ``final``, or None.
+        angles: Wheel angles to take (turning in place), or None (from the command).
+    """
+
+    first: First
+    plan: Array
+    step: StepData | None
+    directions: Array | None
+    final: Outcome | None = None
+    detail: str | None = None
+    angles: Array | None = None
+
+
+#: A strategy proposes a first iterate for a period, or None when it has none.
+Strategy = Callable[[Period], Start | None]
+
+
+def infeasible_detail(limits: list[str], failure: str | None) -> str:
+    """The detail of an ``infeasible`` status: the limits that made the period infeasible,
+    ``+``-joined without repeats, then ``/<solver failure>`` when one happened on the way."""
+    names = "+".join(dict.fromkeys(limits))
+    return names if failure is None else f"{names}/{failure}"
+
+
+def _broken(p: Period, plan: Array) -> list[str]:
+    """The limits (term names) a plan held from the current state breaks, in check order."""
+    s = p.state
+    directions = s.directions(None if s.all_moving else s.wheels(plan[0]))
+    names = broken_limits(p.model, p.step_for(directions), directions, plan)
+    return [n.split("[")[0].split(".")[0] for n in names]
+
+
+def _candidate_start(p: Period, first: First, cand: Array) -> Start | None:
+    s = p.state
+    # headings depend on the candidate only through stopped wheels
+    if p._step is None or p._dirs is None or not s.all_moving:
+        p.step_for(s.directions(None if s.all_moving else s.wheels(cand[0])))
+    step, dirs = p._step, p._dirs
+    assert step is not None and dirs is not None
+    return Start(first, cand, step, dirs) if is_feasible(p.model, step, dirs, cand) else None

@@ -1,0 +1,341 @@
+"""The stateful planner: state, measured feedback, first iterate, Algorithm 1, commit."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..backends import Backend, default_backend
+from ..bounds import MAX_HEADING
+from ..errors import WATCHDOG, PluginTimeout
+from ..kinematics import STOP_SPEED, next_angles, signed_speeds, wrap_half_pi
+from ..model.build import Model
+from ..program.structure import Structure, build_structure, horizon_for
+from ..status import First, Outcome, Status, status
+from ..terms import Array
+from .algorithm1 import IterationRecord, Solution, algorithm1
+from .pricing import price_reversal, price_stop
+from .results import Measured, StepResult
+from .session import SubproblemSolver, learned, subproblem_options
+from .starts import first_iterate
+from .starts.period import Period
+from .states import VELOCITY_BOUNDS, _vector, check_window
+from .wheel_state import WheelState
+
+
+class Planner:
+    """MPC planner with the actuator state a real robot has: velocity, wheel angles, last plan.
+
+    The structure of the conic program is compiled here, not in the first step. Call
+    :meth:`step` once per control period.
+
+    Args:
+        model: The planner model (see :func:`swmr_cli.load_layout`).
+        nu0: Initial chassis velocity [m/s, m/s, rad/s]. With neither ``nu0`` nor
+            ``angles`` the layout's ``[initial]`` state; with only ``angles``, at rest.
+        angles: Initial steering angles [rad]; default aligned with ``nu0`` (0 at rest).
+        backend: Solver backend (default Clarabel).
+        watchdog: Under a time budget, stop plugin code that would take a step past twice
+            the budget and command the last plan's next velocity (see :meth:`step`); needs
+            the main thread (SIGALRM), elsewhere it is off.
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        nu0: Array | None = None,
+        angles: Array | None = None,
+        backend: Backend | None = None,
+        watchdog: bool = True,
+    ):
+        self.model = model
+        self.watchdog = watchdog
+        self.backend = default_backend() if backend is None else backend
+        self._start = (nu0, angles)  # what warm_up() returns to
+        self.reset(nu0, angles)
+        h = horizon_for(model, self.nu0, np.zeros(3), np.zeros((model.K + 1, 3)))
+        self._structure: Structure = build_structure(model, h)
+        self._solver = self._new_solver()
+
+    def _new_solver(self) -> SubproblemSolver:
+        options = subproblem_options(self.model.solver_tolerance)
+        return SubproblemSolver(self._structure, self.backend, options=options)
+
+    def warm_up(self) -> None:
+        """Run the step's code paths once on a made-up motion, then return to the start state.
+
+        Optional: a real-time program calls it after construction, before its loop, so that
+        the first real step costs about what later ones do (Python and numpy fill their
+        caches on first use). The solver session is set up again by the first real step,
+        which therefore plans exactly as a planner that never warmed up.
+        """
+        m = self.model
+        ahead = np.zeros((m.K + 1, 3))
+        ahead[:, 0] = np.linspace(0.0, 0.5 * m.K * m.tau, m.K + 1)  # 0.5 m/s forward
+        self.reset(np.zeros(3), np.zeros(m.N))
+        pose = np.zeros(3)
+        for _ in range(3):  # from rest, then moving
+            result = self.step(pose, ahead)
+            pose = pose + m.tau * result.command
+            ahead = ahead + (ahead[1] - ahead[0])
+        _ = result.modules
+        self.reset(*self._start)
+
+    # -- state --------------------------------------------------------------------------
+    def reset(self, nu0: Array | None = None, angles: Array | None = None) -> None:
+        """Forget the last plan and start again from ``nu0`` and ``angles`` (see the class).
+
+        Raises:
+            StateError: a value that is not finite or has the wrong shape.
+        """
+        m = self.model
+        if nu0 is None and angles is None:
+            nu0, angles = m.initial_velocity, m.initial_angles
+        v = np.zeros(3) if nu0 is None else _vector(nu0, 3, "nu0", VELOCITY_BOUNDS)
+        z0 = np.einsum("nij,j->ni", m.H, v)
+        if angles is None:
+            a = next_angles(np.zeros(m.N), z0)
+        else:
+            a = _vector(angles, m.N, "angles", MAX_HEADING).copy()
+        a.flags.writeable = False
+        self._state = WheelState(m, v.copy(), a, np.where(signed_speeds(z0, a) < 0, -1.0, 1.0))
+        self._psi: float | None = None  # the last pose's yaw, to unwrap the next one
+        self._tail_s = 0.0  # recent time from Algorithm 1's end to the step's [s]
+        self._checked_ahead = 0  # checked steps of the last plan after its command
+        if hasattr(self, "_structure"):  # a new solver session: a reset replays a fresh start
+            self._solver = self._new_solver()
+
+    @property
+    def nu0(self) -> Array:
+        """The current chassis velocity nu^0 (the last command) [m/s, m/s, rad/s]."""
+        return self._state.nu0
+
+    @property
+    def angles(self) -> Array:
+        """The current steering angles [rad] (read-only)."""
+        return self._state.angles
+
+    @property
+    def heading(self) -> float | None:
+        """The last pose's yaw, unwrapped (continuous over the run) [rad]; None before the
+        first step (and after a reset)."""
+        return self._psi
+
+    @property
+    def signs(self) -> Array:
+        """Roll direction of every wheel along its angle (+1 forward, -1 backward)."""
+        return self._state.signs
+
+    @property
+    def previous(self) -> Array | None:
+        """The last plan nu^1..nu^K, or None."""
+        return self._state.previous
+
+    def _measure(self, measured: Measured) -> None:
+        """Re-plan from measured velocity and/or angles (the cones are built about them)."""
+        s, m = self._state, self.model
+        # both parts validated before either is taken: a refused step changes nothing
+        a = (
+            None
+            if measured.angles is None
+            else _vector(measured.angles, m.N, "measured.angles", MAX_HEADING)
+        )
+        v = (
+            None
+            if measured.velocity is None
+            else _vector(measured.velocity, 3, "measured.velocity", VELOCITY_BOUNDS)
+        )
+        if a is not None:
+            a = a.copy()
+            a.flags.writeable = False
+            s.angles = a
+        if v is not None:
+            s.set_velocity(v.copy())
+        z0 = s.wheels(s.nu0)
+        roll = np.where(signed_speeds(z0, s.angles) < 0.0, -1.0, 1.0)
+        s.signs = np.where(s.moving, roll, s.signs)
+
+    def _unwrap(self, pose: Array, reference: Array) -> Array:
+        """The pose with its yaw continued from the last pose (odometry wraps it to
+        (-pi, pi]); the first pose is continued from the reference window's first yaw."""
+        last = float(reference[0, 2]) if self._psi is None else self._psi
+        psi = float(pose[2])
+        if abs(psi - last) > math.pi:  # leave the bits alone when there is nothing to unwrap
+            pose = pose.copy()
+            pose[2] = psi + 2.0 * math.pi * round((last - psi) / (2.0 * math.pi))
+        self._psi = float(pose[2])
+        return pose
+
+    # -- the step -----------------------------------------------------------------------
+    def step(
+        self,
+        pose: Array,
+        reference: Array,
+        measured: Measured | None = None,
+        trace: list[IterationRecord] | None = None,
+    ) -> StepResult:
+        """Plan one control period and commit its first command.
+
+        Args:
+            pose: Current world pose (x, y, psi) [m, m, rad]; psi may be wrapped.
+            reference: Reference poses at t_0..t_K, shape (K+1, 3), psi unwrapped.
+            measured: Measured velocity and/or wheel angles, if the robot has them; the
+                planner otherwise assumes its last command was executed exactly.
+            trace: Optional list receiving Algorithm 1's iteration records.
+
+        Returns:
+            The plan; the planner's velocity and wheel angles advance to its first command.
+
+        Raises:
+            StateError: a pose, reference window or measurement that is not finite or has
+                the wrong shape (the planner's state is left as it was).
+            PluginError: a constraint or cost plugin failed or broke the plugin contract.
+        """
+        t0 = time.perf_counter()
+        m = self.model
+        deadline = None if m.time_budget_ms is None else t0 + 1e-3 * m.time_budget_ms
+        pose, reference = check_window(pose, reference, m.K)
+        if measured is not None:
+            self._measure(measured)
+        pose = self._unwrap(pose, reference)
+        watched = deadline is not None and self.watchdog and WATCHDOG.usable()
+        if watched:
+            # plugin code that would take the step past twice its budget is stopped there
+            budget = 1e-3 * float(m.time_budget_ms or 0.0)
+            WATCHDOG.arm(2.0 * budget - (time.perf_counter() - t0), budget)
+        try:
+            return self._plan(t0, pose, reference, deadline, trace)
+        except PluginTimeout as late:
+            return self._reserve(late, t0)
+        finally:
+            if watched:
+                WATCHDOG.disarm()
+
+    def _plan(
+        self,
+        t0: float,
+        pose: Array,
+        reference: Array,
+        deadline: float | None,
+        trace: list[IterationRecord] | None,
+    ) -> StepResult:
+        """The step once its inputs are checked: first iterate, Algorithm 1, pricing, commit."""
+        m = self.model
+        s = self._state
+        h = horizon_for(m, s.nu0, pose, reference, s.turn_rates())
+        p = Period(m, self._structure, h, s, pose, reference, deadline, self.backend)
+        start = first_iterate(p)
+        if start.final is not None:
+            detail = start.detail
+            return self._finish(
+                start.plan, None, status(start.first, start.final, detail), t0, start.angles
+            )
+        assert start.step is not None and start.directions is not None
+        # what follows Algorithm 1 (the reversal and stop pricing, the commit) counts too
+        until = None if deadline is None else deadline - 1.5 * self._tail_s
+        solution = algorithm1(
+            m,
+            self._structure,
+            start.step,
+            self._solver,
+            start.plan,
+            start.directions,
+            until,
+            trace,
+        )
+        ended = time.perf_counter()
+        reversed_ = price_reversal(p, start, solution, self._solver, until)
+        if reversed_ is not None:
+            solution = reversed_
+        stopped = price_stop(p, start, solution)
+        if stopped is not None:
+            solution = stopped
+        text = status(start.first, solution.outcome, solution.detail)
+        result = self._finish(solution.nu, solution, text, t0)
+        self._tail_s = learned(self._tail_s, time.perf_counter() - ended)
+        return result
+
+    def _reserve(self, late: PluginTimeout, t0: float) -> StepResult:
+        """A plugin hung (the watchdog stopped it): the command is the next of the last plan
+        (``warm:plugin_timeout:<term>``), whose horizon passed the exact check when it was
+        planned. Once the checked part of that horizon is used up (K - 1 periods in a row),
+        or with no plan at all, nothing checked is left: the robot stops, as an emergency stop
+        would (``infeasible:stop:<term>``; at rest it stays at rest, ``rest:plugin_timeout``)."""
+        s, m = self._state, self.model
+        name = (late.plugin.plugin if late.plugin is not None else None) or "plugin"
+        plan = s.previous
+        stop = np.zeros((m.K, 3))
+        if plan is not None and self._checked_ahead > 0:
+            self._checked_ahead -= 1
+            text = status(First.WARM, Outcome.PLUGIN_TIMEOUT, name)
+            ahead = self._checked_ahead
+            result = self._finish(np.concatenate([plan[1:], plan[-1:]]), None, text, t0)
+            self._checked_ahead = ahead
+            return result
+        if not s.moving.any():
+            text = status(First.REST, Outcome.PLUGIN_TIMEOUT, name)
+        else:
+            text = status(First.INFEASIBLE, Outcome.STOP, name)
+        result = self._finish(stop, None, text, t0)
+        self._checked_ahead = 0  # a stop nobody checked: nothing ahead of it to fall back on
+        return result
+
+    def _finish(
+        self,
+        plan: Array,
+        solution: Solution | None,
+        text: str,
+        t0: float,
+        angles: Array | None = None,
+    ) -> StepResult:
+        s, m = self._state, self.model
+        before = s.angles
+        nu = np.concatenate([s.nu0[None], plan])
+        z1 = s.wheels(plan[0])
+        moving = np.hypot(z1[:, 0], z1[:, 1]) > STOP_SPEED
+        all_moving = np.count_nonzero(moving) == m.N
+        if angles is None:
+            # as kinematics.next_angles: the heading modulo pi nearest the held angle
+            heading = np.arctan2(z1[:, 1], z1[:, 0])
+            new_angles = before + wrap_half_pi(heading - before)
+            # angle and heading differ by a multiple of pi: an odd one rolls the wheel backward
+            roll = np.copysign(1.0, np.cos(new_angles - heading))
+            if not all_moving:  # a stopped wheel keeps its angle
+                new_angles = np.where(moving, new_angles, before)
+        else:
+            new_angles = angles
+            roll = np.where(signed_speeds(z1, new_angles) < 0.0, -1.0, 1.0)
+        s.signs = roll if all_moving else np.where(moving, roll, s.signs)
+        # the state arrays are replaced, never written in place, so the result may share them
+        new_angles.flags.writeable = False
+        s.angles = new_angles
+        s.nu0 = plan[0]
+        s.previous = plan
+        self._checked_ahead = m.K - 1  # steps of this plan after its first, all checked
+        s.moving = moving
+        s.all_moving = bool(all_moving)
+        elapsed = 1e3 * (time.perf_counter() - t0)
+        budget = m.time_budget_ms
+        over = budget is not None and elapsed > budget
+        if over:  # say so where the status has room; StepResult.over_budget always does
+            parsed = Status.parse(text)
+            if parsed.detail is None:
+                text = status(parsed.first, parsed.outcome, "overrun")
+        return StepResult(
+            nu=nu,
+            angles=new_angles,
+            iterations=0 if solution is None else solution.iterations,
+            status=text,
+            cost=0.0 if solution is None else solution.cost,
+            solve_ms=elapsed,
+            solver_ms=0.0 if solution is None else solution.solver_ms,
+            history=() if solution is None else tuple(solution.history),
+            solver_iterations=0 if solution is None else solution.solver_iterations,
+            wheel_names=m.wheel_names,
+            previous_angles=before,
+            tau=m.tau,
+            positions=m.positions,
+            over_budget=over,
+        )

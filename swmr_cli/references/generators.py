@@ -1,0 +1,559 @@
+"""Reference generators of `swmr ref`: line, circle, lemniscate, polyline, sweep, paper-bezier."""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..errors import SwmrError
+from ..terms import Array
+from .samples import BEZIER_POINTS, bezier
+from .samples import paper_bezier as bezier_samples
+
+__all__ = [
+    "GENERATORS",
+    "HEADINGS",
+    "MAX_SAMPLES",
+    "circle",
+    "generate",
+    "lemniscate",
+    "line",
+    "paper_bezier",
+    "polyline",
+    "sweep",
+    "to_csv_text",
+]
+
+
+HEADINGS = ("fixed", "tangent", "spinning")
+"""Heading profiles every generator accepts (``paper_bezier`` also accepts ``"paper"``)."""
+
+
+MAX_SAMPLES = 10_000_000
+"""Upper bound on the number of samples of one reference (guards against a tiny ``dt``)."""
+
+
+DEFAULT_DT = 0.01
+
+
+DEFAULT_SPIN_RATE = math.pi / 2
+
+
+# A final interval shorter than this fraction of dt is merged into the previous one, so that
+# duration/dt that is an integer up to rounding does not produce a near-duplicate last sample.
+_SNAP = 1e-6
+
+
+# Speeds below this fraction of the path's peak speed count as "stationary" for ``tangent``.
+_STATIONARY = 1e-9
+
+
+def _number(field: str, value: object) -> float:
+    """A finite float from an int/float/numpy scalar or a numeric string (as the CLI passes)."""
+    if isinstance(value, bool):
+        raise SwmrError(f"expected a number, got {value!r}; pass e.g. {field}=1.0", field=field)
+    if isinstance(value, str):
+        try:
+            out = float(value.strip())
+        except ValueError:
+            raise SwmrError(
+                f"{value!r} is not a number; pass e.g. {field}=1.0", field=field
+            ) from None
+    elif isinstance(value, int | float | np.integer | np.floating):
+        out = float(value)
+    else:
+        raise SwmrError(
+            f"expected a number, got {type(value).__name__}; pass e.g. {field}=1.0", field=field
+        )
+    if not math.isfinite(out):
+        raise SwmrError(f"{out} is not finite; pass a finite number", field=field)
+    return out
+
+
+def _positive(field: str, value: object, unit: str) -> float:
+    """A finite, strictly positive float."""
+    out = _number(field, value)
+    if out <= 0:
+        raise SwmrError(f"must be > 0 {unit}, got {out:g}; pass a positive value", field=field)
+    return out
+
+
+def _count(field: str, value: object, minimum: int) -> int:
+    """An integer >= ``minimum`` (an integral float or numeric string is accepted)."""
+    out = _number(field, value)
+    if not out.is_integer():
+        raise SwmrError(f"must be a whole number, got {out:g}", field=field)
+    if out < minimum:
+        raise SwmrError(f"must be at least {minimum}, got {int(out)}", field=field)
+    if out > MAX_SAMPLES:
+        raise SwmrError(f"must be at most {MAX_SAMPLES}, got {int(out)}", field=field)
+    return int(out)
+
+
+def _heading_name(value: object, allowed: Sequence[str]) -> str:
+    if not isinstance(value, str) or value.strip() not in allowed:
+        raise SwmrError(
+            f"unknown heading profile {value!r}; use one of {', '.join(allowed)}", field="heading"
+        )
+    return value.strip()
+
+
+def _time_grid(duration: float, dt: float) -> Array:
+    """Sample times 0, dt, 2*dt, ... and exactly ``duration`` at the end [s].
+
+    When ``duration`` is not a multiple of ``dt`` the final interval is shorter than ``dt``.
+    """
+    ratio = duration / dt
+    if ratio + 2 > MAX_SAMPLES:
+        raise SwmrError(
+            f"duration/dt = {ratio:.3g} gives more than {MAX_SAMPLES} samples; increase dt",
+            field="dt",
+        )
+    n = math.floor(ratio + 1e-9)
+    t = dt * np.arange(n + 1, dtype=float)
+    if duration - t[-1] > _SNAP * dt:
+        t = np.append(t, duration)
+    else:
+        t[-1] = duration
+    if t.size < 2:  # pragma: no cover - duration > 0 always gives two samples
+        t = np.array([0.0, duration])
+    return t
+
+
+def _tangent(vel: Array) -> Array:
+    """Direction of travel, atan2 of the velocity, unwrapped [rad].
+
+    Where the speed is (numerically) zero the previous heading is kept; stationary samples at the
+    start take the first heading of motion (0 if the path never moves).
+    """
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    peak = float(speed.max()) if speed.size else 0.0
+    moving = speed > _STATIONARY * peak if peak > 0 else np.zeros(speed.shape, dtype=bool)
+    if not moving.any():
+        return np.zeros(speed.shape)
+    ang = np.arctan2(vel[:, 1], vel[:, 0])
+    # forward-fill the last moving index, then back-fill the leading stationary samples
+    idx = np.where(moving, np.arange(speed.size), -1)
+    idx = np.maximum.accumulate(idx)
+    idx[idx < 0] = int(np.argmax(moving))
+    return np.asarray(np.unwrap(ang[idx]), dtype=float)
+
+
+def _apply_heading(
+    t: Array,
+    pos: Array,
+    vel: Array,
+    heading: str,
+    heading_value: object,
+    spin_rate: object,
+) -> Array:
+    """Assemble the (S, 4) reference from times, positions, velocities and a heading profile."""
+    if heading == "tangent":
+        if heading_value is not None:
+            raise SwmrError(
+                "only used by the fixed and spinning headings; drop it or choose one of those",
+                field="heading_value",
+            )
+        psi = _tangent(vel)
+    else:
+        psi0 = 0.0 if heading_value is None else _number("heading_value", heading_value)
+        if heading == "fixed":
+            psi = np.full(t.shape, psi0)
+        else:  # spinning
+            rate = DEFAULT_SPIN_RATE if spin_rate is None else _number("spin_rate", spin_rate)
+            psi = psi0 + rate * t
+    if heading != "spinning" and spin_rate is not None:
+        raise SwmrError(
+            "only used by the spinning heading; drop it or pass heading=spinning",
+            field="spin_rate",
+        )
+    return np.column_stack([t, pos, psi]).astype(float)
+
+
+def line(
+    length: float = 1.0,
+    heading_angle: float = 0.0,
+    duration: float = 2.0,
+    dt: float = DEFAULT_DT,
+    heading: str = "fixed",
+    heading_value: float | None = None,
+    spin_rate: float | None = None,
+) -> Array:
+    """Straight line from the origin at constant speed ``length / duration``.
+
+    Args:
+        length: Distance travelled [m], > 0.
+        heading_angle: Direction of the line in the world frame [rad], counter-clockwise from x.
+        duration: Time to travel it [s], > 0.
+        dt: Sample period [s], > 0.
+        heading: Heading profile: ``fixed``, ``tangent`` or ``spinning``.
+        heading_value: ``fixed``: the heading; ``spinning``: the initial heading [rad]; default 0.
+        spin_rate: ``spinning`` only: heading rate [rad/s], default pi/2.
+
+    Returns:
+        Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
+
+    Raises:
+        SwmrError: for an invalid option, ``field`` naming it.
+    """
+    L = _positive("length", length, "m")
+    a = _number("heading_angle", heading_angle)
+    T = _positive("duration", duration, "s")
+    h = _heading_name(heading, HEADINGS)
+    t = _time_grid(T, _positive("dt", dt, "s"))
+    u = np.array([math.cos(a), math.sin(a)])
+    pos = (L * t / T)[:, None] * u
+    vel = np.tile(L / T * u, (t.size, 1))
+    return _apply_heading(t, pos, vel, h, heading_value, spin_rate)
+
+
+def circle(
+    radius: float = 0.5,
+    duration: float = 8.0,
+    turns: float = 1.0,
+    dt: float = DEFAULT_DT,
+    heading: str = "tangent",
+    heading_value: float | None = None,
+    spin_rate: float | None = None,
+) -> Array:
+    """Circle through the origin, centre (0, radius), counter-clockwise at constant speed.
+
+    The position is ``(r sin(phi), r (1 - cos(phi)))`` with ``phi = 2 pi turns t / duration``, so
+    the ``tangent`` heading equals ``phi`` (it starts at 0 and rises by 2*pi per turn).
+
+    Args:
+        radius: Radius [m], > 0.
+        duration: Time for all the turns [s], > 0.
+        turns: Number of revolutions, > 0 (fractions allowed).
+        dt: Sample period [s], > 0.
+        heading: Heading profile: ``fixed``, ``tangent`` or ``spinning``.
+        heading_value: ``fixed``: the heading; ``spinning``: the initial heading [rad]; default 0.
+        spin_rate: ``spinning`` only: heading rate [rad/s], default pi/2.
+
+    Returns:
+        Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
+
+    Raises:
+        SwmrError: for an invalid option, ``field`` naming it.
+    """
+    r = _positive("radius", radius, "m")
+    T = _positive("duration", duration, "s")
+    n = _positive("turns", turns, "turns")
+    h = _heading_name(heading, HEADINGS)
+    t = _time_grid(T, _positive("dt", dt, "s"))
+    w = 2 * math.pi * n / T
+    phi = w * t
+    pos = np.column_stack([r * np.sin(phi), r * (1 - np.cos(phi))])
+    vel = np.column_stack([r * w * np.cos(phi), r * w * np.sin(phi)])
+    return _apply_heading(t, pos, vel, h, heading_value, spin_rate)
+
+
+def lemniscate(
+    size: float = 1.0,
+    duration: float = 16.0,
+    dt: float = DEFAULT_DT,
+    heading: str = "tangent",
+    heading_value: float | None = None,
+    spin_rate: float | None = None,
+) -> Array:
+    """Figure eight (lemniscate of Gerono), one full loop starting and ending at the origin.
+
+    The position is ``(a sin(theta), a sin(theta) cos(theta))`` with ``a = size`` and
+    ``theta = 2 pi t / duration``: the curve spans x in [-size, size] and y in [-size/2, size/2],
+    crosses itself at the origin (at t = 0, duration/2 and duration), leaves it at +45 degrees
+    (the right lobe is run counter-clockwise, the left one clockwise), and its speed never
+    vanishes. The parameter is uniform in time, so the speed is not constant.
+
+    Args:
+        size: Half-width of the figure along x [m], > 0.
+        duration: Time for the loop [s], > 0.
+        dt: Sample period [s], > 0.
+        heading: Heading profile: ``fixed``, ``tangent`` or ``spinning``.
+        heading_value: ``fixed``: the heading; ``spinning``: the initial heading [rad]; default 0.
+        spin_rate: ``spinning`` only: heading rate [rad/s], default pi/2.
+
+    Returns:
+        Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
+
+    Raises:
+        SwmrError: for an invalid option, ``field`` naming it.
+    """
+    a = _positive("size", size, "m")
+    T = _positive("duration", duration, "s")
+    h = _heading_name(heading, HEADINGS)
+    t = _time_grid(T, _positive("dt", dt, "s"))
+    w = 2 * math.pi / T
+    th = w * t
+    pos = np.column_stack([a * np.sin(th), 0.5 * a * np.sin(2 * th)])
+    vel = np.column_stack([a * w * np.cos(th), a * w * np.cos(2 * th)])
+    return _apply_heading(t, pos, vel, h, heading_value, spin_rate)
+
+
+def _waypoints(value: object) -> Array:
+    """Waypoints as an (N, 2) float array from pairs, an array, or a ``"x,y;x,y;..."`` string."""
+    field = "waypoints"
+    example = "e.g. [(0, 0), (1, 0), (1, 1)] or '0,0;1,0;1,1'"
+    if isinstance(value, str):
+        try:
+            rows: object = [[float(c) for c in p.split(",")] for p in value.split(";") if p.strip()]
+        except ValueError:
+            raise SwmrError(
+                f"cannot parse {value!r}; write x,y pairs, {example}", field=field
+            ) from None
+    else:
+        rows = value
+    try:
+        P = np.asarray(rows, dtype=float)
+    except (TypeError, ValueError):
+        raise SwmrError(f"expected a list of (x, y) pairs, {example}", field=field) from None
+    if P.ndim != 2 or P.shape[1] != 2:
+        raise SwmrError(f"expected a list of (x, y) pairs, {example}", field=field)
+    if P.shape[0] < 2:
+        raise SwmrError(f"needs at least 2 waypoints, got {P.shape[0]}; {example}", field=field)
+    if not np.all(np.isfinite(P)):
+        bad = int(np.argmax(~np.all(np.isfinite(P), axis=1)))
+        raise SwmrError(f"waypoint {bad} is not finite; replace NaN/inf", field=field)
+    seg = np.hypot(*np.diff(P, axis=0).T)
+    if np.any(seg == 0):
+        bad = int(np.argmax(seg == 0))
+        raise SwmrError(
+            f"waypoints {bad} and {bad + 1} are the same point; remove the repeat", field=field
+        )
+    return P
+
+
+def polyline(
+    waypoints: Sequence[tuple[float, float]] | Array | str = ((0.0, 0.0), (1.0, 0.0)),
+    speed: float = 0.5,
+    dt: float = DEFAULT_DT,
+    heading: str = "tangent",
+    heading_value: float | None = None,
+    spin_rate: float | None = None,
+) -> Array:
+    """Piecewise-linear path through the waypoints at constant speed.
+
+    The duration is the total length divided by ``speed``. Samples are at t = 0, dt, 2*dt, ...
+    plus one final sample exactly at the last waypoint at t = duration, so the final interval may
+    be shorter than ``dt`` (t still increases strictly). Interior waypoints are sampled only when
+    they fall on the dt grid; otherwise the nearest samples are within ``speed * dt / 2`` of them
+    along the path. At a sample exactly on an interior waypoint the ``tangent`` heading is that of
+    the outgoing segment; the heading steps at the corners (by the turn angle, in (-pi, pi]).
+
+    Args:
+        waypoints: At least 2 (x, y) points [m], consecutive points distinct; a sequence of pairs,
+            an (N, 2) array, or a string ``"x0,y0;x1,y1;..."``.
+        speed: Path speed [m/s], > 0.
+        dt: Sample period [s], > 0.
+        heading: Heading profile: ``fixed``, ``tangent`` or ``spinning``.
+        heading_value: ``fixed``: the heading; ``spinning``: the initial heading [rad]; default 0.
+        spin_rate: ``spinning`` only: heading rate [rad/s], default pi/2.
+
+    Returns:
+        Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
+
+    Raises:
+        SwmrError: for an invalid option, ``field`` naming it.
+    """
+    P = _waypoints(waypoints)
+    v = _positive("speed", speed, "m/s")
+    h = _heading_name(heading, HEADINGS)
+    step = _positive("dt", dt, "s")
+    d = np.diff(P, axis=0)
+    seg = np.hypot(d[:, 0], d[:, 1])
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    t = _time_grid(float(cum[-1]) / v, step)
+    s = np.minimum(v * t, cum[-1])
+    i = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, seg.size - 1)
+    frac = (s - cum[i]) / seg[i]
+    pos = P[i] + frac[:, None] * d[i]
+    pos[-1] = P[-1]
+    vel = v * d[i] / seg[i][:, None]
+    return _apply_heading(t, pos, vel, h, heading_value, spin_rate)
+
+
+#: Sub-steps per sample of the sweep's integration (trapezoid rule on the exact heading).
+_SWEEP_SUBSTEPS = 64
+
+
+def sweep(
+    waypoints: Sequence[tuple[float, float]] | Array | str = (
+        (-0.6275, -0.1675),
+        (-0.0275, -0.1675),
+    ),
+    spin_rate: float = 1.5,
+    duration: float = 1.5,
+    dt: float = DEFAULT_DT,
+    heading_value: float | None = None,
+) -> Array:
+    """A turn whose instantaneous centre of rotation (ICR) sweeps along a line in the chassis.
+
+    The robot turns at the constant rate omega = ``spin_rate`` about the point c(t) of the
+    chassis frame, which moves at constant speed from the first waypoint to the second: the
+    body velocity is (vx, vy) = (omega * c_y, -omega * c_x), integrated into world poses from
+    the origin. A wheel at d_n on that line has the velocity omega * (c_y - d_y, d_x - c_x),
+    which passes through zero as c crosses it and comes out reversed along the same line: the
+    case for reversing a drive instead of steering it through pi. The default sweeps 0.6 m
+    along the chassis x axis through the rear-right wheel of ``layouts/imoro.toml``
+    (-0.3275, -0.1675) m at 1.5 rad/s in 1.5 s.
+
+    Args:
+        waypoints: The ICR's start and end in the chassis frame (x forward, y left) [m]; two
+            distinct points, as for ``polyline``.
+        spin_rate: omega [rad/s], nonzero.
+        duration: Time for the sweep [s], > 0.
+        dt: Sample period [s], > 0.
+        heading_value: Initial heading [rad]; default 0.
+
+    Returns:
+        Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
+
+    Raises:
+        SwmrError: for an invalid option, ``field`` naming it.
+    """
+    P = _waypoints(waypoints)
+    if P.shape[0] != 2:
+        raise SwmrError(
+            f"the ICR moves along one line: give 2 points (start and end), got {P.shape[0]}",
+            field="waypoints",
+        )
+    omega = _number("spin_rate", spin_rate)
+    if omega == 0.0:
+        raise SwmrError("must be nonzero (the robot turns about the ICR)", field="spin_rate")
+    T = _positive("duration", duration, "s")
+    t = _time_grid(T, _positive("dt", dt, "s"))
+    psi0 = 0.0 if heading_value is None else _number("heading_value", heading_value)
+    # a fine grid between samples; the heading is exact, the position a trapezoid sum
+    fine = t[:-1, None] + np.diff(t)[:, None] * np.linspace(0.0, 1.0, _SWEEP_SUBSTEPS + 1)[None]
+    s = np.concatenate([fine[:, :-1].ravel(), t[-1:]])
+    c = P[0] + (s / T)[:, None] * (P[1] - P[0])
+    psi = psi0 + omega * s
+    vx, vy = omega * c[:, 1], -omega * c[:, 0]
+    world = np.column_stack(
+        [np.cos(psi) * vx - np.sin(psi) * vy, np.sin(psi) * vx + np.cos(psi) * vy]
+    )
+    steps = 0.5 * (world[1:] + world[:-1]) * np.diff(s)[:, None]
+    pos = np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)])[::_SWEEP_SUBSTEPS]
+    return np.column_stack([t, pos, psi0 + omega * t]).astype(float)
+
+
+def paper_bezier(
+    duration: float = 1.0,
+    samples: int | None = None,
+    dt: float | None = None,
+    turns: float | None = None,
+    heading: str = "paper",
+    heading_value: float | None = None,
+    spin_rate: float | None = None,
+) -> Array:
+    """The reference of Section IV-A (:func:`.samples.paper_bezier`) with headings.
+
+    Samples are uniform in the Bezier parameter (so the path speed is not constant). With no
+    options this is exactly ``bezier_samples()``: 101 samples over 1 s.
+
+    Args:
+        duration: Time for the curve [s], > 0.
+        samples: Number of samples, >= 2; default 101 (or from ``dt``). Not with ``dt``.
+        dt: Sample period [s], > 0; ``duration`` must be a whole multiple of it. Not with
+            ``samples``.
+        turns: ``paper`` only: total heading rotation in turns (2*pi*turns rad), default 1.
+        heading: ``paper`` (heading rising from 0 to 2*pi*turns with the square of the normalised
+            arc length), ``fixed``, ``tangent`` or ``spinning``.
+        heading_value: ``fixed``: the heading; ``spinning``: the initial heading [rad]; default 0.
+        spin_rate: ``spinning`` only: heading rate [rad/s], default pi/2.
+
+    Returns:
+        Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
+
+    Raises:
+        SwmrError: for an invalid option, ``field`` naming it.
+    """
+    T = _positive("duration", duration, "s")
+    h = _heading_name(heading, ("paper", *HEADINGS))
+    if samples is not None and dt is not None:
+        raise SwmrError("give either samples or dt, not both", field="dt")
+    if dt is not None:
+        step = _positive("dt", dt, "s")
+        ratio = T / step
+        if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
+            raise SwmrError(
+                f"duration {T:g} s is not a whole multiple of dt; pick a dt that divides it "
+                "(the curve is sampled uniformly in its parameter) or pass samples",
+                field="dt",
+            )
+        n = _count("dt", round(ratio) + 1, 2)
+    else:
+        n = 101 if samples is None else _count("samples", samples, 2)
+    if h != "paper" and turns is not None:
+        raise SwmrError(
+            "only used by the paper heading; drop it or leave heading unset", field="turns"
+        )
+    k = 1.0 if turns is None else _number("turns", turns)
+    ref = bezier_samples(duration=T, samples=n, turns=k)
+    if h == "paper":
+        for name, val in (("heading_value", heading_value), ("spin_rate", spin_rate)):
+            if val is not None:
+                raise SwmrError(
+                    "not used by the paper heading; drop it or choose another heading",
+                    field=name,
+                )
+        return ref
+    _, dpos = bezier(np.array(BEZIER_POINTS), ref[:, 0] / T)
+    return _apply_heading(ref[:, 0], ref[:, 1:3], dpos / T, h, heading_value, spin_rate)
+
+
+GENERATORS: dict[str, Callable[..., Array]] = {
+    "paper-bezier": paper_bezier,
+    "line": line,
+    "circle": circle,
+    "lemniscate": lemniscate,
+    "polyline": polyline,
+    "sweep": sweep,
+}
+"""Generator name (as the CLI spells it) -> function taking keyword options."""
+
+
+def generate(name: str, **options: object) -> Array:
+    """Run the generator ``name`` with keyword ``options``.
+
+    Args:
+        name: A key of :data:`GENERATORS`.
+        **options: The generator's keyword options (numbers may be numeric strings).
+
+    Returns:
+        Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
+
+    Raises:
+        SwmrError: ``field="NAME"`` for an unknown generator; ``field=<option>`` for an unknown
+            option or an invalid value.
+    """
+    fn = GENERATORS.get(name)
+    if fn is None:
+        raise SwmrError(
+            f"unknown generator {name!r}; use one of {', '.join(GENERATORS)}", field="NAME"
+        )
+    known = list(inspect.signature(fn).parameters)
+    for key in options:
+        if key not in known:
+            raise SwmrError(
+                f"unknown option for {name}; known options: {', '.join(known)}", field=key
+            )
+    return fn(**options)
+
+
+def to_csv_text(ref: Array) -> str:
+    """Render a reference as CSV text: header ``t,x,y,psi``, 9 decimals, newline-terminated.
+
+    Args:
+        ref: Array of shape (S, 4): t [s], x [m], y [m], psi [rad].
+
+    Returns:
+        The CSV text, byte-identical to what ``swmr ref`` writes.
+    """
+    data = np.asarray(ref, dtype=float)
+    if data.ndim != 2 or data.shape[1] != 4:
+        raise SwmrError(f"expected an (S, 4) array of t,x,y,psi, got shape {data.shape}")
+    lines = ["t,x,y,psi"] + [",".join(f"{v:.9f}" for v in row) for row in data]
+    return "\n".join(lines) + "\n"
