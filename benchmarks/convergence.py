@@ -26,7 +26,7 @@ import numpy as np
 from swmr_cli.baselines.factory import planner_factory
 from swmr_cli.bench.measures import evaluate, measure
 from swmr_cli.bench.methods import Config
-from swmr_cli.bench.run import Outcome
+from swmr_cli.bench.run import MethodResult
 from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import load_config
 from swmr_cli.references.generators import generate
@@ -135,7 +135,7 @@ def configurations(iterations: list[int]) -> list[tuple[Config, dict[str, object
     return out
 
 
-def run_case(case: Case, iterations: list[int], repeat: int) -> list[Outcome]:
+def run_case(case: Case, iterations: list[int], repeat: int) -> list[MethodResult]:
     """Every row of one case through the same closed loop, timed in shuffled rounds."""
     model = case.make_model()
     samples = resample(case.reference(), model.tau)
@@ -152,7 +152,7 @@ def run_case(case: Case, iterations: list[int], repeat: int) -> list[Outcome]:
     return [evaluate(model, c, first[c], times[c]) for c, _ in rows]
 
 
-def rows(name: str, outcomes: list[Outcome]) -> list[list[str]]:
+def rows(name: str, outcomes: list[MethodResult]) -> list[list[str]]:
     ipopt = next(o for o in outcomes if o.config.method == "ipopt")
     base_ms = float(np.median(ipopt.step_ms))
     out = []

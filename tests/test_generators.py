@@ -13,7 +13,6 @@ from swmr_cli.errors import SwmrError
 from swmr_cli.references import samples as reference
 from swmr_cli.references.generators import (
     GENERATORS,
-    _tangent,
     circle,
     generate,
     lemniscate,
@@ -22,6 +21,7 @@ from swmr_cli.references.generators import (
     polyline,
     to_csv_text,
 )
+from swmr_cli.references.profiles import _tangent
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "paper_bezier.csv"
 

@@ -18,7 +18,7 @@ from swmr_cli.bench.measures import plan_data
 from swmr_cli.expressions import Horizon, nonneg
 from swmr_cli.model.build import Model
 from swmr_cli.planner.stateful import Planner
-from swmr_cli.program.iteration import complete, relinearise
+from swmr_cli.program.iteration import decision_vector, relinearise
 from swmr_cli.program.step import build_step
 from swmr_cli.program.structure import build_structure, horizon_for
 from swmr_cli.references.generators import line
@@ -239,11 +239,11 @@ def test_relinearised_dynamics_hold_at_the_iterate(plant: str) -> None:
     A = s.A.copy()
     A.data = A_data
     rows = slice(0, 3 * K)
-    x_hat = complete(m, step, nu_hat)
+    x_hat = decision_vector(m, step, nu_hat)
     np.testing.assert_allclose((A @ x_hat)[rows], b[rows], atol=1e-13)
     for eps in (1e-2, 1e-3):
         d = rng.normal(size=(K, 3)) * [1.0, 1.0, 10.0] * eps
-        miss = np.abs((A @ complete(m, step, nu_hat + d))[rows] - b[rows]).max()
+        miss = np.abs((A @ decision_vector(m, step, nu_hat + d))[rows] - b[rows]).max()
         assert miss < 50 * eps**2
 
 

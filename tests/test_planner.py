@@ -276,7 +276,7 @@ def test_drive_off_profile_is_the_best_profile_and_feasible() -> None:
     from swmr_cli.planner.starts.held import held_qp
     from swmr_cli.planner.starts.period import Period
     from swmr_cli.planner.starts.rest import drive_profile
-    from swmr_cli.program.iteration import complete, cost_value
+    from swmr_cli.program.iteration import cost_value, decision_vector
     from swmr_cli.program.step import StepData, build_step
     from swmr_cli.program.structure import horizon_for
 
@@ -315,7 +315,7 @@ def test_drive_off_profile_is_the_best_profile_and_feasible() -> None:
         assert np.all(alpha >= 0.0)
 
         def g(nu: np.ndarray, step: StepData = step, model: Model = model) -> float:
-            return cost_value(step, complete(model, step, nu))
+            return cost_value(step, decision_vector(model, step, nu))
 
         best = g(plan)
         assert best <= g(np.repeat(drive[None], model.K, 0)) * (1 + 1e-12) + 1e-15
@@ -463,7 +463,7 @@ def test_results_and_traces_do_not_alias_the_planner_state(imoro: Model) -> None
 def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
     """The small problems' plans x0 + T theta equal the exact completion of sum theta_j B_j."""
     from swmr_cli.planner.starts.held import hold_basis, plan_map
-    from swmr_cli.program.iteration import complete
+    from swmr_cli.program.iteration import decision_vector
     from swmr_cli.program.step import build_step
     from swmr_cli.program.structure import horizon_for
     from swmr_cli.references.samples import window
@@ -480,12 +480,12 @@ def test_plan_map_is_complete_on_a_basis(imoro: Model) -> None:
             m = imoro.with_settings(prediction=prediction, plant=plant)
             hm = horizon_for(m, planner.nu0, h.pose0, h.reference)
             st = build_step(m, planner._structure, hm, planner._state.directions(None))
-            still = complete(m, st, np.zeros((m.K, 3)))
+            still = decision_vector(m, st, np.zeros((m.K, 3)))
             np.testing.assert_allclose(st.x_stop, still, rtol=0, atol=1e-15)
     for basis in (hold_basis(imoro.K), rng.normal(size=(4, imoro.K, 3))):
         x0, T = plan_map(step, basis)
         theta = rng.normal(size=basis.shape[0])
-        exact = complete(imoro, step, np.tensordot(theta, basis, 1))
+        exact = decision_vector(imoro, step, np.tensordot(theta, basis, 1))
         assert np.allclose(x0 + T @ theta, exact, rtol=0.0, atol=1e-12)
 
 
@@ -496,7 +496,7 @@ def test_held_qp_is_the_cost_of_holding_a_velocity(layout: str) -> None:
     prediction (where g is quadratic in nu; the ridge aside), and its T is plan_map's."""
     from swmr_cli import load_layout
     from swmr_cli.planner.starts.held import held_qp, hold_basis, plan_map
-    from swmr_cli.program.iteration import complete, cost_value
+    from swmr_cli.program.iteration import cost_value, decision_vector
     from swmr_cli.program.step import build_step
     from swmr_cli.program.structure import horizon_for
     from swmr_cli.references.samples import window
@@ -515,7 +515,7 @@ def test_held_qp_is_the_cost_of_holding_a_velocity(layout: str) -> None:
         np.testing.assert_allclose(qp.T, plan_map(step, hold_basis(model.K))[1], atol=1e-15)
         for _ in range(5):
             nu = rng.normal(size=3)
-            g = cost_value(step, complete(model, step, np.tile(nu, (model.K, 1))))
+            g = cost_value(step, decision_vector(model, step, np.tile(nu, (model.K, 1))))
             ridge = 0.5e-6 * float(nu @ nu)
             assert g == pytest.approx(g_rest * (1.0 - qp.gain(nu) - ridge), rel=1e-10)
 

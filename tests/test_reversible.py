@@ -24,7 +24,7 @@ from swmr_cli.motion import to_body
 from swmr_cli.planner.algorithm1 import algorithm1
 from swmr_cli.planner.feasibility import branch_signs, is_feasible
 from swmr_cli.planner.session import SubproblemSolver
-from swmr_cli.program.iteration import complete, conic_program, iteration_data
+from swmr_cli.program.iteration import conic_program, decision_vector, iteration_data
 from swmr_cli.program.step import build_step
 from swmr_cli.program.structure import build_structure, horizon_for
 from swmr_cli.references.generators import sweep
@@ -156,7 +156,7 @@ def test_signed_balls_contain_the_iterate_and_lie_in_its_branches(seed: int) -> 
     rows = slice(s.ball_row0, s.ball_row0 + 5 * s.ball_count)
 
     def balls(nu: np.ndarray) -> np.ndarray:
-        slack = (b - A @ complete(m, step, nu))[rows].reshape(-1, 5)
+        slack = (b - A @ decision_vector(m, step, nu))[rows].reshape(-1, 5)
         return np.asarray(slack[:, 0] - np.linalg.norm(slack[:, 1:], axis=1))
 
     assert balls(nu_hat).min() >= -1e-12 * (1.0 + np.abs(nu_hat).max())

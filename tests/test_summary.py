@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swmr_cli.figures.summary import binding_at, plan_summary
+from swmr_cli.figures.binding import binding_at
+from swmr_cli.figures.summary import plan_summary
 from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import load_config
 from swmr_cli.references.generators import generate, to_csv_text

@@ -25,7 +25,7 @@ from swmr_cli.model.build import build_model
 from swmr_cli.model.config import parse_config
 from swmr_cli.planner.feasibility import is_feasible
 from swmr_cli.planner.stateful import Planner
-from swmr_cli.program.iteration import complete, cost_value
+from swmr_cli.program.iteration import cost_value, decision_vector
 from swmr_cli.program.step import build_step
 from swmr_cli.program.structure import build_structure, horizon_for
 from swmr_cli.references.samples import paper_bezier, resample
@@ -266,7 +266,7 @@ def test_cases_are_constrained_and_own_cost_matches_library(seed, tight, rho):
     rng = np.random.default_rng(seed + 100)
     for nu in (hold, free, hold + 0.3 * rng.normal(size=hold.shape)):
         mine = own_cost(nu0, nu, pose0, ref)
-        assert cost_value(step, complete(m, step, nu)) == pytest.approx(mine, rel=1e-12)
+        assert cost_value(step, decision_vector(m, step, nu)) == pytest.approx(mine, rel=1e-12)
 
 
 # --------------------------------------------------------------------------------------------
@@ -611,7 +611,7 @@ def test_ball_map_gives_every_balls_centre() -> None:
 
 def test_redirect_equals_a_fresh_build() -> None:
     """Changing the step-1 headings of built step data gives what building anew gives."""
-    from swmr_cli.program.step import redirect
+    from swmr_cli.program.step import with_headings
 
     pos, nu0, pose0, ref, vmax = make_case(2, False)
     m = make_model(pos, vmax)
@@ -621,7 +621,7 @@ def test_redirect_equals_a_fresh_build() -> None:
     d1, d2 = (rng.normal(size=(m.N, 2)) for _ in range(2))
     d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
     d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
-    moved, fresh = redirect(m, s, build_step(m, s, h, d1), d2), build_step(m, s, h, d2)
+    moved, fresh = with_headings(m, s, build_step(m, s, h, d1), d2), build_step(m, s, h, d2)
     assert np.array_equal(moved.A_data, fresh.A_data)
     assert np.array_equal(moved.b, fresh.b) and np.array_equal(moved.q, fresh.q)
     assert not np.array_equal(moved.A_data, build_step(m, s, h, d1).A_data)

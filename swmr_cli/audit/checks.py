@@ -74,35 +74,65 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
     """
     if not (math.isfinite(tolerance) and tolerance >= 0):
         raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
+    k, dt, nu = _motion(model, plan)
+    notes: list[str] = list(plan.notes)
+    wheels = _wheel_checks(model, plan.columns, k, dt, nu, tolerance, notes)
+    poses, has_pose = _poses(plan, nu, dt, notes)
+    terms = _term_checks(model, plan, k, dt, nu, poses, tolerance, notes)
+    pose: list[CheckResult] = []
+    integrator: str | None = None
+    if has_pose and plan.pose_check:
+        integrator, miss = _recognise(poses, nu, dt, notes, plan.header.get("plant"))
+        pose.append(_summarise("pose", None, k[1:], miss, POSE_ATOL, POSE_ATOL, "m|rad"))
+    return Report(
+        plan=plan.path,
+        tolerance=float(tolerance),
+        checks=[*wheels, *terms, *pose],
+        notes=tuple(notes),
+        integrator=integrator,
+    )
+
+
+def _motion(model: Model, plan: PlanData) -> tuple[Array, Array, Array]:
+    """(k, the steps of t [s], nu per row) of a plan whose required columns are checked.
+
+    A plan on the layout's grid with large absolute times (e.g. epoch seconds) differs from
+    tau only by the rounding of its t column: its steps are tau, not the rounding noise.
+    """
     cols = plan.columns
-    src = plan.path
     missing = [c for c in REQUIRED if c not in cols]
     if missing:
-        raise PlanError(f"missing required column(s) {', '.join(missing)}", source=src)
+        raise PlanError(f"missing required column(s) {', '.join(missing)}", source=plan.path)
     T = int(cols["k"].size)
     bad_len = [name for name, v in cols.items() if v.shape != (T,)]
     if bad_len:
-        raise PlanError(f"column(s) {', '.join(bad_len)} differ in length from k", source=src)
-
-    k = cols["k"]
+        raise PlanError(f"column(s) {', '.join(bad_len)} differ in length from k", source=plan.path)
     t = cols["t"]
     dt = np.diff(t)
-    # A plan on the layout's grid with large absolute times (e.g. epoch seconds) differs from
-    # tau only by the rounding of its t column: use tau, not the rounding noise.
     grid = 8 * np.finfo(float).eps * float(np.max(np.abs(t), initial=0.0)) + 1e-12
     if dt.size and np.all(np.abs(dt - model.tau) <= grid):
         dt = np.full(dt.size, float(model.tau))
-    vx, vy, om = cols["vx"], cols["vy"], cols["omega"]
-    nu = np.column_stack([vx, vy, om])
+    return cols["k"], dt, np.column_stack([cols["vx"], cols["vy"], cols["omega"]])
+
+
+def _wheel_checks(
+    model: Model,
+    cols: dict[str, Array],
+    k: Array,
+    dt: Array,
+    nu: Array,
+    tolerance: float,
+    notes: list[str],
+) -> list[CheckResult]:
+    """Per wheel: alignment of its columns with z_n = H_n nu, its rate column, and its
+    steering rate against the limit (from the angle column, else from derived angles)."""
     d = np.asarray(model.positions, dtype=float)
     names = list(model.wheel_names)
-    zx = vx[:, None] - om[:, None] * d[None, :, 1]
-    zy = vy[:, None] + om[:, None] * d[None, :, 0]
+    zx = nu[:, 0:1] - nu[:, 2:3] * d[None, :, 1]
+    zy = nu[:, 1:2] + nu[:, 2:3] * d[None, :, 0]
     znorm = np.hypot(zx, zy)
     derived = derive_angles(zx, zy)
     limit_rate = float(model.steer_rate)
-    notes: list[str] = list(plan.notes)
-
     align: list[CheckResult] = []
     rate_col: list[CheckResult] = []
     steer: list[CheckResult] = []
@@ -120,11 +150,8 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
                 assert s_col is not None
                 miss = np.abs(np.abs(s_col) - znorm[:, n])
             lim = ALIGN_ATOL + ALIGN_RTOL * znorm[:, n]
-            align.append(
-                _summarise(
-                    "alignment", name, k, miss, lim, lim, "m/s", a_col is None or s_col is None
-                )
-            )
+            derived_col = a_col is None or s_col is None
+            align.append(_summarise("alignment", name, k, miss, lim, lim, "m/s", derived_col))
         rate = np.diff(angle) / dt
         if r_col is not None:
             miss = np.abs(r_col[1:] - rate)
@@ -132,41 +159,55 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
             rate_col.append(
                 _summarise("rate_column", name, k[1:], miss, lim_r, lim_r, "rad/s", a_col is None)
             )
+        # a 2*pi wrap of an angle column (another tool's convention) is no steering
+        used = np.abs(wrap(np.diff(angle), 2 * math.pi)) / dt
+        bound = limit_rate * (1.0 + tolerance)
         steer.append(
             _summarise(
-                "steering_rate",
-                name,
-                k[1:],
-                # a 2*pi wrap of an angle column (another tool's convention) is no steering
-                np.abs(wrap(np.diff(angle), 2 * math.pi)) / dt,
-                limit_rate,
-                limit_rate * (1.0 + tolerance),
-                "rad/s",
-                a_col is None,
+                "steering_rate", name, k[1:], used, limit_rate, bound, "rad/s", a_col is None
             )
         )
-
     wheel_cols = {c[: -len(s)] for c in cols for s in WHEEL_SUFFIXES if c.endswith(s)}
     for stranger in sorted(wheel_cols - set(names)):
         notes.append(f"columns {stranger}_* name no wheel of the layout; ignored")
+    return [*align, *rate_col, *steer]
 
-    has_pose = all(c in cols for c in POSE)
-    if has_pose:
-        poses = np.column_stack([cols["x"], cols["y"], cols["psi"]])
-    else:
-        if any(c in cols for c in POSE):
-            notes.append("only some of x, y, psi are columns; pose not checked")
-        # integrated with the plant the header records (swmr's JSON plans), else Euler
-        plant = plan.header.get("plant")
-        poses = exact_poses(nu, dt) if plant == "exact" else euler_poses(nu, dt)
+
+def _poses(plan: PlanData, nu: Array, dt: Array, notes: list[str]) -> tuple[Array, bool]:
+    """The plan's poses (its columns, else integrated from 0 with the plant its header records,
+    else by Euler), and whether they are columns."""
+    cols = plan.columns
+    if all(c in cols for c in POSE):
+        return np.column_stack([cols[c] for c in POSE]), True
+    if any(c in cols for c in POSE):
+        notes.append("only some of x, y, psi are columns; pose not checked")
+    plant = plan.header.get("plant")
+    return (exact_poses(nu, dt) if plant == "exact" else euler_poses(nu, dt)), False
+
+
+def _term_checks(
+    model: Model,
+    plan: PlanData,
+    k: Array,
+    dt: Array,
+    nu: Array,
+    poses: Array,
+    tolerance: float,
+    notes: list[str],
+) -> list[CheckResult]:
+    """Every constraint term of the layout through its own ``evaluate`` on every row: used <=
+    limit * (1 + tolerance) (a bound of 0: used <= tolerance). The terms see tau = the mean
+    step of t, and u_0 = 0 (the velocity before the plan is unknown)."""
     tau = float(np.mean(dt)) if dt.size else float(model.tau)
     if dt.size and float(np.ptp(dt)) > 1e-6 * tau:
         notes.append(f"steps of t vary ({dt.min():.6g} to {dt.max():.6g} s); terms see mean tau")
     if dt.size and abs(tau - model.tau) > 1e-6 * model.tau:
         notes.append(f"plan step {tau:.6g} s differs from the layout's tau {model.tau:.6g} s")
-
     u = np.vstack([np.zeros((1, 3)), np.diff(nu, axis=0)])
+    d = np.asarray(model.positions, dtype=float)
     traj = Trajectory(nu=nu, u=u, poses=poses, positions=d, tau=tau)
+    names = list(model.wheel_names)
+    T = int(k.size)
     terms: list[CheckResult] = []
     for index in range(len(model.constraints)):
         for ev in model.evaluate(index, traj):
@@ -175,26 +216,13 @@ def audit(model: Model, plan: PlanData, tolerance: float = 0.0) -> Report:
                 raise PluginError(
                     f"{ev.name}: evaluate returned shape {used.shape} for {T} rows; "
                     "fix the constraint term",
-                    source=src,
+                    source=plan.path,
                 )
             limit = float(ev.limit)
             bound = tolerance if limit == 0 else limit + tolerance * abs(limit)
             check, wheel = _split_name(ev.name, names)
             terms.append(_summarise(check, wheel, k, used, limit, bound, ev.unit))
-
-    pose: list[CheckResult] = []
-    integrator: str | None = None
-    if has_pose and plan.pose_check:
-        integrator, miss = _recognise(poses, nu, dt, notes, plan.header.get("plant"))
-        pose.append(_summarise("pose", None, k[1:], miss, POSE_ATOL, POSE_ATOL, "m|rad"))
-
-    return Report(
-        plan=src,
-        tolerance=float(tolerance),
-        checks=[*align, *rate_col, *steer, *terms, *pose],
-        notes=tuple(notes),
-        integrator=integrator,
-    )
+    return terms
 
 
 def _recognise(

@@ -129,7 +129,7 @@ def measure(
     return first, times
 
 
-def evaluate(model: Model, config: Config, sim: Simulation, step_ms: list[float]) -> Outcome:
+def evaluate(model: Model, config: Config, sim: Simulation, step_ms: list[float]) -> MethodResult:
     """Every figure of one configuration's run."""
     plan = plan_data(model, sim, config.label)
     steps, worst, failed = audited(model, plan)
@@ -138,7 +138,7 @@ def evaluate(model: Model, config: Config, sim: Simulation, step_ms: list[float]
     err = sim.poses[:, :2] - sim.reference[:, :2]
     parts = [s.split(":") for s in sim.status[1:]]
     feasible = not any(p[0] == "infeasible" or p[1:2] == ["solver_failed"] for p in parts)
-    return Outcome(
+    return MethodResult(
         config=config,
         sim=sim,
         step_ms=step_ms,
@@ -152,10 +152,10 @@ def evaluate(model: Model, config: Config, sim: Simulation, step_ms: list[float]
     )
 
 
-def _refinability(outcomes: list[Outcome]) -> None:
+def _refinability(outcomes: list[MethodResult]) -> None:
     """``refines`` of each method with two or more iteration counts: the metric falls from the
     fewest to the most iterations with no new violation (executed or predicted)."""
-    by_family: dict[str, list[Outcome]] = {}
+    by_family: dict[str, list[MethodResult]] = {}
     for o in outcomes:
         family = "elmpc" if o.config.method in SQP_STEPS else o.config.method
         if o.config.report_iterations() is not None:
@@ -195,7 +195,7 @@ RESULT_KEYS: dict[str, tuple[type, ...]] = {
 
 
 @dataclass
-class Outcome:
+class MethodResult:
     """Everything measured for one :class:`Config`."""
 
     config: Config

@@ -15,7 +15,7 @@ import numpy as np
 from .. import __version__
 from ..model.build import Model
 from ..model.config import Config
-from .measures import RESULT_KEYS, Outcome
+from .measures import RESULT_KEYS, MethodResult
 
 
 def _version(dist: str) -> str | None:
@@ -56,7 +56,7 @@ def versions() -> dict[str, str | None]:
 
 
 def report(
-    outcomes: list[Outcome],
+    outcomes: list[MethodResult],
     scenario: dict[str, Any],
     notes: list[str],
     scaling: dict[str, Any] | None = None,
@@ -91,7 +91,7 @@ def json_text(doc: dict[str, Any]) -> str:
     return json.dumps(clean(doc), indent=1, allow_nan=False) + "\n"
 
 
-def _is(value: object, types: tuple[type, ...]) -> bool:
+def _is_one_of(value: object, types: tuple[type, ...]) -> bool:
     """A JSON value of one of ``types`` (an integer counts as a float; a bool as nothing else)."""
     if isinstance(value, bool):
         return bool in types
@@ -125,10 +125,10 @@ def validate(doc: object) -> list[str]:
             problems.append(f"results[{i}] keys {sorted(entry)} differ from {sorted(RESULT_KEYS)}")
             continue
         for key, types in RESULT_KEYS.items():
-            if not _is(entry[key], types):
+            if not _is_one_of(entry[key], types):
                 problems.append(f"results[{i}].{key} is {type(entry[key]).__name__}")
         if isinstance(entry.get("step_ms"), list) and not all(
-            _is(v, (float,)) for v in entry["step_ms"]
+            _is_one_of(v, (float,)) for v in entry["step_ms"]
         ):
             problems.append(f"results[{i}].step_ms must hold numbers")
     return problems
@@ -152,7 +152,7 @@ COLUMNS: tuple[str, ...] = (
 )
 
 
-def table_rows(outcomes: list[Outcome]) -> list[list[str]]:
+def table_rows(outcomes: list[MethodResult]) -> list[list[str]]:
     """Cells under :data:`COLUMNS`; "x proposed" divides each median by the median of
     ``proposed`` at the same iteration count (1 iteration for methods without one)."""
     medians = {
@@ -188,7 +188,7 @@ def table_rows(outcomes: list[Outcome]) -> list[list[str]]:
     return rows
 
 
-def plain_table(outcomes: list[Outcome]) -> str:
+def plain_table(outcomes: list[MethodResult]) -> str:
     """The table as plain aligned text with every number in full (for pipes and files)."""
     rows = [list(COLUMNS), *table_rows(outcomes)]
     widths = [max(len(r[j]) for r in rows) for j in range(len(COLUMNS))]
@@ -202,7 +202,7 @@ def plain_table(outcomes: list[Outcome]) -> str:
     return "\n".join(line.rstrip() for line in lines)
 
 
-def markdown(doc: dict[str, Any], outcomes: list[Outcome]) -> str:
+def markdown(doc: dict[str, Any], outcomes: list[MethodResult]) -> str:
     """The Markdown report: scenario, machine, versions, the table, notes, scaling."""
     sc, mc = doc["scenario"], doc["machine"]
     lines = [

@@ -9,7 +9,7 @@ from ..baselines.factory import planner_factory
 from ..model.build import Model
 from ..simulate import Simulation, simulate
 from ..terms import Array
-from .measures import Outcome, _refinability, evaluate, measure
+from .measures import MethodResult, _refinability, evaluate, measure
 from .methods import Config, _model_for, configs
 
 
@@ -21,7 +21,7 @@ def run_bench(
     iterations: Sequence[int],
     repeat: int,
     progress: Callable[[str], None] | None = None,
-) -> list[Outcome]:
+) -> list[MethodResult]:
     """Run the bench on one scenario (methods already selected, see :func:`select_methods`)."""
     rows = configs(methods, iterations)
     runs: dict[Config, Callable[[], Simulation]] = {}

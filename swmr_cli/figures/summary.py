@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from array import array
 from collections import Counter
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -14,117 +13,11 @@ from ..costs.tracking import Tracking
 from ..model.build import Model
 from ..simulate import Rows, Simulation
 from ..status import First, Status
-from ..terms import Array, Trajectory
-from .binding import BINDING_USE, STEERING, BindingTable, Origin, _origin
+from ..terms import Array
+from .binding import BINDING_USE, BindingTable, LimitUse, Origin, _fraction, _most_used, _uses
 
 #: Default of ``swmr plan --max-error``: the worst position error that passes silently [m].
 DEFAULT_MAX_ERROR = 0.25
-
-
-@dataclass(frozen=True)
-class LimitUse:
-    """One limit over the whole plan (a group such as ``wheel_speed`` over every wheel).
-
-    Attributes:
-        name: The limit, e.g. ``steering_rate``, ``wheel_speed``, ``velocity_direction``.
-        worst: The largest checked value over every row (and wheel), in ``unit``.
-        limit: Its bound, in ``unit``.
-        unit: Unit of ``worst`` and ``limit``.
-        where: The evaluation's full name at the worst row, e.g. ``wheel_speed[fl]``.
-        k: The step of the worst row.
-    """
-
-    name: str
-    worst: float
-    limit: float
-    unit: str
-    where: str
-    k: int
-
-    @property
-    def use(self) -> float | None:
-        """worst / limit (1.0 = on the limit); None for a bound that is not positive."""
-        return self.worst / self.limit if self.limit > 0 else None
-
-    @property
-    def margin(self) -> float:
-        """limit - worst (negative when broken), in ``unit``."""
-        return self.limit - self.worst
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form."""
-        return {
-            "worst": self.worst,
-            "limit": self.limit,
-            "use": self.use,
-            "margin": self.margin,
-            "unit": self.unit,
-            "at": self.where,
-            "k": self.k,
-        }
-
-
-def _uses(
-    model: Model, rows: Rows, meta: dict[str, Origin] | None = None
-) -> dict[str, tuple[Array, float, str]]:
-    """Per evaluation (full name): the value per row of a block, its bound and its unit.
-
-    Steering rate rows are per wheel (``steering_rate[<wheel>]``, row 0 is 0); constraint terms
-    see the executed plan with u_0 = 0, as ``swmr check`` does. Terms evaluate row by row (the
-    contract of :meth:`ConstraintTerm.evaluate`, with u given), so a block gives the same
-    values as the whole plan.
-
-    Args:
-        meta: If given, receives per evaluation where it comes from (see :class:`Origin`).
-    """
-    out: dict[str, tuple[Array, float, str]] = {}
-    for n, name in enumerate(model.wheel_names):
-        out[f"steering_rate[{name}]"] = (np.abs(rows.rates[:, n]), model.steer_rate, "rad/s")
-        if meta is not None:
-            meta[f"steering_rate[{name}]"] = Origin(STEERING, None, name, name)
-    traj = Trajectory(rows.nu, rows.increments(), rows.poses, model.positions, model.tau)
-    for index in range(len(model.constraints)):
-        for ev in model.evaluate(index, traj):
-            out[ev.name] = (np.asarray(ev.used, dtype=float), float(ev.limit), ev.unit)
-            if meta is not None and ev.name not in meta:
-                meta[ev.name] = _origin(meta, index, ev.name, ev.wheel)
-    return out
-
-
-def _fraction(value: float, limit: float) -> float:
-    """Use of a bound: value / limit, or the value itself for a bound that is not positive."""
-    return value / limit if limit > 0 else value
-
-
-def _most_used(uses: dict[str, tuple[Array, float, str]], lo: int, hi: int, k0: int) -> LimitUse:
-    """The evaluation with the highest use over rows lo..hi-1 of arrays that start at row k0."""
-    best: LimitUse | None = None
-    best_use = -math.inf
-    for name, (used, limit, unit) in uses.items():
-        part = used[lo - k0 : hi - k0]
-        i = int(np.argmax(part))
-        use = _fraction(float(part[i]), limit)
-        if use > best_use:
-            best_use = use
-            best = LimitUse(name.split("[")[0], float(part[i]), limit, unit, name, lo + i)
-    assert best is not None  # steering_rate is always there
-    return best
-
-
-def binding_at(model: Model, sim: Simulation, k: int, window: int | None = None) -> LimitUse:
-    """The limit most used over the steps leading to row ``k`` (rows k - window .. k).
-
-    Args:
-        model: The plan's model.
-        sim: The plan.
-        k: The row of interest (e.g. the worst position error).
-        window: How many rows before ``k`` to include; default the horizon K.
-
-    Returns:
-        The evaluation with the highest use there (see :func:`_fraction`).
-    """
-    lo = max(0, k - (model.K if window is None else window))
-    return _most_used(_uses(model, sim.rows()), lo, k + 1, 0)
 
 
 class _Error:

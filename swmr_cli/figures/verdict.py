@@ -9,7 +9,8 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import quoted
-from .summary import LimitUse, Stops, tracking_warning, violation_lines
+from .binding import LimitUse
+from .summary import Stops, tracking_warning, violation_lines
 
 
 @dataclass(frozen=True)

@@ -331,16 +331,6 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         (f, origin(c, "swmr.costs")) for c, f in zip(cost_specs, cost_fields, strict=True)
     )
     p = config.planner
-    warnings = []
-    # a chassis acceleration limit bounds every wheel's too (||H_n u|| <= ||H_n|| ||u||)
-    if config.robot.reversible and not any(
-        c.type in ("wheel_acceleration", "acceleration") for c in config.constraints
-    ):
-        warnings.append(
-            f"{source}: robot.reversible = true and no wheel_acceleration (or acceleration) "
-            "limit: a wheel could flip from +v to -v in one period; add a [[constraints]] "
-            'table with type = "wheel_acceleration" or set reversible = false'
-        )
     return Model(
         name=config.robot.name,
         wheel_names=names,
@@ -367,5 +357,20 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         cost_types=tuple(c.type for c in cost_specs),
         prediction=p.prediction,
         reversible=config.robot.reversible,
-        warnings=tuple(warnings),
+        warnings=_warnings(config, source),
     )
+
+
+def _warnings(config: Config, source: str) -> tuple[str, ...]:
+    """One line each about a layout that loads but may not be what was meant."""
+    out = []
+    # a chassis acceleration limit bounds every wheel's too (||H_n u|| <= ||H_n|| ||u||)
+    if config.robot.reversible and not any(
+        c.type in ("wheel_acceleration", "acceleration") for c in config.constraints
+    ):
+        out.append(
+            f"{source}: robot.reversible = true and no wheel_acceleration (or acceleration) "
+            "limit: a wheel could flip from +v to -v in one period; add a [[constraints]] "
+            'table with type = "wheel_acceleration" or set reversible = false'
+        )
+    return tuple(out)

@@ -12,14 +12,26 @@ import numpy as np
 from ..backends import SolveResult, SolveStatus
 from ..errors import SolverError
 from ..model.build import Model
-from ..program.iteration import complete, cost_value, iteration_data, iteration_matrix, relinearise
-from ..program.step import StepData, redirect, step_directions_rows
+from ..program.iteration import (
+    cost_value,
+    decision_vector,
+    iteration_data,
+    iteration_matrix,
+    relinearise,
+)
+from ..program.step import StepData, step_directions_rows, with_headings
 from ..program.structure import Structure
 from ..status import Outcome
 from ..terms import Array
 from .extension import _extended
 from .feasibility import branch_signs, is_feasible
-from .session import POST_SOLVE_RESERVE, SubproblemSolver, _late, learned, unusable_reason
+from .session import (
+    POST_SOLVE_RESERVE,
+    SubproblemSolver,
+    running_estimate,
+    too_late,
+    unusable_reason,
+)
 
 #: Step lengths tried, in order, when a solver answer misses strict feasibility or descent.
 BACKOFF = (1.0, 1.0 - 1e-6, 1.0 - 1e-4, 1.0 - 1e-2, 0.9, 0.5, 0.25, 0.1)
@@ -114,7 +126,7 @@ def algorithm1(
     from the previous iterate (the contracted set is convex and contains it) or rejected. A
     solver that raises or answers nothing usable ends the iterations; the last accepted
     iterate stands (``solver_failed``). With the ``exact`` prediction g is the cost of the
-    plant's integrator along each candidate's own headings (:func:`complete`); every
+    plant's integrator along each candidate's own headings (:func:`decision_vector`); every
     subproblem is its linearisation about the current iterate (:func:`relinearise`).
 
     Args:
@@ -127,7 +139,7 @@ def algorithm1(
     """
     K = model.K
     nu_hat = np.array(nu_init, dtype=float)  # a copy: the result never aliases the input
-    x_hat = complete(model, step, nu_hat) if x_init is None else x_init
+    x_hat = decision_vector(model, step, nu_hat) if x_init is None else x_init
     g_hat = cost_value(step, x_hat)
     history = [g_hat]
     outcome, detail = Outcome.MAX_ITERATIONS, None
@@ -176,7 +188,7 @@ def algorithm1(
         verdict = _back_off(
             model, step, solver, directions, (nu_hat, g_hat, x_hat), nu_new, result, deadline
         )
-        solver.post_s = learned(solver.post_s, time.perf_counter() - solved_at)
+        solver.post_s = running_estimate(solver.post_s, time.perf_counter() - solved_at)
         if verdict.accepted is None:
             if verdict.cut:
                 outcome, detail = Outcome.TIME_BUDGET, None
@@ -242,7 +254,7 @@ class _Subproblems:
                 heads = signs[0][:, None] * self.directions
             if not np.array_equal(signs[0], self.first_signs):
                 self.first_signs = signs[0]
-                turned = redirect(model, s, step, self.first_signs[:, None] * self.directions)
+                turned = with_headings(model, s, step, self.first_signs[:, None] * self.directions)
                 self.pending = turned.A_data
         exact = model.prediction == "exact"
         if exact:  # the dynamics re-linearised about this iterate (A's values change)
@@ -288,11 +300,11 @@ def _back_off(
     descent_seen = False
     extend = model.step_extension > 1.0 and result.status is not SolveStatus.MAX_TIME
     for t_len in BACKOFF:
-        if t_len != 1.0 and _late(deadline, 1.5 * solver.check_s):
+        if t_len != 1.0 and too_late(deadline, 1.5 * solver.check_s):
             return Verdict(None, g_new, descent_seen, True)  # the last iterate stands
         started = time.perf_counter()
         cand = nu_new if t_len == 1.0 else nu_hat + t_len * (nu_new - nu_hat)
-        x_c = complete(model, step, cand)
+        x_c = decision_vector(model, step, cand)
         g_c = cost_value(step, x_c)
         evaluated = time.perf_counter() - started
         if t_len == 1.0:
@@ -309,7 +321,7 @@ def _back_off(
         started = time.perf_counter()
         ok = is_feasible(model, step, directions, cand)
         # one check: g's evaluation and the exact check, not the extension's tries
-        solver.check_s = learned(solver.check_s, evaluated + time.perf_counter() - started)
+        solver.check_s = running_estimate(solver.check_s, evaluated + time.perf_counter() - started)
         if ok:
             return Verdict(Candidate(cand, g_c, t_len, x_c), g_new, True, False)
     return Verdict(None, g_new, descent_seen, False)

@@ -10,11 +10,11 @@ import numpy as np
 
 from ..kinematics import STOP_SPEED
 from ..model.build import Model
-from ..program.iteration import complete, cost_value
+from ..program.iteration import cost_value, decision_vector
 from ..program.step import StepData
 from ..terms import Array
 from .feasibility import _check_rotations_stacked, is_feasible
-from .session import SubproblemSolver, _late, learned
+from .session import SubproblemSolver, running_estimate, too_late
 
 #: Points tried on the ray beyond a solver answer: t*, then halfway back to 1 each time.
 EXTENSION_TRIES = 3
@@ -94,12 +94,12 @@ def _extended(
     and the caller checks ``cand`` only when none is (most periods then need one check).
 
     Args:
-        x_hat, x_c: ``complete`` of ``nu_hat`` and of ``cand``.
+        x_hat, x_c: ``decision_vector`` of ``nu_hat`` and of ``cand``.
 
     Returns:
-        (the point, its g, its ``complete``), or None when no point beyond ``cand`` is taken.
+        (the point, its g, its ``decision_vector``), or None when no point beyond ``cand`` is taken.
     """
-    if _late(deadline, 3.0 * solver.check_s):
+    if too_late(deadline, 3.0 * solver.check_s):
         return None
     d = cand - nu_hat
     r_d = step.cost_map @ (x_c - x_hat)
@@ -114,19 +114,19 @@ def _extended(
     for attempt in range(EXTENSION_TRIES):
         if t <= 1.0 + 1e-3:
             break
-        if _late(deadline, 3.0 * solver.check_s):  # this point, then cand's check
+        if too_late(deadline, 3.0 * solver.check_s):  # this point, then cand's check
             break
         started = time.perf_counter()
         nu_t = nu_hat + t * d
-        x_t = complete(model, step, nu_t)
+        x_t = decision_vector(model, step, nu_t)
         g_t = cost_value(step, x_t)
         if g_t < g_c:
             ok = is_feasible(model, step, directions, nu_t)
-            solver.check_s = learned(solver.check_s, time.perf_counter() - started)
+            solver.check_s = running_estimate(solver.check_s, time.perf_counter() - started)
             if ok:
                 return nu_t, g_t, x_t
         if attempt == 0:
-            if _late(deadline, 4.5 * solver.check_s):
+            if too_late(deadline, 4.5 * solver.check_s):
                 break
             # t* misses: most misses are a steering cone, so stop short of the first one the
             # ray leaves (tried first only after a miss: t* passes in most periods)

@@ -15,7 +15,7 @@ from ..terms import Array
 from .algorithm1 import Solution, algorithm1
 from .feasibility import is_feasible
 from .session import SubproblemSolver
-from .starts.period import Period, Start
+from .starts.period import FirstIterate, Period
 
 #: A reversible wheel's speed "passes near zero" in a plan when it falls to this fraction of its
 #: fastest (nu^0 included); a plan with it reversed from its first such step on is priced for
@@ -23,7 +23,7 @@ from .starts.period import Period, Start
 REVERSE_NEAR = (0.3, 0.5)
 
 
-def price_stop(p: Period, start: Start, solution: Solution) -> Solution | None:
+def price_stop(p: Period, start: FirstIterate, solution: Solution) -> Solution | None:
     """Standing still, when it beats the best motion the contraction reached.
 
     The iterates would only creep toward a stop (a wheel reverses only through zero speed,
@@ -93,7 +93,7 @@ def reversed_tails(
 
 def price_reversal(
     p: Period,
-    start: Start,
+    start: FirstIterate,
     solution: Solution,
     solver: SubproblemSolver,
     deadline: float | None = None,

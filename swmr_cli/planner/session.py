@@ -69,8 +69,8 @@ class SubproblemSolver:
         self.reuse = reuse
         self.options = options
         #: The work after a solve in one iteration (backoff, exact checks, step extension) as
-        #: :func:`learned` tracks it [s]: 1.5 times it (at least :data:`POST_SOLVE_RESERVE`)
-        #: is kept back from each subproblem's limit.
+        #: :func:`running_estimate` tracks it [s]: 1.5 times it (at least
+        #: :data:`POST_SOLVE_RESERVE`) is kept back from each subproblem's limit.
         self.post_s = POST_SOLVE_RESERVE
         #: The same for one exact check of a candidate (complete, g, is_feasible) [s].
         self.check_s = 0.0
@@ -110,7 +110,7 @@ class SubproblemSolver:
         return SolveResult(r.status, r.x, r.iterations, elapsed, r.z_raw, r.m)
 
 
-def learned(estimate: float, sample: float) -> float:
+def running_estimate(estimate: float, sample: float) -> float:
     """A running estimate of a duration [s] that rises fast and falls slowly: a longer sample
     moves it halfway, a shorter one a tenth of the way; a sample over 4x the estimate (a
     collector pause, the machine) counts as 4x, so one spike cannot starve later periods."""
@@ -120,6 +120,6 @@ def learned(estimate: float, sample: float) -> float:
     return estimate + weight * (sample - estimate)
 
 
-def _late(deadline: float | None, need: float) -> bool:
+def too_late(deadline: float | None, need: float) -> bool:
     """Work taking ``need`` seconds [s] would not end before ``deadline`` (never without one)."""
     return deadline is not None and time.perf_counter() + need >= deadline

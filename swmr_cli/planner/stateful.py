@@ -18,7 +18,7 @@ from ..terms import Array
 from .algorithm1 import IterationRecord, Solution, algorithm1
 from .pricing import price_reversal, price_stop
 from .results import Measured, StepResult
-from .session import SubproblemSolver, learned, subproblem_options
+from .session import SubproblemSolver, running_estimate, subproblem_options
 from .starts import first_iterate
 from .starts.period import Period
 from .states import VELOCITY_BOUNDS, _vector, check_window
@@ -254,7 +254,7 @@ class Planner:
             solution = stopped
         text = status(start.first, solution.outcome, solution.detail)
         result = self._finish(solution.nu, solution, text, t0)
-        self._tail_s = learned(self._tail_s, time.perf_counter() - ended)
+        self._tail_s = running_estimate(self._tail_s, time.perf_counter() - ended)
         return result
 
     def _reserve(self, late: PluginTimeout, t0: float) -> StepResult:

@@ -20,7 +20,7 @@ def relinearise(model: Model, s: Structure, step: StepData, nu_hat: Array) -> tu
     (:func:`swmr_cli.motion.linearised_moves`) and psi^(k-1) = psi_r^(k-1) + e^(k-1)_psi, is
     replaced by its first-order expansion about the iterate's headings and velocities: the
     subproblem stays a convex program, and at ``nu_hat`` its errors are the exact ones of
-    :func:`complete`.
+    :func:`decision_vector`.
 
     Returns:
         (A_data, b): b with the dynamics rows set (the balls are filled by
@@ -117,7 +117,7 @@ def iteration_matrix(s: Structure, step: StepData, nu_hat: Array) -> Array | Non
     return A_data
 
 
-def complete(model: Model, step: StepData, nu: Array) -> Array:
+def decision_vector(model: Model, step: StepData, nu: Array) -> Array:
     """The full decision vector for velocities nu^1..nu^K with the exact errors of the
     prediction: eq. (19) (``first_order``), or the plant's integrator along the plan's own
     headings (``exact``; then g of this vector is the cost being minimised)."""

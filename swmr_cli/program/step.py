@@ -32,7 +32,7 @@ class StepData:
         move: The motion model's step map, transposed, so that a row velocity times it is a
             pose step (eq. 19).
         e_offset: xi(t_0) - xi_r^k for k = 1..K, shape (K, 3).
-        x_stop: The decision vector of stopping now (nu^1..nu^K = 0), as :func:`complete`
+        x_stop: The decision vector of stopping now (nu^1..nu^K = 0), as :func:`decision_vector`
             gives it: the robot stays where nu^0 takes it, shape (6K,).
     """
 
@@ -55,7 +55,7 @@ def step_directions_rows(model: Model, s: Structure, directions: Array) -> Array
     return np.asarray((d @ s.step1_maps)[:, 0, :])
 
 
-def redirect(model: Model, s: Structure, step: StepData, directions: Array) -> StepData:
+def with_headings(model: Model, s: Structure, step: StepData, directions: Array) -> StepData:
     """``step`` with other step-1 headings: only the half-plane rows of A change."""
     A_data = step.A_data.copy()
     A_data[s.step1_pos] = -step_directions_rows(model, s, directions)

@@ -48,7 +48,14 @@ def read_reference(path: str | Path, unwrap: bool = True) -> Array:
             beyond the physical bounds ``MAX_COORDINATE`` and ``MAX_HEADING``, or a speed
             above ``MAX_SPEED`` between two samples).
     """
-    p = Path(path)
+    src = str(Path(path))
+    data = _numbers(_rows(Path(path)), src)
+    _check_motion(data, src)
+    return unwrap_psi(data)[0] if unwrap else data
+
+
+def _rows(p: Path) -> list[list[str]]:
+    """The non-blank CSV rows of a reference file (the header first)."""
     src = str(p)
     try:
         text = p.read_text(encoding="utf-8-sig")  # a spreadsheet's byte-order mark is fine
@@ -56,10 +63,15 @@ def read_reference(path: str | Path, unwrap: bool = True) -> Array:
         raise ReferenceFileError("file not found; check the path", source=src) from None
     except (OSError, UnicodeDecodeError) as err:
         raise ReferenceFileError(f"cannot read: {err}", source=src) from None
-    rows = list(csv.reader(text.splitlines()))
-    rows = [r for r in rows if r and any(c.strip() for c in r)]
+    rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
     if not rows:
         raise ReferenceFileError("empty file; write a t,x,y,psi header and rows", source=src)
+    return rows
+
+
+def _numbers(rows: list[list[str]], src: str) -> Array:
+    """The t, x, y, psi columns (found by the header's names) as finite numbers within the
+    physical bounds, shape (S, 4)."""
     header = [c.strip() for c in rows[0]]
     twice = sorted({c for c in header if header.count(c) > 1 and c in COLUMNS})
     if twice:
@@ -79,19 +91,16 @@ def read_reference(path: str | Path, unwrap: bool = True) -> Array:
     data = np.empty((len(rows) - 1, 4))
     for i, r in enumerate(rows[1:], start=2):
         for j, (col, name) in enumerate(zip(idx, COLUMNS, strict=True)):
+            where = f"line {i}, column {name}"
             try:
                 v = float(r[col])
             except (IndexError, ValueError):
                 raise ReferenceFileError(
-                    "not a number; every row needs numeric t,x,y,psi",
-                    source=src,
-                    field=f"line {i}, column {name}",
+                    "not a number; every row needs numeric t,x,y,psi", source=src, field=where
                 ) from None
             if not math.isfinite(v):
                 raise ReferenceFileError(
-                    f"{v} is not finite; replace NaN/inf with a value",
-                    source=src,
-                    field=f"line {i}, column {name}",
+                    f"{v} is not finite; replace NaN/inf with a value", source=src, field=where
                 )
             bound, unit = _BOUNDS.get(name, (math.inf, ""))
             if abs(v) > bound:
@@ -99,9 +108,14 @@ def read_reference(path: str | Path, unwrap: bool = True) -> Array:
                     f"{v!r} is beyond the physical bound |{name}| <= {bound:g} {unit}; check "
                     "the units and the file",
                     source=src,
-                    field=f"line {i}, column {name}",
+                    field=where,
                 )
             data[i - 2, j] = v
+    return data
+
+
+def _check_motion(data: Array, src: str) -> None:
+    """At least 2 samples, t increasing strictly, no speed above ``MAX_SPEED``."""
     if data.shape[0] < 2:
         raise ReferenceFileError("needs at least 2 samples", source=src)
     dt = np.diff(data[:, 0])
@@ -124,7 +138,6 @@ def read_reference(path: str | Path, unwrap: bool = True) -> Array:
             source=src,
             field=f"line {at + 3}, column {column}",
         )
-    return unwrap_psi(data)[0] if unwrap else data
 
 
 _BOUNDS = {

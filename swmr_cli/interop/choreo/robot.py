@@ -165,7 +165,7 @@ def read_robot(path: str | Path) -> ChoreoRobot:
     return ChoreoRobot(corners[0], corners[1], numbers, exprs, f"{src} ({where})")
 
 
-def _num(v: float) -> str:
+def _toml_number(v: float) -> str:
     return repr(float(v))
 
 
@@ -198,19 +198,20 @@ def layout_from_robot(name: str, robot: ChoreoRobot, steer_rate: float) -> str:
         "",
         "[robot]",
         f"name = {json.dumps(name)}",
-        f"wheel_radius = {_num(n['radius'])}  # m: Choreo radius{said('radius')}",
+        f"wheel_radius = {_toml_number(n['radius'])}  # m: Choreo radius{said('radius')}",
         "",
     ]
     for wheel, (x, y), why in wheels:
         lines += [
             "[[robot.wheels]]",
             f'name = "{wheel}"',
-            f"position = [{_num(x)}, {_num(y)}]  # m: {why}",
+            f"position = [{_toml_number(x)}, {_toml_number(y)}]  # m: {why}",
             "",
         ]
     lines += [
         "[limits]",
-        f"steer_rate = {_num(steer_rate)}  # rad/s: --steer-rate (Choreo has no steering limit)",
+        f"steer_rate = {_toml_number(steer_rate)}  "
+        "# rad/s: --steer-rate (Choreo has no steering limit)",
         "",
         "[planner]",
         "tau = 0.01  # s: swmr's default control period",
@@ -226,7 +227,7 @@ def layout_from_robot(name: str, robot: ChoreoRobot, steer_rate: float) -> str:
         f"{n['vmax']:.6g} rad/s{said('vmax')} / {n['gearing']:.6g} * {n['radius']:.6g} m.",
         "[[constraints]]",
         'type = "wheel_speed"',
-        f"max = {_num(robot.wheel_speed)}  # m/s",
+        f"max = {_toml_number(robot.wheel_speed)}  # m/s",
         "",
         "# Acceleration (approximation): 4 modules each pushing with min(tmax * gearing / radius,",
         f"# cof * mass * g / 4) = min({motor:.6g}, {grip:.6g}) N, over mass "
@@ -235,7 +236,7 @@ def layout_from_robot(name: str, robot: ChoreoRobot, steer_rate: float) -> str:
         "# motor's torque falling with speed and the inertia are not modelled.",
         "[[constraints]]",
         'type = "acceleration"',
-        f"max = {_num(robot.acceleration)}  # m/s^2",
+        f"max = {_toml_number(robot.acceleration)}  # m/s^2",
         "",
     ]
     text = "\n".join(lines)

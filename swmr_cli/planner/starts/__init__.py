@@ -7,11 +7,11 @@ import numpy as np
 
 from ...status import First, Outcome
 from .moving import MOVING
-from .period import Period, Start, _broken, infeasible_detail
+from .period import FirstIterate, Period, _broken, infeasible_detail
 from .rest import from_rest
 
 
-def first_iterate(p: Period) -> Start:
+def first_iterate(p: Period) -> FirstIterate:
     """The first strategy that has a feasible first iterate, in the documented order.
 
     Moving: warm, hold, brake, steer; otherwise a stop (``infeasible``). At rest:
@@ -30,4 +30,4 @@ def first_iterate(p: Period) -> Start:
     stop = np.zeros((p.model.K, 3))
     held = np.repeat(p.state.nu0[None], p.model.K, axis=0)
     broken = infeasible_detail(_broken(p, held) + _broken(p, stop), why)
-    return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)
+    return FirstIterate(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)

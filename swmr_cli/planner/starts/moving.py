@@ -6,10 +6,10 @@ import numpy as np
 
 from ...status import First
 from .held import brake_profile, nearest_hold, scaled_hold
-from .period import Period, Start, Strategy, _candidate_start
+from .period import FirstIterate, Period, Strategy, _candidate_start
 
 
-def warm(p: Period) -> Start | None:
+def warm(p: Period) -> FirstIterate | None:
     """The previous plan shifted by one period, its last velocity repeated."""
     prev = p.state.previous
     if prev is None:
@@ -17,12 +17,12 @@ def warm(p: Period) -> Start | None:
     return _candidate_start(p, First.WARM, np.concatenate([prev[1:], prev[-1:]]))
 
 
-def hold(p: Period) -> Start | None:
+def hold(p: Period) -> FirstIterate | None:
     """The current velocity held over the horizon (feasible whenever nu^0 meets the terms)."""
     return _candidate_start(p, First.HOLD, np.repeat(p.state.nu0[None], p.model.K, axis=0))
 
 
-def brake(p: Period) -> Start | None:
+def brake(p: Period) -> FirstIterate | None:
     """nu^0 itself breaks a limit: slow down along it (keeps every wheel's heading)."""
     s = p.state
     directions = s.directions(s.wheels(s.nu0))
@@ -35,10 +35,10 @@ def brake(p: Period) -> Start | None:
         init = brake_profile(p, step, directions)
         if init is None and len(p.failures) > before:  # not solved, so not known infeasible
             init = scaled_hold(p, s.nu0, step, directions, skip_full=True)
-    return None if init is None else Start(First.BRAKE, init, step, directions)
+    return None if init is None else FirstIterate(First.BRAKE, init, step, directions)
 
 
-def steer(p: Period) -> Start | None:
+def steer(p: Period) -> FirstIterate | None:
     """Slowing down along nu^0 is not enough (e.g. drifting into a keep-out under an
     acceleration limit): the nearest velocity, held, that steers the wheels by at most
     delta/2 and meets every term."""
@@ -46,7 +46,7 @@ def steer(p: Period) -> Start | None:
     directions = s.directions(s.wheels(s.nu0))
     step = p.step_for(directions)
     init = nearest_hold(p, step, directions)
-    return None if init is None else Start(First.STEER, init, step, directions)
+    return None if init is None else FirstIterate(First.STEER, init, step, directions)
 
 
 #: The strategies tried, in order, when the robot moves.

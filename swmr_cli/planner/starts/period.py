@@ -11,7 +11,7 @@ import numpy as np
 from ...backends import Backend
 from ...expressions import Horizon
 from ...model.build import Model
-from ...program.step import StepData, build_step, redirect
+from ...program.step import StepData, build_step, with_headings
 from ...program.structure import Structure
 from ...status import First, Outcome
 from ...terms import Array
@@ -51,7 +51,7 @@ class Period:
         if self._step is None:
             self._step = build_step(self.model, self.structure, self.horizon, directions)
         elif self._dirs is None or not np.array_equal(directions, self._dirs):
-            self._step = redirect(self.model, self.structure, self._step, directions)
+            self._step = with_headings(self.model, self.structure, self._step, directions)
         self._dirs = directions
         return self._step
 
@@ -65,7 +65,7 @@ class Period:
 
 
 @dataclass(frozen=True)
-class Start:
+class FirstIterate:
     """A period's first iterate, or the final plan when no optimisation is to run.
 
     Attributes:
@@ -88,7 +88,7 @@ class Start:
 
 
 #: A strategy proposes a first iterate for a period, or None when it has none.
-Strategy = Callable[[Period], Start | None]
+Strategy = Callable[[Period], FirstIterate | None]
 
 
 def infeasible_detail(limits: list[str], failure: str | None) -> str:
@@ -106,11 +106,11 @@ def _broken(p: Period, plan: Array) -> list[str]:
     return [n.split("[")[0].split(".")[0] for n in names]
 
 
-def _candidate_start(p: Period, first: First, cand: Array) -> Start | None:
+def _candidate_start(p: Period, first: First, cand: Array) -> FirstIterate | None:
     s = p.state
     # headings depend on the candidate only through stopped wheels
     if p._step is None or p._dirs is None or not s.all_moving:
         p.step_for(s.directions(None if s.all_moving else s.wheels(cand[0])))
     step, dirs = p._step, p._dirs
     assert step is not None and dirs is not None
-    return Start(first, cand, step, dirs) if is_feasible(p.model, step, dirs, cand) else None
+    return FirstIterate(first, cand, step, dirs) if is_feasible(p.model, step, dirs, cand) else None

@@ -10,7 +10,7 @@ from ...status import First, Outcome
 from ...terms import Array
 from ..feasibility import CHECK_TIGHTEN, is_feasible
 from .held import _normal_equations, held_motion, held_qp, plan_map, scaled_hold
-from .period import Period, Start, _broken, infeasible_detail
+from .period import FirstIterate, Period, _broken, infeasible_detail
 from .wedge import wedge
 
 #: At rest, drive off along the best motion the held angles allow when it gains at least this
@@ -19,7 +19,7 @@ from .wedge import wedge
 DRIVE_FIT = 0.5
 
 
-def from_rest(p: Period) -> Start:
+def from_rest(p: Period) -> FirstIterate:
     """Start from rest (the contraction collapses at nu^0 = 0, so Algorithm 1 cannot start).
 
     Two small convex problems over a velocity held for the whole horizon: the one with the
@@ -39,11 +39,11 @@ def from_rest(p: Period) -> Start:
     directions = s.directions(None)
     step = p.step_for(directions)
 
-    def stay(outcome: Outcome, detail: str | None = None) -> Start:
+    def stay(outcome: Outcome, detail: str | None = None) -> FirstIterate:
         if not is_feasible(m, step, directions, stop):
             broken = infeasible_detail(_broken(p, stop), detail)
-            return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)
-        return Start(First.REST, stop, step, directions, outcome, detail)
+            return FirstIterate(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)
+        return FirstIterate(First.REST, stop, step, directions, outcome, detail)
 
     # plans holding one velocity (directions only change A's step-1 rows, so this serves
     # both small problems)
@@ -81,14 +81,14 @@ def from_rest(p: Period) -> Start:
     if init is None:
         if not is_feasible(m, step, directions, stop):
             broken = infeasible_detail(_broken(p, stop), why)
-            return Start(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)
+            return FirstIterate(First.INFEASIBLE, stop, None, None, Outcome.STOP, broken)
         # a drive problem that failed (not one that was only worse) is named
         failed = why is not None and why not in ("primal_infeasible", "dual_infeasible")
         return turn_in_place(p, z_t, why if failed else None)
-    return Start(First.REST, init, step, directions)
+    return FirstIterate(First.REST, init, step, directions)
 
 
-def turn_in_place(p: Period, z_target: Array, detail: str | None = None) -> Start:
+def turn_in_place(p: Period, z_target: Array, detail: str | None = None) -> FirstIterate:
     """Rotate each stopped wheel toward its target heading at up to omega_max (the chassis
     stays at rest; the caller has checked that standing still meets every term)."""
     m, s = p.model, p.state
@@ -97,7 +97,7 @@ def turn_in_place(p: Period, z_target: Array, detail: str | None = None) -> Star
     target = np.arctan2(z_target[:, 1], z_target[:, 0])
     turn = np.clip(wrap_half_pi(target - s.angles), -limit, limit)
     angles = s.angles + np.where(moving, turn, 0.0)
-    return Start(First.TURN, np.zeros((m.K, 3)), None, None, Outcome.TURNING, detail, angles)
+    return FirstIterate(First.TURN, np.zeros((m.K, 3)), None, None, Outcome.TURNING, detail, angles)
 
 
 def drive_profile(
