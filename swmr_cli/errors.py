@@ -12,10 +12,10 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-import numpy as np
-from numpy.typing import NDArray
+if TYPE_CHECKING:  # numpy is not imported by the errors (swmr --help stays light)
+    from numpy.typing import NDArray
 
 
 class SwmrError(Exception):
@@ -196,7 +196,7 @@ class Inputs:
     def give(self, name: str, ours: NDArray[Any]) -> NDArray[Any]:
         """A read-only copy of ``ours`` for the plugin, remembered under ``name`` (e.g.
         ``traj.nu``) for :meth:`changed`."""
-        theirs = np.array(ours, copy=True)
+        theirs = ours.copy()
         theirs.flags.writeable = False
         self._given.append((name, ours, theirs))
         return theirs

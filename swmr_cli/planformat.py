@@ -8,6 +8,7 @@ A plan holds one row per step k = 0..T (row 0 is the start); CSV has a header ro
 from __future__ import annotations
 
 from collections.abc import Sequence
+from enum import StrEnum
 
 #: The JSON plan's version key, and the version this code writes and reads.
 VERSION_KEY = "swmr_plan"
@@ -58,3 +59,16 @@ def plan_columns(wheel_names: Sequence[str]) -> list[str]:
     """Every column of a plan of these wheels, in file order."""
     wheels = [wheel_column(w, part) for w in wheel_names for part in WHEEL_PARTS]
     return [*STEP, *POSE, *VELOCITY, *wheels, *REFERENCE, *OUTCOME]
+
+
+class PlanFormat(StrEnum):
+    """A plan file's format."""
+
+    csv = "csv"
+    json = "json"
+    traj = "traj"
+    ros = "ros"
+
+
+#: The format each extension means (``ros`` writes ``.json``).
+EXTENSIONS = {".csv": PlanFormat.csv, ".json": PlanFormat.json, ".traj": PlanFormat.traj}

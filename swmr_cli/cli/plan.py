@@ -10,9 +10,8 @@ import typer
 from rich.table import Table
 
 from ..errors import ReferenceFileError, SwmrError
-from ..figures.summary import DEFAULT_MAX_ERROR
 from ..outputs import is_stdout
-from ..plans.formats import PlanFormat
+from ..planformat import PlanFormat
 from .app import app, err, fail, notes, out, warn
 from .options import (
     NoUnwrapOption,
@@ -30,6 +29,10 @@ if TYPE_CHECKING:
 
     from ..model.build import Model
     from ..simulate import PlanRow
+
+
+#: ``--max-error``'s default: the worst position error that passes silently [m].
+DEFAULT_MAX_ERROR = 0.25
 
 
 class Method(StrEnum):

@@ -16,9 +16,6 @@ from ..status import First, Status
 from ..terms import Array
 from .binding import BINDING_USE, BindingTable, LimitUse, Origin, _fraction, _most_used, _uses
 
-#: Default of ``swmr plan --max-error``: the worst position error that passes silently [m].
-DEFAULT_MAX_ERROR = 0.25
-
 
 class _Error:
     """Max (first row of it), sum of squares and last value of a per-row error."""

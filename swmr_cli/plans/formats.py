@@ -4,7 +4,6 @@ is read as the layout's robot runs it)."""
 
 from __future__ import annotations
 
-from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -12,21 +11,9 @@ from ..errors import ConfigError
 from ..model.build import Model
 from ..model.config import Config
 from ..outputs import check_targets, is_stdout
+from ..planformat import EXTENSIONS, PlanFormat
 from ..simulate import Simulation
 from .writer import predictions_path
-
-
-class PlanFormat(StrEnum):
-    """A plan file's format."""
-
-    csv = "csv"
-    json = "json"
-    traj = "traj"
-    ros = "ros"
-
-
-#: The format each extension means (``ros`` writes ``.json``).
-EXTENSIONS = {".csv": PlanFormat.csv, ".json": PlanFormat.json, ".traj": PlanFormat.traj}
 
 
 def plan_format(fmt: PlanFormat | None, output: Path) -> PlanFormat:

@@ -18,8 +18,9 @@ from ..figures.summary import PlanFigures, Stops
 from ..model.build import Model
 from ..model.config import Config
 from ..outputs import atomic_write_all
+from ..planformat import PlanFormat
 from ..simulate import PlanRow, blocks, closed_loop, collect
-from .formats import PlanFormat, interop_text
+from .formats import interop_text
 from .header import plan_header
 from .writer import PlanWriter, predictions_csv, predictions_path
 

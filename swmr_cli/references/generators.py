@@ -9,7 +9,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ..errors import SwmrError
-from ..terms import Array
+from ..kinematics import Array
 from .profiles import (
     DEFAULT_DT,
     HEADINGS,

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import SwmrError
-from ..terms import Array
+from ..kinematics import Array
 
 HEADINGS = ("fixed", "tangent", "spinning")
 """Heading profiles every generator accepts (``paper_bezier`` also accepts ``"paper"``)."""

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..bounds import MAX_COORDINATE, MAX_HEADING, MAX_SPEED, MAX_STEPS
 from ..errors import ReferenceFileError
-from ..terms import Array
+from ..kinematics import Array
 
 COLUMNS = ("t", "x", "y", "psi")
 
