@@ -84,7 +84,9 @@ def _metavar(param: Any, ctx: Any) -> str:
             head = shown[: len(name)]
             if head.lower() == name.lower() and shown[len(name) : len(name) + 1] in ("", " ", ","):
                 shown, cut = shown[len(name) :].lstrip(" ,"), True
-    shown = shown.strip("<>[] ").lower() or "text"
+    shown = shown.strip("<>[] ").lower()
+    if not shown:  # click shows no type for an argument: ask the type itself
+        shown = str(getattr(getattr(param, "type", None), "name", "") or "text").lower()
     if "|" in shown:
         return "one of " + ", ".join(f"`{c}`" for c in shown.split("|"))
     words = {
