@@ -17,12 +17,12 @@ import numpy as np
 
 import swmr_cli.planner.stateful as planner_mod
 from swmr_cli.backends import Backend, SolverOptions
+from swmr_cli.closed_loop import Simulation, simulate
 from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import load_config, parse_config
 from swmr_cli.planner.session import SubproblemSolver
 from swmr_cli.program.structure import Structure
 from swmr_cli.references.samples import paper_bezier, resample
-from swmr_cli.simulate import Simulation, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -27,11 +27,11 @@ from swmr_cli.baselines.factory import planner_factory
 from swmr_cli.bench.measures import evaluate, measure
 from swmr_cli.bench.methods import Config
 from swmr_cli.bench.run import MethodResult
+from swmr_cli.closed_loop import Simulation, simulate
 from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import load_config
 from swmr_cli.references.generators import generate
 from swmr_cli.references.samples import resample
-from swmr_cli.simulate import Simulation, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -35,8 +35,8 @@ from pathlib import Path
 import numpy as np
 
 import swmr_cli as swmr
+from swmr_cli.closed_loop import start_state
 from swmr_cli.model.build import Model
-from swmr_cli.simulate import start_state
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from swmr_cli.closed_loop import Simulation, simulate
 from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import load_config
 from swmr_cli.references.generators import polyline, sweep
 from swmr_cli.references.samples import resample
-from swmr_cli.simulate import Simulation, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 PREDICTIONS = ("first_order", "exact")

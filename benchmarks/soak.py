@@ -27,11 +27,11 @@ import numpy as np
 import swmr_cli as swmr
 from swmr_cli.audit.planfile import PlanData
 from swmr_cli.bench.measures import audited
+from swmr_cli.closed_loop import start_state
 from swmr_cli.kinematics import signed_speeds, wheel_velocities
 from swmr_cli.model.build import Model
 from swmr_cli.references.generators import lemniscate
 from swmr_cli.references.samples import window
-from swmr_cli.simulate import start_state
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,7 +9,7 @@ The public API, for a control loop of your own::
     result = planner.step(pose, reference_window, swmr.Measured(velocity=v, angles=a))
     result.command, result.modules  # chassis velocity; per-wheel angle, speed, rate
 
-docs/python-api.md has a complete 100 Hz loop. The names load on first use (PEP 562), so that
+docs/python.md has a complete 100 Hz loop. The names load on first use (PEP 562), so that
 ``swmr --help`` and ``swmr version`` do not import the solver stack.
 """
 
@@ -34,12 +34,12 @@ from .status import First, Outcome, Status
 
 if TYPE_CHECKING:
     from .backends import Backend, SolveStatus
+    from .closed_loop import Simulation, simulate
     from .model.build import Model, build_model
     from .motion import integrate
     from .planner.results import Measured, ModuleState, StepResult
     from .planner.stateful import Planner
     from .references.samples import read_reference, resample, window
-    from .simulate import Simulation, simulate
 
 try:
     __version__ = version("swmr")
@@ -60,8 +60,8 @@ _LAZY = {
     "read_reference": ".references.samples",
     "resample": ".references.samples",
     "window": ".references.samples",
-    "Simulation": ".simulate",
-    "simulate": ".simulate",
+    "Simulation": ".closed_loop",
+    "simulate": ".closed_loop",
 }
 
 

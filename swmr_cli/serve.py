@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, TextIO
 
 import numpy as np
 
 from .bounds import MAX_COORDINATE, MAX_HEADING, MAX_SPEED
-from .errors import SwmrError
+from .errors import SwmrError, quoted
 from .model.build import Model
 from .planner.results import Measured
 from .planner.stateful import Planner
@@ -263,6 +263,16 @@ class Server:
         self.planner = Planner(model)  # the layout's [initial] state
         self.planner.warm_up()  # before the first request: it costs about what later ones do
 
+    def ready_line(self) -> str:
+        """What the server says once warmed up: the robot, the horizon, the budget."""
+        m = self.model
+        budget = "none" if m.time_budget_ms is None else f"{m.time_budget_ms:g} ms"
+        follows = "requests' windows" if self.samples is None else "the reference file"
+        return (
+            f"ready: {quoted(m.name)} ({m.N} wheels), K = {m.K}, tau = {m.tau:g} s, budget "
+            f"{budget}, following {follows}; one JSON request per line"
+        )
+
     def answer(self, line: str) -> dict[str, Any] | None:
         """The answer to one request line (None for a blank line, which is no request)."""
         if not line.strip(" \t\r\n"):  # JSON's whitespace only: any other line is a request
@@ -312,7 +322,12 @@ class Server:
 
 
 def serve(
-    model: Model, samples: Array | None, stdin: TextIO, stdout: TextIO, budget: bool = True
+    model: Model,
+    samples: Array | None,
+    stdin: TextIO,
+    stdout: TextIO,
+    budget: bool = True,
+    ready: Callable[[str], None] | None = None,
 ) -> None:
     """Answer request lines from ``stdin`` on ``stdout``, one line each, flushed at once,
     until end of input.
@@ -323,8 +338,11 @@ def serve(
         stdin: Request lines.
         stdout: Answer lines.
         budget: See :class:`Server`.
+        ready: Told one line once the planner is warmed up, before the first request is read.
     """
     server = Server(model, samples, budget)
+    if ready is not None:
+        ready(server.ready_line())
     for line in iter(stdin.readline, ""):
         ans = server.answer(line)
         if ans is None:

@@ -18,6 +18,14 @@ from .expressions import Cone, Horizon, Square
 Array = NDArray[np.float64]
 
 
+@dataclass(frozen=True)
+class Unit:
+    """The unit of a term's option, as ``swmr plugins`` and the docs show it: annotate the
+    field, ``max: Annotated[PositiveFloat, Unit("m/s")]`` (the description stays prose)."""
+
+    symbol: str
+
+
 class TermOptions(BaseModel):
     """Base of every term's options model: unknown keys are errors."""
 

@@ -16,11 +16,11 @@ import pytest
 from swmr_cli.audit.checks import audit
 from swmr_cli.audit.planfile import PlanData, load_plan
 from swmr_cli.audit.report import TABLE_COLUMNS, CheckResult, Report
+from swmr_cli.closed_loop import simulate
 from swmr_cli.errors import PlanError
 from swmr_cli.model.build import Model
 from swmr_cli.plans.writer import write_plan_csv
 from swmr_cli.references.samples import paper_bezier, resample
-from swmr_cli.simulate import simulate
 from swmr_cli.terms import ConstraintTerm, Evaluation, Trajectory
 
 Cols = dict[str, np.ndarray]

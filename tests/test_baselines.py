@@ -12,10 +12,10 @@ from swmr_cli.baselines.common import Problem, supported
 from swmr_cli.baselines.elmpc import ELMPC, elmpc2
 from swmr_cli.baselines.factory import planner_factory
 from swmr_cli.baselines.slsqp import SLSQP
+from swmr_cli.closed_loop import integrate, simulate
 from swmr_cli.errors import ConfigError
 from swmr_cli.kinematics import steer_rotations
 from swmr_cli.references.samples import read_reference, resample
-from swmr_cli.simulate import integrate, simulate
 
 from .conftest import REF, check_simulation, imoro_variant, run_cli
 

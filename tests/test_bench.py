@@ -12,9 +12,9 @@ import pytest
 
 from swmr_cli.baselines.elmpc import ELMPC
 from swmr_cli.bench import measures, methods, report, run, scaling
+from swmr_cli.closed_loop import simulate
 from swmr_cli.errors import ConfigError
 from swmr_cli.references.samples import read_reference, resample
-from swmr_cli.simulate import simulate
 
 from .conftest import REF, ROOT, imoro_variant, run_cli
 
@@ -74,7 +74,7 @@ def test_bench_command_writes_a_valid_report(short_ref: Path, tmp_path: Path) ->
         assert isinstance(e["refines"], bool)
     assert all(e["refines"] is None for e in doc["results"] if e["method"] in ("ipopt", "slsqp"))
     text_md = md.read_text()
-    assert "| method | feasible | median ms" in text_md and "proposed x3" in text_md
+    assert "| method | solved | median ms" in text_md and "proposed x3" in text_md
 
 
 def test_validate_catches_schema_breaks() -> None:

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from swmr_cli.audit.checks import audit
+from swmr_cli.closed_loop import simulate
 from swmr_cli.errors import PlanError, ReferenceFileError
 from swmr_cli.interop.choreo.robot import modules_by_position
 from swmr_cli.interop.choreo.traj import read_traj, reference_samples, sample_at
@@ -22,7 +23,6 @@ from swmr_cli.interop.ros import joint_names, ros_text, stamp
 from swmr_cli.model.build import build_model
 from swmr_cli.model.config import load_config, parse_config
 from swmr_cli.references.samples import resample
-from swmr_cli.simulate import simulate
 
 from .conftest import LAYOUT, ROOT, run_cli
 

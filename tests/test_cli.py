@@ -164,3 +164,75 @@ def test_help_keeps_units() -> None:
     flat = " ".join(out.split())
     for unit in ("[s]", "[m]", "[m/s]", "[rad]", "[rad/s]"):
         assert unit in flat, unit
+
+
+def test_a_heading_in_degrees_gets_a_warning(tmp_path: Path) -> None:
+    """The paper's reference with psi written in degrees: a spin no robot has all along the
+    path, which the warning reads as degrees; the radians reference gets no such warning."""
+    import csv
+    import math
+
+    rows = list(csv.reader((ROOT / "examples" / "paper_bezier.csv").open()))
+    deg = tmp_path / "deg.csv"
+    with deg.open("w", newline="") as fh:
+        csv.writer(fh).writerows(
+            [rows[0], *([r[0], r[1], r[2], repr(float(r[3]) * 180 / math.pi)] for r in rows[1:])]
+        )
+    out = tmp_path / "p.csv"
+    code, text = run_cli(
+        "plan", str(ROOT / "layouts" / "imoro.toml"), "--ref", str(deg), "-o", str(out), "-q"
+    )
+    assert "is psi in degrees?" in " ".join(text.split())
+    code, text = run_cli(
+        "plan",
+        str(ROOT / "layouts" / "imoro.toml"),
+        "--ref",
+        str(ROOT / "examples" / "paper_bezier.csv"),
+        "-o",
+        str(out),
+        "-q",
+    )
+    assert code == 0 and "degrees" not in text
+
+
+def test_ctrl_c_during_a_plan_says_where_and_writes_nothing(tmp_path: Path) -> None:
+    """SIGINT mid-plan: one line naming the period reached and that nothing was written;
+    exit 130 and no output file."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    ref = tmp_path / "long.csv"
+    assert run_cli("ref", "circle", "--duration", "120", "-o", str(ref))[0] == 0
+    out = tmp_path / "plan.csv"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "swmr_cli.cli",
+            "plan",
+            str(ROOT / "layouts" / "imoro.toml"),
+            "--ref",
+            str(ref),
+            "-o",
+            str(out),
+            "-q",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(3.0)  # well into the loop (the import and the first periods)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted at k = " in err and "nothing was written" in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_ref_says_what_it_wrote(tmp_path: Path) -> None:
+    out = tmp_path / "c.csv"
+    code, text = run_cli("ref", "circle", "-o", str(out))
+    assert code == 0 and "wrote" in text and "801 samples" in text
+    code, text = run_cli("ref", "circle", "-o", "-")
+    assert code == 0 and "wrote" not in text and text.startswith("t,x,y,psi")

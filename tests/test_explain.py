@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 import swmr_cli as swmr
+from swmr_cli.closed_loop import simulate
 from swmr_cli.figures.binding import BINDING_USE
 from swmr_cli.figures.explain import relaxed_model
 from swmr_cli.figures.summary import plan_summary
 from swmr_cli.model.build import Model
 from swmr_cli.references.generators import generate, to_csv_text
 from swmr_cli.references.samples import resample
-from swmr_cli.simulate import simulate
 from swmr_cli.status import Status
 from swmr_cli.terms import Trajectory
 

@@ -331,7 +331,7 @@ def test_full_disk_while_committing_a_json_plan(
 
 
 def test_json_plan_never_holds_a_non_finite_number(tmp_path: Path) -> None:
-    from swmr_cli.simulate import Rows
+    from swmr_cli.closed_loop import Rows
 
     rows = Rows(
         k0=0, previous_nu=np.zeros(3), t=np.zeros(1), poses=np.zeros((1, 3)),

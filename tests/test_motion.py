@@ -15,6 +15,7 @@ from swmr_cli.audit.checks import audit
 from swmr_cli.audit.formulas import euler_poses, exact_poses
 from swmr_cli.audit.planfile import load_plan
 from swmr_cli.bench.measures import plan_data
+from swmr_cli.closed_loop import simulate, start_state
 from swmr_cli.expressions import Horizon, nonneg
 from swmr_cli.model.build import Model
 from swmr_cli.planner.stateful import Planner
@@ -23,7 +24,6 @@ from swmr_cli.program.step import build_step
 from swmr_cli.program.structure import build_structure, horizon_for
 from swmr_cli.references.generators import line
 from swmr_cli.references.samples import resample, window
-from swmr_cli.simulate import simulate, start_state
 from swmr_cli.terms import ConstraintTerm, Evaluation, Trajectory
 from tests.conftest import LAYOUT, REF, run_cli
 from tests.test_theorems import Q_W, R_W, TAU, K, make_case, make_model

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from swmr_cli.closed_loop import Simulation, simulate
 from swmr_cli.model.build import Model
 from swmr_cli.references.samples import paper_bezier, resample
-from swmr_cli.simulate import Simulation, simulate
 
 Q = np.array([30.0, 30.0, 1.0])
 R = np.array([0.3, 0.3, 0.3])

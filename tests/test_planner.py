@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swmr_cli.closed_loop import Simulation, simulate
 from swmr_cli.kinematics import wheel_velocities
 from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import parse_config
 from swmr_cli.planner.stateful import Planner
 from swmr_cli.references.samples import paper_bezier, resample
-from swmr_cli.simulate import Simulation, simulate
 
 from .conftest import SlowBackend, check_simulation, fake_clock, imoro_variant, patch_planner
 
@@ -160,9 +160,9 @@ def test_roll_direction_state_follows_the_commands(seed: int) -> None:
     planner's state for its step-1 half-planes) is the sign of its signed speed, and every
     moving wheel points along its velocity. The run starts rolling backward: the wheels point
     against the first velocity."""
+    from swmr_cli.closed_loop import integrate
     from swmr_cli.kinematics import signed_speeds
     from swmr_cli.references.samples import window
-    from swmr_cli.simulate import integrate
 
     rng = np.random.default_rng(seed)
     N = int(rng.integers(3, 7))
@@ -393,8 +393,8 @@ def test_the_check_estimate_leaves_out_the_extensions_tries() -> None:
     try:
         planner = Planner(model, (ref[1, 1:4] - ref[0, 1:4]) / model.tau)
         pose = ref[0, 1:4].copy()
+        from swmr_cli.closed_loop import integrate
         from swmr_cli.references.samples import window
-        from swmr_cli.simulate import integrate
 
         for k in range(12):
             res = planner.step(pose, window(ref, k, model.K))
@@ -409,8 +409,8 @@ def test_a_stop_reports_its_own_cost(imoro: Model) -> None:
     t = np.arange(0.0, 1.5001, imoro.tau)
     s = 0.4 * np.sin(2 * np.pi * t / 1.5)
     ref = np.column_stack([t, s, np.zeros_like(t), np.zeros_like(t)])
+    from swmr_cli.closed_loop import integrate
     from swmr_cli.references.samples import window
-    from swmr_cli.simulate import integrate
 
     planner = Planner(imoro, (ref[1, 1:4] - ref[0, 1:4]) / imoro.tau)
     pose = ref[0, 1:4].copy()

@@ -24,12 +24,12 @@ import pytest
 from typer.testing import CliRunner
 
 from swmr_cli.cli import app
+from swmr_cli.closed_loop import simulate
 from swmr_cli.errors import PluginError
 from swmr_cli.model.build import build_model
 from swmr_cli.model.config import load_config
 from swmr_cli.model.registry import describe, describe_all, find, load, resolve
 from swmr_cli.references.samples import paper_bezier, resample
-from swmr_cli.simulate import simulate
 from swmr_cli.status import Status
 from swmr_cli.terms import ConstraintTerm, LayoutTerm
 
@@ -792,3 +792,20 @@ def test_a_keepout_wall_binds_where_the_reference_runs_into_it(
     assert "it cannot be relaxed: the term defines no relaxed()" in flat
     res = runner.invoke(app, ["check", str(path), str(out)], env=WIDE)
     assert res.exit_code == 0, res.output
+
+
+def test_units_come_from_the_field_not_the_description() -> None:
+    """wheel_acceleration's description ends with "[s]" (a reversal's duration); its unit is
+    the one its field declares."""
+    code, text = run_plugins_json()
+    assert code == 0
+    units = {(p["name"], o["name"]): o["unit"] for p in json.loads(text) for o in p["options"]}
+    assert units[("wheel_acceleration", "max")] == "m/s^2"
+    assert units[("wheel_speed", "max")] == "m/s"
+    assert units[("rectangle", "length")] == "m"
+    assert units[("tracking", "r")] is None  # a weight: no unit declared
+
+
+def run_plugins_json() -> tuple[int, str]:
+    res = runner.invoke(app, ["plugins", "--json"])
+    return res.exit_code, res.output

@@ -30,7 +30,8 @@ ENTRY = "import sys; from swmr_cli.cli import main; sys.argv[0] = 'swmr'; main()
 
 def one_line_error(text: str) -> None:
     assert "Traceback" not in text, text
-    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    # serve's ready line (stderr, before any request) is not an error
+    lines = [ln for ln in text.strip().splitlines() if ln.strip() and "serve: ready:" not in ln]
     assert len(lines) == 1 and lines[0].startswith("error:"), text
 
 

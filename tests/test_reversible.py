@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from swmr_cli.backends import default_backend
+from swmr_cli.closed_loop import simulate
 from swmr_cli.errors import ConfigError
 from swmr_cli.expressions import Horizon
 from swmr_cli.kinematics import signed_speeds, wheel_velocities
@@ -29,7 +30,6 @@ from swmr_cli.program.step import build_step
 from swmr_cli.program.structure import build_structure, horizon_for
 from swmr_cli.references.generators import sweep
 from swmr_cli.references.samples import resample
-from swmr_cli.simulate import simulate
 from swmr_cli.terms import Trajectory
 
 from .conftest import ROOT, check_simulation, run_cli

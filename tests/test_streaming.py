@@ -12,13 +12,13 @@ import pytest
 
 from swmr_cli.audit.checks import audit
 from swmr_cli.audit.planfile import load_plan
+from swmr_cli.closed_loop import Rows, Simulation, blocks, closed_loop, collect, simulate
 from swmr_cli.figures.binding import binding_at
 from swmr_cli.figures.summary import PlanFigures, plan_summary
 from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import load_config
 from swmr_cli.plans.writer import PlanWriter, plan_csv, plan_json, predictions_csv, predictions_path
 from swmr_cli.references.samples import read_reference, resample
-from swmr_cli.simulate import Rows, Simulation, blocks, closed_loop, collect, simulate
 
 from .conftest import LAYOUT, REF, ROOT
 from .conftest import run_cli as run

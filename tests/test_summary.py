@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swmr_cli.closed_loop import Simulation, simulate
 from swmr_cli.figures.binding import binding_at
 from swmr_cli.figures.summary import plan_summary
 from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import load_config
 from swmr_cli.references.generators import generate, to_csv_text
 from swmr_cli.references.samples import resample
-from swmr_cli.simulate import Simulation, simulate
 
 from .conftest import LAYOUT, REF, ROOT, check_simulation, read_plan, run_cli
 

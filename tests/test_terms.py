@@ -7,10 +7,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from swmr_cli.closed_loop import Simulation, simulate
 from swmr_cli.kinematics import wheel_velocities
 from swmr_cli.model.build import Model
 from swmr_cli.references.samples import paper_bezier, resample
-from swmr_cli.simulate import Simulation, simulate
 
 from .conftest import imoro_variant
 

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from scipy.optimize import nnls
 
+from swmr_cli.closed_loop import simulate
 from swmr_cli.model.build import build_model
 from swmr_cli.model.config import parse_config
 from swmr_cli.planner.feasibility import is_feasible
@@ -29,7 +30,6 @@ from swmr_cli.program.iteration import cost_value, decision_vector
 from swmr_cli.program.step import build_step
 from swmr_cli.program.structure import build_structure, horizon_for
 from swmr_cli.references.samples import paper_bezier, resample
-from swmr_cli.simulate import simulate
 
 STEER_RATE = 15.7  # rad/s
 TAU = 0.01  # s

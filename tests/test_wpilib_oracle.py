@@ -18,6 +18,7 @@ wpimath_geometry = pytest.importorskip(
     reason="needs the interop extra (robotpy-wpimath): pip install -e '.[interop]'",
 )
 
+from swmr_cli.closed_loop import Simulation, simulate  # noqa: E402
 from swmr_cli.interop.choreo.traj import read_traj, sample_at  # noqa: E402
 from swmr_cli.interop.choreo.traj_plan import load_traj_plan  # noqa: E402
 from swmr_cli.interop.choreo.traj_write import config_from_layout, traj_text  # noqa: E402
@@ -25,7 +26,6 @@ from swmr_cli.model.build import Model, build_model  # noqa: E402
 from swmr_cli.model.config import load_config, parse_config  # noqa: E402
 from swmr_cli.references.generators import generate  # noqa: E402
 from swmr_cli.references.samples import paper_bezier, resample  # noqa: E402
-from swmr_cli.simulate import Simulation, simulate  # noqa: E402
 
 from .conftest import LAYOUT, ROOT, check_simulation  # noqa: E402
 

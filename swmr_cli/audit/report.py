@@ -9,6 +9,10 @@ import numpy as np
 
 from ..terms import Array
 
+#: Header of :meth:`CheckResult.compact_row`: the terminal table (check and wheel, rows over
+#: the bound, worst value, bound, use, k of the worst row; ``*``: on derived angles).
+COMPACT_COLUMNS: tuple[str, ...] = ("check", "bad", "worst", "bound", "use", "at k")
+
 #: Header of :meth:`Report.rows`.
 #: Checks of the plan's columns against each other (not of a limit): an absolute error.
 CONSISTENCY: frozenset[str] = frozenset({"alignment", "rate_column", "pose"})
@@ -125,6 +129,9 @@ class CheckResult:
             worst, bound, use = num(self.worst), num(self.limit), f"margin {num(self.margin)}"
         else:
             worst, bound = num(self.worst), num(self.limit)
+            if not full and self.worst is not None and self.limit is not None:
+                w, lim = apart(self.worst, self.limit)  # a violation never reads as equal
+                worst, bound = f"{w}{unit}", f"{lim}{unit}"
             use = "-" if self.worst_percent is None else _percent_text(self.worst_percent, full)
         if self.worst is None:
             worst = "-"
@@ -140,6 +147,28 @@ class CheckResult:
             "-" if self.first_violation is None else str(self.first_violation),
         )
 
+    def compact_row(self) -> tuple[str, ...]:
+        """Cells under :data:`COMPACT_COLUMNS`: the terminal table, which fits 80 columns
+        (the kind of bound is the check's: a tolerance for the consistency checks, a limit
+        for the others; every column is in :meth:`row`'s plain table)."""
+        unit = f" {self.unit}" if self.unit else ""
+        name = f"{self.check} {self.wheel}" if self.wheel else self.check
+        if self.derived:
+            name += " *"
+        if self.worst is None or self.limit is None:
+            worst = bound = "-"
+        else:
+            w, lim = apart(self.worst, self.limit)
+            worst, bound = f"{w}{unit}", f"{lim}{unit}"
+        if self.kind == "margin" and self.margin is not None:
+            use = f"margin {_number_text(self.margin, False)}"
+        elif self.kind == "consistency" or self.worst_percent is None:
+            use = "-"
+        else:
+            use = _percent_text(self.worst_percent, False)
+        k = "-" if self.worst_k is None else str(self.worst_k)
+        return (name, str(self.violations), worst, bound, use, k)
+
     def describe(self) -> str:
         """One phrase for the summary line, e.g. ``steering_rate worst 23.1 rad/s (limit 15.7)
         at wheel fl, k = 35``."""
@@ -148,7 +177,7 @@ class CheckResult:
         if self.worst is None or self.limit is None:
             k = self.first_violation
             return f"{self.check} not finite at {where}k = {k}"
-        w, lim = _number_text(self.worst, False), _number_text(self.limit, False)
+        w, lim = apart(self.worst, self.limit)
         if self.kind == "consistency":
             what = f"error {w}{unit} (tolerance {lim})"
         elif self.kind == "margin":
@@ -158,6 +187,18 @@ class CheckResult:
         else:
             what = f"worst {w}{unit} (limit {lim})"
         return f"{self.check} {what} at {where}k = {self.worst_k}"
+
+
+def apart(a: float, b: float, digits: int = 6) -> tuple[str, str]:
+    """Two numbers with enough significant digits (at least ``digits``) that they read
+    differently when they differ (at 6 digits a steering rate of 15.7079633 rad/s against a
+    limit of 15.7079632 reads ``15.708 (limit 15.708)``, hiding the violation); their shortest
+    round-trip forms as the last resort."""
+    for n in range(digits, 18):
+        x, y = f"{a:.{n}g}", f"{b:.{n}g}"
+        if x != y or a == b:
+            return x, y
+    return repr(float(a)), repr(float(b))
 
 
 def _number_text(x: float, full: bool) -> str:

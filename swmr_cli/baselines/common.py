@@ -24,7 +24,7 @@ SUPPORTED_COSTS: tuple[str, ...] = ("tracking",)
 @dataclass(frozen=True)
 class BaselineResult:
     """One control period of a baseline, with the fields of :class:`swmr_cli.planner.StepResult`
-    that :func:`swmr_cli.simulate.simulate` reads.
+    that :func:`swmr_cli.closed_loop.simulate` reads.
 
     Attributes:
         nu: Planned nu^0..nu^K, shape (K+1, 3); nu[1] is the command [m/s, m/s, rad/s].

@@ -16,7 +16,7 @@ SQP_STEPS: dict[str, int] = {"elmpc": 1, "elmpc2": 2}
 
 
 def planner_factory(method: str, iterations: int | None = None) -> Callable[..., Any] | None:
-    """The ``make_planner`` of :func:`swmr_cli.simulate.simulate` for a method (None for
+    """The ``make_planner`` of :func:`swmr_cli.closed_loop.simulate` for a method (None for
     ``proposed``, the default planner).
 
     Args:

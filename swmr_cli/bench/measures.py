@@ -14,11 +14,11 @@ import numpy as np
 from ..audit.checks import audit
 from ..audit.planfile import PlanData
 from ..baselines.factory import SQP_STEPS
+from ..closed_loop import Simulation
 from ..costs.tracking import Tracking
 from ..kinematics import STOP_SPEED, next_angles, steer_rotations
 from ..model.build import Model
 from ..planformat import POSE, VELOCITY, WHEEL_PARTS, wheel_column
-from ..simulate import Simulation
 from ..terms import Array
 from .methods import Config
 

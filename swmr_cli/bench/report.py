@@ -137,7 +137,7 @@ def validate(doc: object) -> list[str]:
 #: Columns of the table and the Markdown report.
 COLUMNS: tuple[str, ...] = (
     "method",
-    "feasible",
+    "solved",
     "median ms",
     "p90 ms",
     "max ms",
@@ -149,6 +149,26 @@ COLUMNS: tuple[str, ...] = (
     "metric (21)",
     "max pos. error [m]",
     "refines",
+)
+
+
+#: The terminal's tables, each under 80 columns: (title, columns of :data:`COLUMNS`). "solved"
+#: says the method had a command it took for feasible in every period (no ``infeasible`` or
+#: ``solver_failed`` status); "violating steps" is what the audit of ``swmr check`` finds in
+#: the executed rows, so a method can say yes to the first and still break limits.
+TABLES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("time per step", ("method", "solved", "median ms", "p90 ms", "max ms", "x proposed")),
+    (
+        "limits (audited executed rows; predicted horizons)",
+        (
+            "method",
+            "violating steps",
+            "worst violation",
+            "predicted cone miss",
+            "predicted steer / limit",
+        ),
+    ),
+    ("tracking", ("method", "metric (21)", "max pos. error [m]", "refines")),
 )
 
 

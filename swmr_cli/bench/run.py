@@ -6,8 +6,8 @@ from collections.abc import Callable, Sequence
 from functools import partial
 
 from ..baselines.factory import planner_factory
+from ..closed_loop import Simulation, simulate
 from ..model.build import Model
-from ..simulate import Simulation, simulate
 from ..terms import Array
 from .measures import MethodResult, _refinability, evaluate, measure
 from .methods import Config, _model_for, configs

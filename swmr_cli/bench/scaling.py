@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from ..closed_loop import Simulation, simulate
 from ..model.build import Model
-from ..simulate import Simulation, simulate
 from ..terms import Array
 from .measures import measure
 from .methods import Config

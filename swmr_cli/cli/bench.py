@@ -6,6 +6,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+from rich import box
+from rich.markup import escape
 from rich.table import Table
 
 from ..errors import ConfigError, ReferenceFileError, SwmrError
@@ -66,9 +68,9 @@ def bench_command(
     """
     from .. import bench
     from ..bench.report import report as bench_report
+    from ..closed_loop import start_state
     from ..outputs import atomic_write_all, check_targets
     from ..references.samples import load_samples
-    from ..simulate import start_state
 
     piped = any(p is not None and is_stdout(p) for p in (output, markdown_path))
     shown = err if piped else out  # with -o - the table goes to stderr
@@ -164,12 +166,15 @@ def _show(
     from .. import bench
 
     if shown.is_terminal:
-        table = Table(title=f"swmr bench: {robot} on {ref}")
-        for col in bench.COLUMNS:
-            table.add_column(col, justify="left" if col == "method" else "right", overflow="fold")
-        for row in bench.table_rows(outcomes):
-            table.add_row(*row)
-        shown.print(table)
+        rows = bench.table_rows(outcomes)
+        for title, cols in bench.TABLES:
+            table = Table(title=f"swmr bench: {robot} on {ref}: {title}", box=box.SIMPLE_HEAD)
+            picks = [bench.COLUMNS.index(c) for c in cols]
+            for col in cols:
+                table.add_column(escape(col), justify="left" if col == "method" else "right")
+            for row in rows:
+                table.add_row(*(row[j] for j in picks))
+            shown.print(table)
     else:
         shown.print(bench.plain_table(outcomes), highlight=False, soft_wrap=True, markup=False)
     for o in outcomes:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich import box
 from rich.markup import escape
 from rich.table import Table
 
@@ -56,7 +57,7 @@ def check(
     """
     from ..audit.checks import audit
     from ..audit.layout_match import check_layout
-    from ..audit.report import TABLE_COLUMNS
+    from ..audit.report import COMPACT_COLUMNS
     from ..plans.formats import read_plan_file
 
     try:
@@ -87,14 +88,19 @@ def check(
         style = "green" if report.ok else "bold red"
         out.print(f"[{style}]{escape(report.summary())}[/]", highlight=False, soft_wrap=True)
         pairs = zip(report.rows(), report.checks, strict=True)
-        rows = [(r, c) for r, c in pairs if every or not c.ok]
+        rows = [c for _, c in pairs if every or not c.ok]
         if rows:
-            table = Table(title=f"{plan_file} against {layout}")
-            for col in TABLE_COLUMNS:
-                table.add_column(col, overflow="fold")
-            for row, res in rows:
+            cells = [c.compact_row() for c in rows]
+            table = Table(
+                title=f"{plan_file} against {layout}", box=box.SIMPLE_HEAD, pad_edge=False
+            )
+            for j, col in enumerate(COMPACT_COLUMNS):  # one line per check, 80 columns
+                table.add_column(col, no_wrap=True, justify="left" if j == 0 else "right")
+            for res, row in zip(rows, cells, strict=True):
                 table.add_row(*(escape(c) for c in row), style=None if res.ok else "bold red")
             out.print(table)
+            if any(c.derived for c in rows):
+                out.print("*: on angles derived from the velocities (no angle column)")
         for note in report.notes:
             out.print(f"note: {escape(one_line(note))}", highlight=False, soft_wrap=True)
     if not report.ok:

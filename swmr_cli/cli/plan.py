@@ -27,8 +27,8 @@ from .options import (
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
 
+    from ..closed_loop import PlanRow
     from ..model.build import Model
-    from ..simulate import PlanRow
 
 
 #: ``--max-error``'s default: the worst position error that passes silently [m].
@@ -116,10 +116,11 @@ def plan_command(
     from ..figures.verdict import plan_verdict
     from ..plans.formats import check_outputs, interop_inputs, plan_format
     from ..plans.run import write_plan
-    from ..references.samples import load_samples
+    from ..references.samples import heading_in_degrees, load_samples
 
     shown = err if is_stdout(output) else out  # the summary table's console
     unwrapped: list[str] = []
+    periods, done = 0, [0]  # the periods, and the last one planned (for what Ctrl-C says)
     try:
         config, model = load(layout)
         model = with_motion(model, plant, prediction)
@@ -141,8 +142,16 @@ def plan_command(
             raise ReferenceFileError(
                 "shorter than one planner.tau; give a longer reference", source=str(ref)
             )
+        degrees = heading_in_degrees(samples, model.spin_ceiling())
         interop = interop_inputs(kind, config, layout, choreo_config)
-        with progress(quiet, samples.shape[0] - 1) as tick:
+        periods = samples.shape[0] - 1
+        with progress(quiet, periods) as bar:
+
+            def tick(k: int, total: int) -> None:
+                done[0] = k
+                if bar is not None:
+                    bar(k, total)
+
             run = write_plan(
                 config,
                 model,
@@ -161,7 +170,15 @@ def plan_command(
             )
     except SwmrError as e:
         raise fail(e) from None
+    except KeyboardInterrupt:
+        warn(
+            f"interrupted at k = {done[0]} of {periods}: nothing was written ({output} is as "
+            "it was)"
+        )
+        raise typer.Exit(code=130) from None
     notes(unwrapped)
+    if degrees:
+        warn(f"{ref}: {degrees}")
     figures = run.figures
     if not quiet:
         table = Table(title=f"{model.name}: {output}")

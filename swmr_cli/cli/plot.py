@@ -34,7 +34,7 @@ def plot_cmd(
 ) -> None:
     """Draw a plan (path, steering, wheel speeds, tracking error) or a bench comparison.
 
-    Needs matplotlib: pip install "swmr[plot]". Steps that swmr check flags are marked red.
+    Needs matplotlib: pip install "swmr\\[plot]". Steps that swmr check flags are marked red.
     """
     from ..figures.plot import plot
 

@@ -6,10 +6,11 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 
-from ..errors import ConfigError, SwmrError
-from ..outputs import atomic_write
-from .app import app, fail
+from ..errors import ConfigError, SwmrError, quoted
+from ..outputs import atomic_write, is_stdout
+from .app import app, fail, out
 from .options import (
     ReplaceReadOnlyOption,
 )
@@ -143,3 +144,11 @@ def ref_cmd(
         if e.field and e.field not in ("NAME", "--output") and not e.field.startswith("--"):
             e.field = "--" + e.field.replace("_", "-")
         raise fail(e) from None
+    if not is_stdout(output):  # with -o - standard output holds only the CSV
+        span = float(data[-1, 0] - data[0, 0])
+        out.print(
+            f"wrote {escape(quoted(output))} ({name}: {data.shape[0]} samples over {span:g} s); "
+            f"try: swmr plan LAYOUT.toml --ref {escape(quoted(output))}",
+            highlight=False,
+            soft_wrap=True,
+        )

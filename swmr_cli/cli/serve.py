@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 
 from ..errors import OutputError, SwmrError
-from .app import app, fail, notes
+from .app import app, err, fail, notes
 from .options import (
     NO_UNWRAP_HELP,
     load,
@@ -68,7 +68,7 @@ def serve_cmd(
     if isinstance(sys.stdin, io.TextIOWrapper):
         sys.stdin.reconfigure(errors="replace")
     try:
-        serve(model, samples, sys.stdin, sys.stdout, budget=budget_ms != 0)
+        serve(model, samples, sys.stdin, sys.stdout, budget=budget_ms != 0, ready=_ready)
     except BrokenPipeError:  # the client closed our stdout: it is gone, as at end of input
         _stdout_gone()
     except OSError as e:  # a full device, a lost terminal: say so once, on stderr
@@ -85,3 +85,8 @@ def _stdout_gone() -> None:
     error about the same lost output."""
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, sys.stdout.fileno())
+
+
+def _ready(line: str) -> None:
+    """The ready line, on stderr (stdout carries only answers)."""
+    err.print(f"swmr serve: {line}", highlight=False, soft_wrap=True, markup=False)

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Annotated
 
 import numpy as np
 from pydantic import PositiveFloat
 
 from ..expressions import Affine, Cone, Horizon, soc, soc_batch
-from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory
+from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory, Unit
 
 
 class AccelerationOptions(TermOptions):
@@ -19,7 +20,7 @@ class AccelerationOptions(TermOptions):
             [m/s^2, rad/s^2].
     """
 
-    max: PositiveFloat
+    max: Annotated[PositiveFloat, Unit("m/s^2|rad/s^2")]
 
 
 class Acceleration(ConstraintTerm):

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Annotated
 
 import numpy as np
 from pydantic import PositiveFloat, model_validator
 
 from ..expressions import Affine, Cone, Horizon, nonneg, soc, soc_batch
-from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory
+from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory, Unit
 
 
 class ChassisVelocityOptions(TermOptions):
@@ -20,9 +21,9 @@ class ChassisVelocityOptions(TermOptions):
         angular: Bound on |omega| [rad/s].
     """
 
-    max: PositiveFloat | None = None
-    linear: PositiveFloat | None = None
-    angular: PositiveFloat | None = None
+    max: Annotated[PositiveFloat, Unit("m/s|rad/s")] | None = None
+    linear: Annotated[PositiveFloat, Unit("m/s")] | None = None
+    angular: Annotated[PositiveFloat, Unit("rad/s")] | None = None
 
     @model_validator(mode="after")
     def _one_limit(self) -> ChassisVelocityOptions:

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Annotated
 
 import numpy as np
 from pydantic import PositiveFloat
 
 from ..expressions import Affine, Cone, Horizon, soc, soc_batch
-from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory
+from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory, Unit
 
 
 class WheelAccelerationOptions(TermOptions):
@@ -19,7 +20,7 @@ class WheelAccelerationOptions(TermOptions):
             steering) can deliver [m/s^2]. A drive reversal from +v to -v needs 2 v / max [s].
     """
 
-    max: PositiveFloat
+    max: Annotated[PositiveFloat, Unit("m/s^2")]
 
 
 class WheelAcceleration(ConstraintTerm):

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Annotated
 
 import numpy as np
 from pydantic import PositiveFloat
 
 from ..expressions import Affine, Cone, Horizon, soc, soc_batch
-from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory
+from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory, Unit
 
 
 class WheelSpeedOptions(TermOptions):
@@ -18,7 +19,7 @@ class WheelSpeedOptions(TermOptions):
         max: Largest ground speed of any wheel [m/s].
     """
 
-    max: PositiveFloat
+    max: Annotated[PositiveFloat, Unit("m/s")]
 
 
 class WheelSpeed(ConstraintTerm):

@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from ..expressions import Horizon, Square
-from ..terms import CostTerm, TermOptions
+from ..terms import CostTerm, TermOptions, Unit
 
 Weight = Annotated[float, Field(ge=0.0)]
 
@@ -22,7 +22,7 @@ class TrackingOptions(TermOptions):
         r: Diagonal of R, weights of the increment u^k (vx, vy, omega).
     """
 
-    q: tuple[Weight, Weight, Weight] = (30.0, 30.0, 1.0)
+    q: Annotated[tuple[Weight, Weight, Weight], Unit("1/m^2, 1/m^2, 1/rad^2")] = (30.0, 30.0, 1.0)
     r: tuple[Weight, Weight, Weight] = (0.3, 0.3, 0.3)
 
 

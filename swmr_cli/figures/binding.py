@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from ..closed_loop import Rows, Simulation
 from ..model.build import Model
-from ..simulate import Rows, Simulation
 from ..terms import Array, Trajectory
 
 #: The core's steering-rate limit, as the explanation of binding limits names it.

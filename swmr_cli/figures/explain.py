@@ -6,9 +6,9 @@ import math
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from ..closed_loop import PlanRow, blocks
 from ..errors import plugin_call
 from ..model.build import Model
-from ..simulate import PlanRow, blocks
 from ..terms import ConstraintTerm
 from .summary import PlanFigures
 

@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
+from ..closed_loop import Rows, Simulation
 from ..costs.tracking import Tracking
 from ..model.build import Model
-from ..simulate import Rows, Simulation
 from ..status import First, Status
 from ..terms import Array
 from .binding import BINDING_USE, BindingTable, LimitUse, Origin, _fraction, _most_used, _uses

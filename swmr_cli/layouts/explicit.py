@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from ..model.config import Wheel
-from ..terms import LayoutTerm, TermOptions
+from ..terms import LayoutTerm, TermOptions, Unit
 
 
 class ExplicitOptions(TermOptions):
@@ -13,7 +15,7 @@ class ExplicitOptions(TermOptions):
         wheels: One entry per wheel with ``name`` and ``position`` [m].
     """
 
-    wheels: list[Wheel]
+    wheels: Annotated[list[Wheel], Unit("m")]
 
 
 class Explicit(LayoutTerm):

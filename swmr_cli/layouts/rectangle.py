@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from pydantic import PositiveFloat
 
-from ..terms import LayoutTerm, TermOptions
+from ..terms import LayoutTerm, TermOptions, Unit
 
 
 class RectangleOptions(TermOptions):
@@ -15,8 +17,8 @@ class RectangleOptions(TermOptions):
         width: Track along y (left) [m].
     """
 
-    length: PositiveFloat
-    width: PositiveFloat
+    length: Annotated[PositiveFloat, Unit("m")]
+    width: Annotated[PositiveFloat, Unit("m")]
 
 
 class Rectangle(LayoutTerm):

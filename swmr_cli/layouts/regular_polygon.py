@@ -7,7 +7,7 @@ from typing import Annotated
 
 from pydantic import Field, PositiveFloat
 
-from ..terms import LayoutTerm, TermOptions
+from ..terms import LayoutTerm, TermOptions, Unit
 
 
 class RegularPolygonOptions(TermOptions):
@@ -20,8 +20,8 @@ class RegularPolygonOptions(TermOptions):
     """
 
     count: Annotated[int, Field(ge=2, le=64)]
-    radius: PositiveFloat
-    phase: Annotated[float, Field(allow_inf_nan=False)] = 0.0
+    radius: Annotated[PositiveFloat, Unit("m")]
+    phase: Annotated[float, Field(allow_inf_nan=False), Unit("rad")] = 0.0
 
 
 class RegularPolygon(LayoutTerm):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -154,6 +155,34 @@ class Model:
     def _blamer(self, kind: str, index: int) -> Callable[[str], PluginError]:
         """:meth:`blame` for one term, as :func:`~swmr_cli.errors.plugin_call` takes it."""
         return lambda problem: self.blame(kind, index, problem)
+
+    def spin_ceiling(self) -> float:
+        """The fastest turn in place [rad/s], either way round, every constraint term allows
+        (held over a period, bisected on the terms' own evaluations); inf when no term
+        bounds it.
+        For warnings only (a reference in degrees): the planner never relies on it."""
+        from ..terms import Trajectory
+
+        def allowed(omega: float) -> bool:  # either way round
+            for spin in (omega, -omega):
+                nu = np.array([[0.0, 0.0, spin]])
+                traj = Trajectory(nu, np.zeros((1, 3)), np.zeros((1, 3)), self.positions, self.tau)
+                if all(
+                    float(np.max(ev.used)) <= ev.limit
+                    for index in range(len(self.constraints))
+                    for ev in self.evaluate(index, traj)
+                ):
+                    return True
+            return False
+
+        hi = 1e3  # bounds.MAX_SPEED [rad/s]
+        if allowed(hi) or not allowed(0.0):  # nothing bounds it, or the terms say nothing
+            return math.inf
+        lo = 0.0
+        for _ in range(30):  # 1e3 / 2^30: far below any spin that matters here
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if allowed(mid) else (lo, mid)
+        return lo
 
     def with_settings(self, **changes: object) -> Model:
         """A copy with some settings replaced (e.g. ``K``, ``max_iterations``, ``rho``).

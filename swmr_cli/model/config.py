@@ -126,13 +126,13 @@ class PlannerSettings(Strict):
         tau: Control period and prediction step [s].
         horizon: K, steps in the horizon.
         max_iterations: Most contraction iterations per control period.
-        rho: Proximal weight of eq. (17); the default was chosen by measurement (README).
+        rho: Proximal weight of eq. (17); the default was chosen by measurement (docs/theory.md).
         tolerance: Stop iterating when ||u_(m+1) - u_(m)|| falls below this.
         time_budget_ms: Wall-clock budget per control period [ms]; the best feasible iterate so
             far is returned when it runs out (anytime property of Theorem 2).
         contraction: Convex subset of the steering cones for steps 2..K in each subproblem:
             ``ball`` (Prop. 1) or ``cone`` (the second-order cone tangent at the iterate,
-            which does not bound the step); see the README's "Converging faster".
+            which does not bound the step); see docs/theory.md.
         step_extension: Longest step tried along each accepted answer's direction, in units
             of that answer's step (the exact minimiser of g on the ray, if the exact check
             passes there); 1 turns it off.
@@ -144,7 +144,7 @@ class PlannerSettings(Strict):
         prediction: The tracking cost's pose prediction: ``first_order`` (eq. 19, the heading
             frozen at psi(t_0)) or ``exact`` (the plant's integrator along the iterate's
             headings, re-linearised every iteration); the default was chosen by measurement
-            (README, "Exact SE(2) motion").
+            (docs/theory.md).
     """
 
     tau: PositiveFloat = 0.01

@@ -156,7 +156,7 @@ class OptionInfo:
         value: The default itself (None when required), for JSON.
         required: Whether the option must be given.
         description: Its line in the options model's docstring (``Attributes:``), plain text.
-        unit: The unit that description ends with in brackets (``[m/s]`` -> ``m/s``), or None.
+        unit: The unit the field declares (``Annotated[float, Unit("m/s")]``), or None.
     """
 
     name: str
@@ -262,10 +262,21 @@ def attribute_docs(cls: object) -> dict[str, str]:
     return {k: plain_text(v) for k, v in out.items()}
 
 
-def _unit(description: str) -> str | None:
-    """The bracketed unit at the end of an option's description: ``... [m/s].`` -> ``m/s``."""
-    m = re.search(r"\[([^\[\]]+)\]\.?$", description.strip())
-    return m.group(1) if m else None
+def _unit(info: Any) -> str | None:
+    """The unit a field declares with :class:`swmr_cli.terms.Unit` in its annotation (also
+    inside an ``X | None``), or None."""
+    from ..terms import Unit
+
+    found = [m.symbol for m in getattr(info, "metadata", ()) if isinstance(m, Unit)]
+    stack = [info.annotation]
+    while stack and not found:
+        tp = stack.pop()
+        if get_origin(tp) is Annotated:
+            found = [m.symbol for m in get_args(tp)[1:] if isinstance(m, Unit)]
+            stack.append(get_args(tp)[0])
+        elif get_origin(tp) in (Union, UnionType):
+            stack.extend(get_args(tp))
+    return found[0] if found else None
 
 
 def _json_value(value: object) -> object:
@@ -306,7 +317,7 @@ def describe(found: Found, base: type | None = None) -> PluginInfo:
                 None if required else _json_value(info.default),
                 required,
                 text,
-                _unit(text),
+                _unit(info),
             )
         )
     return PluginInfo(found, plain_text(doc[0]) if doc else "", tuple(opts), None)

@@ -26,7 +26,7 @@ def subproblem_options(tolerance: float = SOLVER_TOLERANCE) -> SolverOptions:
     Every answer is re-checked exactly in float64 and backed off if needed, so the KKT
     refinement need not go to 1e-13: 1e-8 keeps the same interior-point iterations and answer
     on the paper scenario and saves about a fifth of the solve time. The layout's
-    ``[planner] solver_tolerance`` (default 1e-6; the README measures 1e-4) sets the rest.
+    ``[planner] solver_tolerance`` (default 1e-6) sets the rest.
     No presolve: the pattern must stay fixed for ``update``.
     """
     return SolverOptions(tolerance=tolerance, refinement_tolerance=1e-8, presolve=False)

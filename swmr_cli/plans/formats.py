@@ -7,12 +7,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from ..closed_loop import Simulation
 from ..errors import ConfigError
 from ..model.build import Model
 from ..model.config import Config
 from ..outputs import check_targets, is_stdout
 from ..planformat import EXTENSIONS, PlanFormat
-from ..simulate import Simulation
 from .writer import predictions_path
 
 

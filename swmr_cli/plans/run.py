@@ -13,13 +13,13 @@ from typing import Any
 
 import numpy as np
 
+from ..closed_loop import PlanRow, blocks, closed_loop, collect
 from ..errors import SwmrError
 from ..figures.summary import PlanFigures, Stops
 from ..model.build import Model
 from ..model.config import Config
 from ..outputs import atomic_write_all
 from ..planformat import PlanFormat
-from ..simulate import PlanRow, blocks, closed_loop, collect
 from .formats import interop_text
 from .header import plan_header
 from .writer import PlanWriter, predictions_csv, predictions_path

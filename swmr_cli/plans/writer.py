@@ -16,10 +16,10 @@ from typing import Any, TextIO, cast
 
 import numpy as np
 
+from ..closed_loop import Rows, Simulation
 from ..errors import OutputError
 from ..outputs import STDOUT, _rename_all, _Temp, _write_error, atomic_write, is_stdout
 from ..planformat import PLAN_VERSION, PREDICTION_COLUMNS, VERSION_KEY, plan_columns
-from ..simulate import Rows, Simulation
 
 
 def _numbers(rows: Rows) -> list[list[float]]:

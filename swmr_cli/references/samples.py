@@ -250,3 +250,26 @@ def load_samples(
     except ReferenceFileError as e:
         e.source = e.source or str(path)
         raise
+
+
+def heading_in_degrees(samples: Array, spin_ceiling: float) -> str | None:
+    """A warning when a reference's heading turns so fast all along that it reads as degrees:
+    its turn rate beyond three times what the robot can spin (``spin_ceiling`` [rad/s], e.g.
+    from its wheel-speed limit) in nine of ten periods, and within it once read as degrees.
+
+    Args:
+        samples: The reference on the planner's grid, rows (t, x, y, psi).
+    """
+    if samples.shape[0] < 3 or not math.isfinite(spin_ceiling) or spin_ceiling <= 0.0:
+        return None
+    rate = np.abs(np.diff(samples[:, 3]) / np.diff(samples[:, 0]))
+    if float(np.mean(rate > 3.0 * spin_ceiling)) < 0.9:
+        return None
+    median = float(np.median(rate))
+    if not median * math.pi / 180.0 <= spin_ceiling:
+        return None
+    return (
+        f"the reference's heading turns at a median {median:.4g} rad/s, beyond what the robot "
+        f"can spin ({spin_ceiling:.4g} rad/s) in {100 * float(np.mean(rate > spin_ceiling)):.0f} "
+        "% of its periods: is psi in degrees? swmr reads radians (multiply by pi/180)"
+    )

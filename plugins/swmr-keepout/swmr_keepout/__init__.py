@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from swmr_cli.expressions import Cone, Horizon, nonneg
-from swmr_cli.terms import ConstraintTerm, Evaluation, TermOptions, Trajectory
+from swmr_cli.terms import ConstraintTerm, Evaluation, TermOptions, Trajectory, Unit
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 
@@ -21,7 +21,7 @@ class KeepInOptions(TermOptions):
         half_planes: Rows (a_x, a_y, c): the centre (x, y) must satisfy a_x x + a_y y <= c [m].
     """
 
-    half_planes: Annotated[list[tuple[Finite, Finite, Finite]], Field(min_length=1)]
+    half_planes: Annotated[list[tuple[Finite, Finite, Finite]], Field(min_length=1), Unit("m")]
 
 
 class KeepIn(ConstraintTerm):
