@@ -156,9 +156,9 @@ typedef struct {
     idx n, m, nnz;
     /* sizes of the core: variables, equality rows, cone rows, KKT order (nr + pe) */
     idx nr, pe, mc, nk;
-    idx nblk, ncols, nvals, npairs, ngath, neq, npr, nenv;
+    idx nblk, ncone, ncols, nvals, npairs, ngg, ngath, neq, npr, nenv;
     idx ps, nE, nB; /* substitution: substituted variables (0: none), E and B gathers */
-    idx maxblk;     /* largest block (rows x cols), for its dense scaled copy */
+    idx maxblk;     /* largest block (rows x cols, or cones x cols), for its scaled copy */
     double nu;      /* degree of the cone: nonnegative rows + second-order cones */
     int has_P;      /* P_r has a nonzero (else the LP start of ECOS is used) */
 
@@ -169,8 +169,9 @@ typedef struct {
     idx max_iter, refine_max;
 
     /* structure (copied from Python at construction) */
-    idx *blk_kind, *blk_row0, *blk_nrows;            /* nblk */
-    idx *blk_coloff, *blk_valoff, *blk_pairoff;      /* nblk + 1 */
+    idx *blk_kind, *blk_dim, *blk_k, *blk_row0, *blk_cone0; /* nblk */
+    idx *blk_t0; /* nblk: the SOCs' first rows (t) have entries; 0: norm balls */
+    idx *blk_coloff, *blk_valoff, *blk_pairoff, *blk_ggoff; /* nblk + 1 */
     idx *blk_cols, *blk_pairs;                       /* ncols, npairs */
     idx *gath_src, *gath_dst;                        /* ngath: A.data index, block slot */
     idx *eq_src, *eq_row, *eq_col, *eq_env;          /* neq */
@@ -188,6 +189,8 @@ typedef struct {
     /* the core's numbers */
     double *blkval, *eqval, *prval, *qc, *bc; /* nvals, neq, npr, nr, pe + mc */
     double *gh;                               /* nr: G' W^-2 h at the current scaling */
+    double *blk_gg; /* ngg: G1'G1 of each norm ball (rows 1.., at these numbers) */
+    double *Gx, *Gx1, *Gx2; /* mc: G x (kept up to date), G x1, the corrector's G x2 */
     double normq, normb;
 
     /* substitution work */
@@ -196,15 +199,18 @@ typedef struct {
 
     /* KKT */
     double *env_base, *env_kkt, *env_fac, *dsign; /* nenv x3, nk */
+    double *dinv;                                 /* nk: inverse pivots of env_fac */
+    int refine_now;                               /* this factorisation needs refinement */
+    int dense;                                    /* the envelope is the full lower triangle */
     double *kr, *ks, *kt;                         /* nk: rhs, solution, residual work */
 
     /* iterates and directions (length big = max(nr, pe + mc, ps, nk)) */
     double *x, *z, *s, *dx, *dz, *ds, *x1, *z1, *x2, *z2, *rx, *rz, *Px, *tx, *tmp;
     /* per cone row (mc): scaling, scaled point, and the direction's scaled parts */
     double *wv, *aux, *lam, *linv, *u, *dst, *dzt, *bzc;
-    /* per block: SOC scaling constants (eta, 1/eta, 1/(1+w0), gamma of lam, 1/(1+lbar0),
-     * 1/lam0, 1/det(lam)) */
-    double *b_eta, *b_ieta, *b_c1, *b_lg, *b_lc1, *b_il0, *b_idet;
+    /* per SOC: scaling constants (eta, 1/eta, 1/(1+w0), gamma of lam, 1/(1+lbar0), 1/lam0,
+     * 1/det(lam)) */
+    double *c_eta, *c_ieta, *c_c1, *c_lg, *c_lc1, *c_il0, *c_idet;
     double *ghat;     /* maxblk */
     double *sc1, *scr[3]; /* mc each: scratch of blocks over MAXD rows */
     double tau, kappa;
@@ -298,14 +304,16 @@ INLINE double soc_step(const double *lbar, double lg, double lc1, const double *
 /* ------------------------------------------------------------------------------------------ */
 /* Passes over the cone blocks                                                                  */
 /*                                                                                              */
-/* Every per-block function takes the block's row count D last and is instantiated for        */
-/* D = 1..8 by BLOCK_DISPATCH (a literal D lets the compiler unroll the row loops and keep     */
-/* the block's rows in registers; the planner's cones have 3 to 5 rows) with a generic copy    */
-/* for larger blocks, whose local arrays then come from the workspace's scratch. A block's     */
-/* values are its dense column-major D x C box of A (zero-filled before every gather).         */
+/* A block is a group of k cones of one kind and dimension D that touch the same columns: k   */
+/* SOCs of dimension D, or k nonnegative rows (D = 1). Its k D rows are consecutive in the     */
+/* core's row order (Python orders them so) and its values are the dense column-major          */
+/* (k D) x C box of A (zero-filled before every gather), so a column's entries over the whole  */
+/* group are contiguous: one load of x and one scatter per column serve the group. Per-cone   */
+/* work is instantiated for D = 1..8 by BLOCK_DISPATCH (a literal D lets the compiler unroll   */
+/* the cone's row loops) with a generic copy for larger cones.                                 */
 /* ------------------------------------------------------------------------------------------ */
 
-#define MAXD 8 /* blocks up to this many rows use stack arrays */
+#define MAXD 8 /* cones up to this dimension use stack scratch */
 
 #define BLOCK_DISPATCH(R, F, ...)                                                              \
     switch (R) {                                                                               \
@@ -335,78 +343,80 @@ INLINE double soc_step(const double *lbar, double lg, double lc1, const double *
     }
 
 #define BLOCK_VARS(w, b)                                                                       \
-    const idx r0 = (w)->blk_row0[b];                                                           \
+    const idx r0 = (w)->blk_row0[b], k = (w)->blk_k[b], cone0 = (w)->blk_cone0[b];           \
     const idx C = (w)->blk_coloff[(b) + 1] - (w)->blk_coloff[b];                               \
     const idx *cols = (w)->blk_cols + (w)->blk_coloff[b];                                      \
     const double *G = (w)->blkval + (w)->blk_valoff[b];                                        \
     const int soc = (w)->blk_kind[b] == CONE_SOC;                                              \
+    const int sk = soc && !(w)->blk_t0[b]; /* norm balls: each cone's first row is empty */    \
     (void)r0;                                                                                  \
+    (void)k;                                                                                   \
+    (void)cone0;                                                                               \
     (void)C;                                                                                   \
     (void)cols;                                                                                \
     (void)G;                                                                                   \
-    (void)soc
+    (void)soc;                                                                                 \
+    (void)sk
 
-/* o = G_b v (o: D entries) */
+/* A dot product with two accumulators (long, variable-length vectors). */
+INLINE double dot2(const double *a, const double *b, idx n) {
+    double s0 = 0.0, s1 = 0.0;
+    idx i = 0;
+    for (; i + 1 < n; i += 2) {
+        s0 += a[i] * b[i];
+        s1 += a[i + 1] * b[i + 1];
+    }
+    if (i < n) s0 += a[i] * b[i];
+    return s0 + s1;
+}
+
+/* o = G_b v (o: the block's NR rows) */
 INLINE void blk_gx(const double *G, const idx *cols, idx C, const double *v, double *o,
-                   const idx D) {
-    for (idx i = 0; i < D; i++) o[i] = 0.0;
+                   idx NR) {
+    for (idx i = 0; i < NR; i++) o[i] = 0.0;
     for (idx c = 0; c < C; c++) {
         double xc = v[cols[c]];
-        const double *g = G + c * D;
-        for (idx i = 0; i < D; i++) o[i] += g[i] * xc;
+        const double *g = G + c * NR;
+        for (idx i = 0; i < NR; i++) o[i] += g[i] * xc;
     }
 }
 
-/* out[cols] += G_b' t */
+/* out[cols] += G_b' t (t: the block's NR rows) */
 INLINE void blk_gtx(const double *G, const idx *cols, idx C, const double *t, double *out,
-                    const idx D) {
-    for (idx c = 0; c < C; c++) out[cols[c]] += dot(G + c * D, t, D);
+                    idx NR) {
+    for (idx c = 0; c < C; c++) out[cols[c]] += dot2(G + c * NR, t, NR);
 }
 
-/* o = W^-2 v on block b (o may alias v). */
-INLINE void blk_w2inv(const Workspace *w, idx b, int soc, idx r0, const double *v, double *o,
-                      const idx D) {
-    if (soc) {
-        soc_W2inv(w->wv + r0, w->b_ieta[b], v, o, D);
-    } else {
-        const double *ac = w->aux + r0;
-        for (idx i = 0; i < D; i++) o[i] = v[i] * ac[i] * ac[i];
-    }
-}
-
-/* o = W v on block b (o may alias v). */
-INLINE void blk_w(const Workspace *w, idx b, int soc, idx r0, const double *v, double *o,
-                  const idx D) {
-    if (soc) {
-        soc_W(w->wv + r0, w->b_eta[b], w->b_c1[b], v, o, D);
-    } else {
-        const double *wc = w->wv + r0;
-        for (idx i = 0; i < D; i++) o[i] = v[i] * wc[i];
-    }
-}
-
-/* Scratch of D entries: a stack array for D <= MAXD, else the workspace's (k = 0, 1, 2). */
-#define SCRATCH(name, k, D) double name##_s[MAXD], *name = (D) <= MAXD ? name##_s : (w)->scr[k]
-
-/* The NT scaling of block b at (s, z) (its rows; both strictly inside). Nonnegative rows:
- * wv = sqrt(s/z), aux = 1/wv, lam = sqrt(s z), linv = 1/lam. SOC: wv = w-bar, aux = lam/|lam|
- * (lbar), lam = W z = W^-1 s, and the block's constants. Returns 0 if not inside. */
-INLINE int blk_scale(Workspace *w, idx b, int soc, idx r0, const double *s, const double *z,
-                     const idx D) {
-    const double *sc = s + r0, *zc = z + r0;
-    double *wc = w->wv + r0, *ac = w->aux + r0, *lc = w->lam + r0;
+/* o = W^-2 v on block b's rows (v, o: block-local; o may alias v). */
+INLINE void blk_w2inv(const Workspace *w, idx b, const double *v, double *o, const idx D) {
+    BLOCK_VARS(w, b);
     if (!soc) {
-        double *li = w->linv + r0;
-        for (idx i = 0; i < D; i++) {
-            if (!(sc[i] > 0.0) || !(zc[i] > 0.0)) return 0;
-            double l = sqrt(sc[i] * zc[i]);
-            lc[i] = l;
-            li[i] = 1.0 / l;
-            wc[i] = l / zc[i];
-            ac[i] = l / sc[i];
-        }
-        return 1;
+        const double *ac = w->aux + r0;
+        for (idx i = 0; i < k; i++) o[i] = v[i] * ac[i] * ac[i];
+        return;
     }
+    for (idx j = 0; j < k; j++)
+        soc_W2inv(w->wv + r0 + j * D, w->c_ieta[cone0 + j], v + j * D, o + j * D, D);
+}
+
+/* o = W v on block b's rows (block-local; o may alias v). */
+INLINE void blk_w(const Workspace *w, idx b, const double *v, double *o, const idx D) {
+    BLOCK_VARS(w, b);
+    if (!soc) {
+        const double *wc = w->wv + r0;
+        for (idx i = 0; i < k; i++) o[i] = v[i] * wc[i];
+        return;
+    }
+    for (idx j = 0; j < k; j++)
+        soc_W(w->wv + r0 + j * D, w->c_eta[cone0 + j], w->c_c1[cone0 + j], v + j * D, o + j * D,
+              D);
+}
+
+/* The NT scaling of one SOC (rows sc, zc; constants of cone c) at (s, z), both strictly
+ * inside: wv = w-bar, aux = lam / |lam| (lbar), lam = W z = W^-1 s. 0 if not inside. */
+INLINE int soc_scale(Workspace *w, idx c, idx row, const double *sc, const double *zc,
+                     const idx D) {
+    double *wc = w->wv + row, *ac = w->aux + row, *lc = w->lam + row;
     double sd = soc_det(sc, D), zd = soc_det(zc, D);
     if (!(sd > 0.0) || !(zd > 0.0)) return 0;
     double isd = 1.0 / sd, izd = 1.0 / zd;
@@ -423,48 +433,95 @@ INLINE int blk_scale(Workspace *w, idx b, int soc, idx r0, const double *s, cons
     }
     for (idx i = 0; i < D; i++) lc[i] = root * ac[i];
     double eta = sqrt(sd * izd);
-    w->b_eta[b] = eta;
-    w->b_ieta[b] = 1.0 / eta;
-    w->b_c1[b] = 1.0 / (1.0 + wc[0]);
-    w->b_lg[b] = root;
-    w->b_lc1[b] = 1.0 / (1.0 + g);
-    w->b_il0[b] = 1.0 / lc[0];
-    w->b_idet[b] = 1.0 / (sd * zd);
+    w->c_eta[c] = eta;
+    w->c_ieta[c] = 1.0 / eta;
+    w->c_c1[c] = 1.0 / (1.0 + wc[0]);
+    w->c_lg[c] = root;
+    w->c_lc1[c] = 1.0 / (1.0 + g);
+    w->c_il0[c] = 1.0 / lc[0];
+    w->c_idet[c] = izd * isd;
     return 1;
 }
 
-/* Scaled Gram of block b, (W^-1 G_b)'(W^-1 G_b), added into the envelope K. */
-INLINE void blk_gram(const Workspace *w, idx b, double *K, const idx D) {
+/* The NT scaling of block b at (s, z) (cone rows). Nonnegative rows: wv = sqrt(s/z),
+ * aux = 1/wv, lam = sqrt(s z), linv = 1/lam. Returns 0 if an iterate is not inside. */
+INLINE int blk_scale(Workspace *w, idx b, const double *s, const double *z, const idx D) {
+    BLOCK_VARS(w, b);
+    const double *sc = s + r0, *zc = z + r0;
+    if (!soc) {
+        double *wc = w->wv + r0, *ac = w->aux + r0, *lc = w->lam + r0, *li = w->linv + r0;
+        for (idx i = 0; i < k; i++) {
+            if (!(sc[i] > 0.0) || !(zc[i] > 0.0)) return 0;
+            double l = sqrt(sc[i] * zc[i]);
+            lc[i] = l;
+            li[i] = 1.0 / l;
+            wc[i] = l / zc[i];
+            ac[i] = l / sc[i];
+        }
+        return 1;
+    }
+    for (idx j = 0; j < k; j++)
+        if (!soc_scale(w, cone0 + j, r0 + j * D, sc + j * D, zc + j * D, D)) return 0;
+    return 1;
+}
+
+/* Scaled Gram of block b, sum over its cones of (W^-1 G)'(W^-1 G), added into K. */
+INLINE void blk_gram(Workspace *w, idx b, double *K, const idx D) {
     BLOCK_VARS(w, b);
     if (C == 0) return;
+    const idx NR = k * D, np = C * (C + 1) / 2;
     const idx *pairs = w->blk_pairs + w->blk_pairoff[b];
     double *H = w->ghat;
+    if (sk) {
+        /* norm balls (first rows empty): with W-bar^-2 = 2 Jw (Jw)' - J, each cone's
+         * G'W^-2 G = eta^-2 (G1'G1 + 2 t t'), t = G1'w1: a sum of PSD terms (no
+         * cancellation), G1'G1 computed once per solve (blk_gg, cone-major) */
+        const double *gg = w->blk_gg + w->blk_ggoff[b];
+        for (idx j = 0; j < k; j++) {
+            const double *wc = w->wv + r0 + j * D;
+            for (idx c = 0; c < C; c++) H[j * C + c] = dot(G + c * NR + j * D + 1, wc + 1, D - 1);
+        }
+        idx p = 0;
+        for (idx a = 0; a < C; a++)
+            for (idx c = a; c < C; c++, p++) {
+                double acc = 0.0;
+                for (idx j = 0; j < k; j++) {
+                    double f = w->c_ieta[cone0 + j];
+                    acc += f * f * (gg[j * np + p] + 2.0 * H[j * C + a] * H[j * C + c]);
+                }
+                K[pairs[p]] += acc;
+            }
+        return;
+    }
     if (soc) {
-        const double *wc = w->wv + r0;
-        double ie = w->b_ieta[b], c1 = w->b_c1[b];
-        for (idx c = 0; c < C; c++) soc_Winv(wc, ie, c1, G + c * D, H + c * D, D);
+        for (idx c = 0; c < C; c++)
+            for (idx j = 0; j < k; j++) {
+                idx cj = cone0 + j;
+                soc_Winv(w->wv + r0 + j * D, w->c_ieta[cj], w->c_c1[cj], G + c * NR + j * D,
+                         H + c * NR + j * D, D);
+            }
     } else {
         const double *ac = w->aux + r0;
         for (idx c = 0; c < C; c++)
-            for (idx i = 0; i < D; i++) H[c * D + i] = G[c * D + i] * ac[i];
+            for (idx i = 0; i < NR; i++) H[c * NR + i] = G[c * NR + i] * ac[i];
     }
     idx p = 0;
     for (idx a = 0; a < C; a++) {
-        const double *ha = H + a * D;
-        for (idx c = a; c < C; c++) K[pairs[p++]] += dot(ha, H + c * D, D);
+        const double *ha = H + a * NR;
+        for (idx c = a; c < C; c++) K[pairs[p++]] += dot2(ha, H + c * NR, NR);
     }
 }
 
 /* Pass 1, one block: scaling, scaled Gram into K, gh += G_b' W^-2 h_b. */
 INLINE int blk_pass1(Workspace *w, idx b, double *K, const idx D) {
     BLOCK_VARS(w, b);
-    const idx pe = w->pe;
-    if (!blk_scale(w, b, soc, r0, w->s + pe, w->z + pe, D)) return 0;
+    const idx pe = w->pe, NR = k * D;
+    if (!blk_scale(w, b, w->s + pe, w->z + pe, D)) return 0;
     if (C == 0) return 1;
     blk_gram(w, b, K, D);
-    SCRATCH(t, 0, D);
-    blk_w2inv(w, b, soc, r0, w->bc + pe + r0, t, D);
-    blk_gtx(G, cols, C, t, w->gh, D);
+    double *t = w->scr[0] + r0;
+    blk_w2inv(w, b, w->bc + pe + r0, t, D);
+    blk_gtx(G, cols, C, t, w->gh, NR);
     return 1;
 }
 
@@ -477,9 +534,9 @@ static int pass_scale_gram(Workspace *w) {
     memcpy(K, w->env_base, (size_t)w->nenv * sizeof(double));
     memset(w->gh, 0, (size_t)w->nr * sizeof(double));
     for (idx b = 0; b < w->nblk; b++) {
-        idx R = w->blk_nrows[b];
+        idx D = w->blk_dim[b];
         int ok;
-        BLOCK_DISPATCH_RET(ok, R, blk_pass1, w, b, K);
+        BLOCK_DISPATCH_RET(ok, D, blk_pass1, w, b, K);
         if (!ok) return 0;
     }
     return 1;
@@ -490,16 +547,16 @@ static int pass_scale_gram(Workspace *w) {
  * tx += G_b' bzc; returns h_b' bzc. */
 INLINE double blk_rhs_pred(Workspace *w, idx b, double eta, double *tx, const idx D) {
     BLOCK_VARS(w, b);
-    const idx pe = w->pe;
+    const idx pe = w->pe, NR = k * D;
     const double *rz = w->rz + pe + r0, *s = w->s + pe + r0, *lc = w->lam + r0;
     double *u = w->u + r0, *bz = w->bzc + r0;
-    for (idx i = 0; i < D; i++) {
+    for (idx i = 0; i < NR; i++) {
         u[i] = -lc[i];
         bz[i] = -eta * rz[i] + s[i];
     }
-    blk_w2inv(w, b, soc, r0, bz, bz, D);
-    blk_gtx(G, cols, C, bz, tx, D);
-    return dot(w->bc + pe + r0, bz, D);
+    blk_w2inv(w, b, bz, bz, D);
+    blk_gtx(G, cols, C, bz, tx, NR);
+    return dot2(w->bc + pe + r0, bz, NR);
 }
 
 /* The corrector's complementarity u = lam \ rc, rc = -lam o lam - dst o dzt + sm e (the
@@ -508,71 +565,78 @@ INLINE double blk_rhs_pred(Workspace *w, idx b, double eta, double *tx, const id
 INLINE double blk_rhs_corr(Workspace *w, idx b, double eta, double sm, double *tx,
                            const idx D) {
     BLOCK_VARS(w, b);
-    const idx pe = w->pe;
+    const idx pe = w->pe, NR = k * D;
     const double *rz = w->rz + pe + r0, *lc = w->lam + r0;
     const double *da = w->dst + r0, *za = w->dzt + r0;
     double *u = w->u + r0, *bz = w->bzc + r0;
     if (soc) {
-        SCRATCH(v, 0, D);
-        v[0] = sm - dot(da, za, D);
-        for (idx i = 1; i < D; i++) v[i] = -(da[0] * za[i] + za[0] * da[i]);
-        double u0 = (lc[0] * v[0] - dot(lc + 1, v + 1, D - 1)) * w->b_idet[b];
-        double il0 = w->b_il0[b];
-        u[0] = -lc[0] + u0;
-        for (idx i = 1; i < D; i++) u[i] = -lc[i] + (v[i] - u0 * lc[i]) * il0;
-        soc_W(w->wv + r0, w->b_eta[b], w->b_c1[b], u, v, D);
-        for (idx i = 0; i < D; i++) bz[i] = -eta * rz[i] - v[i];
+        double vs[MAXD], *v = D <= MAXD ? vs : w->scr[1] + r0;
+        for (idx j = 0; j < k; j++) {
+            const idx o = j * D, c = cone0 + j;
+            v[0] = sm - dot(da + o, za + o, D);
+            for (idx i = 1; i < D; i++) v[i] = -(da[o] * za[o + i] + za[o] * da[o + i]);
+            double u0 = (lc[o] * v[0] - dot(lc + o + 1, v + 1, D - 1)) * w->c_idet[c];
+            double il0 = w->c_il0[c];
+            u[o] = -lc[o] + u0;
+            for (idx i = 1; i < D; i++) u[o + i] = -lc[o + i] + (v[i] - u0 * lc[o + i]) * il0;
+            soc_W(w->wv + r0 + o, w->c_eta[c], w->c_c1[c], u + o, v, D);
+            for (idx i = 0; i < D; i++) bz[o + i] = -eta * rz[o + i] - v[i];
+        }
     } else {
         const double *li = w->linv + r0, *wc = w->wv + r0;
-        for (idx i = 0; i < D; i++) {
+        for (idx i = 0; i < k; i++) {
             u[i] = -lc[i] + (sm - da[i] * za[i]) * li[i];
             bz[i] = -eta * rz[i] - u[i] * wc[i];
         }
     }
-    blk_w2inv(w, b, soc, r0, bz, bz, D);
-    blk_gtx(G, cols, C, bz, tx, D);
-    return dot(w->bc + pe + r0, bz, D);
+    blk_w2inv(w, b, bz, bz, D);
+    blk_gtx(G, cols, C, bz, tx, NR);
+    return dot2(w->bc + pe + r0, bz, NR);
 }
 
-/* Pass 2, one block: z1_c = W^-2 (G x1 - h) (the constant solve's back part; adds h'z1 to
- * *hz1), then the predictor's right-hand side (returns its h_b' bzc). */
+/* Pass 2, one block: z1_c = W^-2 (G x1 - h) (the constant solve's back part, G x1 kept;
+ * adds h'z1 to *hz1), then the predictor's right-hand side (returns its h_b' bzc). */
 INLINE double blk_pass2(Workspace *w, idx b, double *hz1, double *tx, const idx D) {
     BLOCK_VARS(w, b);
-    const idx pe = w->pe;
+    const idx pe = w->pe, NR = k * D;
     const double *h = w->bc + pe + r0;
-    double *o = w->z1 + pe + r0;
-    SCRATCH(g, 0, D);
-    blk_gx(G, cols, C, w->x1, g, D);
-    for (idx i = 0; i < D; i++) g[i] -= h[i];
-    blk_w2inv(w, b, soc, r0, g, o, D);
-    *hz1 += dot(h, o, D);
+    double *o = w->z1 + pe + r0, *gx1 = w->Gx1 + r0;
+    blk_gx(G, cols, C, w->x1, gx1, NR);
+    for (idx i = 0; i < NR; i++) o[i] = gx1[i] - h[i];
+    blk_w2inv(w, b, o, o, D);
+    *hz1 += dot2(h, o, NR);
     return blk_rhs_pred(w, b, 1.0, tx, D);
 }
 
 /* A direction's back pass, one block: z2 = W^-2 G x2 - bzc, dz = z2 + dtau z1,
  * dzt = W dz, dst = u - dzt, ds = W dst; returns the largest step keeping lam + a dst and
- * lam + a dzt in the cone. */
-INLINE double blk_back(Workspace *w, idx b, double dtau, const idx D) {
+ * lam + a dzt in the cones. keep: store G x2 (the corrector's, for G x after the step). */
+INLINE double blk_back(Workspace *w, idx b, double dtau, int keep, const idx D) {
     BLOCK_VARS(w, b);
-    const idx pe = w->pe;
+    const idx pe = w->pe, NR = k * D;
     const double *z1 = w->z1 + pe + r0, *bz = w->bzc + r0, *lc = w->lam + r0;
     const double *u = w->u + r0;
     double *dz = w->dz + pe + r0, *ds = w->ds + pe + r0, *zt = w->dzt + r0, *st = w->dst + r0;
-    SCRATCH(g, 0, D);
-    blk_gx(G, cols, C, w->x2, g, D);
-    blk_w2inv(w, b, soc, r0, g, g, D);
-    for (idx i = 0; i < D; i++) dz[i] = g[i] - bz[i] + dtau * z1[i];
-    blk_w(w, b, soc, r0, dz, zt, D);
-    for (idx i = 0; i < D; i++) st[i] = u[i] - zt[i];
-    blk_w(w, b, soc, r0, st, ds, D);
-    if (soc) {
-        const double *ac = w->aux + r0;
-        double lg = w->b_lg[b], lc1 = w->b_lc1[b];
-        double a1 = soc_step(ac, lg, lc1, st, D), a2 = soc_step(ac, lg, lc1, zt, D);
-        return a1 < a2 ? a1 : a2;
-    }
+    double *g = keep ? w->Gx2 + r0 : w->scr[0] + r0;
+    blk_gx(G, cols, C, w->x2, g, NR);
+    blk_w2inv(w, b, g, dz, D);
+    for (idx i = 0; i < NR; i++) dz[i] += dtau * z1[i] - bz[i];
+    blk_w(w, b, dz, zt, D);
+    for (idx i = 0; i < NR; i++) st[i] = u[i] - zt[i];
+    blk_w(w, b, st, ds, D);
     double amax = INFINITY;
-    for (idx i = 0; i < D; i++) {
+    if (soc) {
+        for (idx j = 0; j < k; j++) {
+            const idx o = j * D, c = cone0 + j;
+            const double *ac = w->aux + r0 + o;
+            double a1 = soc_step(ac, w->c_lg[c], w->c_lc1[c], st + o, D);
+            double a2 = soc_step(ac, w->c_lg[c], w->c_lc1[c], zt + o, D);
+            if (a1 < amax) amax = a1;
+            if (a2 < amax) amax = a2;
+        }
+        return amax;
+    }
+    for (idx i = 0; i < k; i++) {
         if (st[i] < 0.0) {
             double a = -lc[i] / st[i];
             if (a < amax) amax = a;
@@ -585,22 +649,16 @@ INLINE double blk_back(Workspace *w, idx b, double dtau, const idx D) {
     return amax;
 }
 
-/* Residual, one block: rz_c = G x + s_c - h tau, rx += G' z_c. */
-INLINE void blk_residual(Workspace *w, idx b, const idx D) {
-    BLOCK_VARS(w, b);
-    const idx pe = w->pe;
-    const double *sc = w->s + pe + r0, *h = w->bc + pe + r0, *zc = w->z + pe + r0;
-    double *o = w->rz + pe + r0, tau = w->tau;
-    SCRATCH(g, 0, D);
-    blk_gx(G, cols, C, w->x, g, D);
-    for (idx i = 0; i < D; i++) o[i] = g[i] + sc[i] - h[i] * tau;
-    blk_gtx(G, cols, C, zc, w->rx, D);
-}
-
+/* Residual of the cone rows and their part of A'z: rz_c = G x + s_c - h tau (G x kept up to
+ * date by the steps), rx += G' z_c. */
 static void pass_residual(Workspace *w) {
+    const idx pe = w->pe;
+    const double *sc = w->s + pe, *h = w->bc + pe, *zc = w->z + pe, *gx = w->Gx;
+    double *rz = w->rz + pe, tau = w->tau;
+    for (idx i = 0; i < w->mc; i++) rz[i] = gx[i] + sc[i] - h[i] * tau;
     for (idx b = 0; b < w->nblk; b++) {
-        idx R = w->blk_nrows[b];
-        BLOCK_DISPATCH(R, blk_residual, w, b);
+        BLOCK_VARS(w, b);
+        blk_gtx(G, cols, C, zc + r0, w->rx, k * w->blk_dim[b]);
     }
 }
 
@@ -608,35 +666,36 @@ static void pass_residual(Workspace *w) {
 INLINE void blk_rhs(Workspace *w, idx b, const double *bzc, double *tx, const idx D) {
     BLOCK_VARS(w, b);
     if (C == 0) return;
-    SCRATCH(t, 0, D);
-    blk_w2inv(w, b, soc, r0, bzc + r0, t, D);
-    blk_gtx(G, cols, C, t, tx, D);
+    double *t = w->scr[0] + r0;
+    blk_w2inv(w, b, bzc + r0, t, D);
+    blk_gtx(G, cols, C, t, tx, k * D);
 }
 
 /* A general back pass, one block: ozc = W^-2 (G ox - bzc); returns h_b'ozc. */
 INLINE double blk_backsolve(Workspace *w, idx b, const double *ox, const double *bzc,
                             double *ozc, const idx D) {
     BLOCK_VARS(w, b);
+    const idx NR = k * D;
     const double *h = w->bc + w->pe + r0;
-    SCRATCH(g, 0, D);
-    blk_gx(G, cols, C, ox, g, D);
-    for (idx i = 0; i < D; i++) g[i] -= bzc[r0 + i];
-    blk_w2inv(w, b, soc, r0, g, ozc + r0, D);
-    return dot(h, ozc + r0, D);
+    double *g = w->scr[0] + r0;
+    blk_gx(G, cols, C, ox, g, NR);
+    for (idx i = 0; i < NR; i++) g[i] -= bzc[r0 + i];
+    blk_w2inv(w, b, g, ozc + r0, D);
+    return dot2(h, ozc + r0, NR);
 }
 
 static void pass_rhs(Workspace *w, const double *bzc, double *tx) {
     for (idx b = 0; b < w->nblk; b++) {
-        idx R = w->blk_nrows[b];
-        BLOCK_DISPATCH(R, blk_rhs, w, b, bzc, tx);
+        idx D = w->blk_dim[b];
+        BLOCK_DISPATCH(D, blk_rhs, w, b, bzc, tx);
     }
 }
 
 static double pass_back(Workspace *w, const double *ox, const double *bzc, double *ozc) {
     double acc = 0.0, t = 0.0;
     for (idx b = 0; b < w->nblk; b++) {
-        idx R = w->blk_nrows[b];
-        BLOCK_DISPATCH_RET(t, R, blk_backsolve, w, b, ox, bzc, ozc);
+        idx D = w->blk_dim[b];
+        BLOCK_DISPATCH_RET(t, D, blk_backsolve, w, b, ox, bzc, ozc);
         acc += t;
     }
     return acc;
@@ -646,7 +705,7 @@ static double pass_back(Workspace *w, const double *ox, const double *bzc, doubl
 static void pass_G(const Workspace *w, const double *v, double *out) {
     for (idx b = 0; b < w->nblk; b++) {
         BLOCK_VARS(w, b);
-        blk_gx(G, cols, C, v, out + r0, w->blk_nrows[b]);
+        blk_gx(G, cols, C, v, out + r0, k * w->blk_dim[b]);
     }
 }
 
@@ -654,15 +713,15 @@ static void pass_G(const Workspace *w, const double *v, double *out) {
 static void pass_Gt(const Workspace *w, const double *v, double *out) {
     for (idx b = 0; b < w->nblk; b++) {
         BLOCK_VARS(w, b);
-        blk_gtx(G, cols, C, v + r0, out, w->blk_nrows[b]);
+        blk_gtx(G, cols, C, v + r0, out, k * w->blk_dim[b]);
     }
 }
 
 /* out = W v over all cone rows. */
 static void pass_W(const Workspace *w, const double *v, double *out) {
     for (idx b = 0; b < w->nblk; b++) {
-        BLOCK_VARS(w, b);
-        blk_w(w, b, soc, r0, v + r0, out + r0, w->blk_nrows[b]);
+        idx D = w->blk_dim[b], r0 = w->blk_row0[b];
+        BLOCK_DISPATCH(D, blk_w, w, b, v + r0, out + r0);
     }
 }
 
@@ -670,16 +729,18 @@ static void pass_W(const Workspace *w, const double *v, double *out) {
 static void scale_identity(Workspace *w) {
     for (idx b = 0; b < w->nblk; b++) {
         BLOCK_VARS(w, b);
-        idx R = w->blk_nrows[b];
+        idx D = w->blk_dim[b];
         double *wc = w->wv + r0, *ac = w->aux + r0;
         if (!soc) {
-            for (idx i = 0; i < R; i++) wc[i] = ac[i] = 1.0;
+            for (idx i = 0; i < k; i++) wc[i] = ac[i] = 1.0;
             continue;
         }
-        wc[0] = 1.0;
-        for (idx i = 1; i < R; i++) wc[i] = 0.0;
-        w->b_eta[b] = w->b_ieta[b] = 1.0;
-        w->b_c1[b] = 0.5;
+        for (idx j = 0; j < k; j++) {
+            wc[j * D] = 1.0;
+            for (idx i = 1; i < D; i++) wc[j * D + i] = 0.0;
+            w->c_eta[cone0 + j] = w->c_ieta[cone0 + j] = 1.0;
+            w->c_c1[cone0 + j] = 0.5;
+        }
     }
 }
 
@@ -688,13 +749,16 @@ static double cone_min(const Workspace *w, const double *v) {
     double mn = INFINITY;
     for (idx b = 0; b < w->nblk; b++) {
         BLOCK_VARS(w, b);
-        idx R = w->blk_nrows[b];
+        idx D = w->blk_dim[b];
         const double *vb = v + r0;
         if (!soc) {
-            for (idx i = 0; i < R; i++)
+            for (idx i = 0; i < k; i++)
                 if (vb[i] < mn) mn = vb[i];
-        } else {
-            double t = vb[0] - sqrt(dot(vb + 1, vb + 1, R - 1));
+            continue;
+        }
+        for (idx j = 0; j < k; j++) {
+            const double *c = vb + j * D;
+            double t = c[0] - sqrt(dot(c + 1, c + 1, D - 1));
             if (t < mn) mn = t;
         }
     }
@@ -705,11 +769,11 @@ static double cone_min(const Workspace *w, const double *v) {
 static void cone_add_e(const Workspace *w, double *v, double a) {
     for (idx b = 0; b < w->nblk; b++) {
         BLOCK_VARS(w, b);
-        idx R = w->blk_nrows[b];
+        idx D = w->blk_dim[b];
         if (!soc)
-            for (idx i = 0; i < R; i++) v[r0 + i] += a;
+            for (idx i = 0; i < k; i++) v[r0 + i] += a;
         else
-            v[r0] += a;
+            for (idx j = 0; j < k; j++) v[r0 + j * D] += a;
     }
 }
 
@@ -749,9 +813,39 @@ static void env_mul(const Workspace *w, const double *K, const double *v, double
  * Rows are computed in order: u_ij = L_ij D_j = F_ij - sum_{k<j} u_ik L_jk, then
  * L_ij = u_ij / D_j and D_i = F_ii - sum_j u_ij L_ij. A pivot whose sign disagrees with
  * dsign (+1 on variables, -1 on equality duals) or is tiny is replaced by dsign * dyn_delta
- * (dynamic regularisation, Clarabel's eps = 1e-13 and delta = 2e-7). Returns the number of pivots replaced, or -1 on a non-finite
- * pivot. */
-static idx env_ldl(const Workspace *w, double *F, double eps, double delta) {
+ * (dynamic regularisation, Clarabel's eps = 1e-13 and delta = 2e-7). The inverse pivots go
+ * to dinv. Returns the number of pivots replaced, or -1 on a non-finite pivot. */
+/* The dense case of env_ldl (every first[i] = 0: the substituted path's normal equations),
+ * right-looking: after pivot k, row i > k takes -l_ik u_k on columns k+1..i, an axpy over
+ * contiguous memory with u_k (column k before scaling) copied out first. Same arithmetic as
+ * the envelope version up to the order of the sums. */
+static idx dense_ldl(Workspace *w, double *F, double eps, double delta) {
+    idx N = w->nk, bumped = 0;
+    const idx *rp = w->env_rowptr;
+    double *u = w->kt; /* nk scratch (not in use during a factorisation) */
+    for (idx k = 0; k < N; k++) {
+        double dk = F[rp[k] + k];
+        if (!isfinite(dk)) return -1;
+        if (dk * w->dsign[k] <= eps) {
+            dk = w->dsign[k] * delta;
+            bumped++;
+        }
+        F[rp[k] + k] = dk;
+        double di = 1.0 / dk;
+        w->dinv[k] = di;
+        for (idx i = k + 1; i < N; i++) u[i] = F[rp[i] + k];
+        for (idx i = k + 1; i < N; i++) {
+            double *ri = F + rp[i];
+            double l = u[i] * di;
+            ri[k] = l;
+            for (idx j = k + 1; j <= i; j++) ri[j] -= l * u[j];
+        }
+    }
+    return bumped;
+}
+
+static idx env_ldl(Workspace *w, double *F, double eps, double delta) {
+    if (w->dense) return dense_ldl(w, F, eps, delta);
     idx N = w->nk, bumped = 0;
     for (idx i = 0; i < N; i++) {
         idx fi = w->env_first[i];
@@ -766,8 +860,7 @@ static idx env_ldl(const Workspace *w, double *F, double eps, double delta) {
         }
         double di = ri[i];
         for (idx j = fi; j < i; j++) {
-            const double *rj = F + w->env_rowptr[j] - w->env_first[j];
-            double lij = ri[j] / rj[j];
+            double lij = ri[j] * w->dinv[j];
             di -= ri[j] * lij;
             ri[j] = lij;
         }
@@ -777,6 +870,7 @@ static idx env_ldl(const Workspace *w, double *F, double eps, double delta) {
             bumped++;
         }
         ri[i] = di;
+        w->dinv[i] = 1.0 / di;
     }
     return bumped;
 }
@@ -787,11 +881,9 @@ static void env_solve(const Workspace *w, const double *F, double *v) {
     for (idx i = 0; i < N; i++) {
         idx f = w->env_first[i];
         const double *ri = F + w->env_rowptr[i] - f;
-        double acc = v[i];
-        for (idx j = f; j < i; j++) acc -= ri[j] * v[j];
-        v[i] = acc;
+        v[i] -= dot2(ri + f, v + f, i - f);
     }
-    for (idx i = 0; i < N; i++) v[i] /= F[w->env_rowptr[i + 1] - 1];
+    for (idx i = 0; i < N; i++) v[i] *= w->dinv[i];
     for (idx i = N - 1; i >= 0; i--) {
         idx f = w->env_first[i];
         const double *ri = F + w->env_rowptr[i] - f;
@@ -817,7 +909,12 @@ static int kkt_factor(Workspace *w) {
     /* Clarabel's static regularisation: a constant plus eps^2 of the largest diagonal */
     double reg = w->static_reg + DBL_EPSILON * DBL_EPSILON * maxd;
     for (idx i = 0; i < w->nk; i++) w->env_fac[w->env_rowptr[i + 1] - 1] += w->dsign[i] * reg;
-    return env_ldl(w, w->env_fac, w->dyn_eps, w->dyn_delta) >= 0;
+    idx bumped = env_ldl(w, w->env_fac, w->dyn_eps, w->dyn_delta);
+    /* refinement corrects what regularisation changed: the quasi-definite system's static
+     * terms or a replaced pivot; the normal equations alone with their 1e-12 have nothing
+     * for it to correct (a backward-stable solve), and skip its residual */
+    w->refine_now = w->pe > 0 || bumped > 0 || w->static_reg > 1e-10;
+    return bumped >= 0;
 }
 
 /* The envelope solve of the normal equations [H A_eq'; A_eq 0] [ox; oz_eq] = [tx; bz_eq]
@@ -830,7 +927,7 @@ static void kkt_core(Workspace *w, const double *tx, const double *bz_eq, double
     for (idx j = 0; j < pe; j++) r[w->kkt_pos[nr + j]] = bz_eq[j];
     memcpy(v, r, (size_t)nk * sizeof(double));
     env_solve(w, w->env_fac, v);
-    if (w->refine_max > 0) {
+    if (w->refine_max > 0 && w->refine_now) {
         double bn = norminf(r, nk), prev = INFINITY;
         for (idx it = 0; it < w->refine_max; it++) {
             env_mul(w, w->env_kkt, v, res);
@@ -953,6 +1050,19 @@ static int prepare(Workspace *w) {
     idx nr = w->nr, pe = w->pe, mc = w->mc, ps = w->ps;
     memset(w->blkval, 0, (size_t)w->nvals * sizeof(double));
     for (idx g = 0; g < w->ngath; g++) w->blkval[w->gath_dst[g]] += w->Adata[w->gath_src[g]];
+    for (idx b = 0; b < w->nblk; b++) { /* G1'G1 of each norm ball, for its Gram */
+        if (w->blk_kind[b] != CONE_SOC || w->blk_t0[b]) continue;
+        idx D = w->blk_dim[b], K = w->blk_k[b], NR = K * D;
+        idx C = w->blk_coloff[b + 1] - w->blk_coloff[b], np = C * (C + 1) / 2;
+        const double *G = w->blkval + w->blk_valoff[b];
+        double *gg = w->blk_gg + w->blk_ggoff[b];
+        for (idx j = 0; j < K; j++) {
+            idx p = 0;
+            for (idx a = 0; a < C; a++)
+                for (idx c = a; c < C; c++)
+                    gg[j * np + p++] = dot(G + a * NR + j * D + 1, G + c * NR + j * D + 1, D - 1);
+        }
+    }
     for (idx e = 0; e < w->neq; e++) w->eqval[e] = w->Adata[w->eq_src[e]];
     for (idx r = 0; r < pe; r++) w->bc[r] = w->borig[w->row_eq[r]];
     for (idx r = 0; r < mc; r++) w->bc[pe + r] = w->borig[w->row_cone[r]];
@@ -1043,8 +1153,8 @@ static int ipm_start(Workspace *w) {
     scale_identity(w);
     memcpy(w->env_kkt, w->env_base, (size_t)w->nenv * sizeof(double));
     for (idx b = 0; b < w->nblk; b++) {
-        idx R = w->blk_nrows[b];
-        BLOCK_DISPATCH(R, blk_gram, w, b, w->env_kkt);
+        idx D = w->blk_dim[b];
+        BLOCK_DISPATCH(D, blk_gram, w, b, w->env_kkt);
     }
     if (!kkt_factor(w)) return 0;
     double *mq = w->x2;
@@ -1094,7 +1204,20 @@ static void ipm_residuals(Workspace *w, Metrics *mt) {
         w->rx[w->eq_col[e]] += w->eqval[e] * w->z[w->eq_row[e]];
     }
     pass_residual(w);
-    double xPx = dot(w->x, w->Px, nr), qx = dot(w->qc, w->x, nr), bz = dot(w->bc, w->z, nz);
+    /* one pass over the variables and one over the rows for the dots and norms */
+    double xPx = 0.0, qx = 0.0, bz = 0.0, nx = 0.0, nrx = 0.0, ns = 0.0, nzv = 0.0, nrz = 0.0;
+    for (idx i = 0; i < nr; i++) {
+        xPx += w->x[i] * w->Px[i];
+        qx += w->qc[i] * w->x[i];
+        nx = fmax(nx, fabs(w->x[i]));
+        nrx = fmax(nrx, fabs(w->rx[i]));
+    }
+    for (idx i = 0; i < nz; i++) {
+        bz += w->bc[i] * w->z[i];
+        ns = fmax(ns, fabs(w->s[i]));
+        nzv = fmax(nzv, fabs(w->z[i]));
+        nrz = fmax(nrz, fabs(w->rz[i]));
+    }
     mt->xPx = xPx;
     mt->rtau = w->kappa + qx + bz + xPx / tau;
     mt->pcost = (0.5 * xPx / tau + qx) / tau;
@@ -1102,11 +1225,10 @@ static void ipm_residuals(Workspace *w, Metrics *mt) {
     mt->gap_abs = fabs(mt->pcost - mt->dcost);
     double mn = fmin(fabs(mt->pcost), fabs(mt->dcost));
     mt->gap_rel = mt->gap_abs / (mn > 1.0 ? mn : 1.0);
-    double nx = norminf(w->x, nr) / tau, ns = norminf(w->s, nz) / tau,
-           nzv = norminf(w->z, nz) / tau;
+    nx /= tau, ns /= tau, nzv /= tau;
     double dp = w->normb + nx + ns, dd = w->normq + nx + nzv;
-    mt->res_p = norminf(w->rz, nz) / tau / (dp > 1.0 ? dp : 1.0);
-    mt->res_d = norminf(w->rx, nr) / tau / (dd > 1.0 ? dd : 1.0);
+    mt->res_p = nrz / tau / (dp > 1.0 ? dp : 1.0);
+    mt->res_d = nrx / tau / (dd > 1.0 ? dd : 1.0);
     mt->ktratio = w->kappa / tau;
 }
 
@@ -1206,7 +1328,7 @@ INLINE double dtau_of(const Workspace *w, double den, double eta, double rtau, d
  * normal equations, dtau, then dx, dz, ds, dst, dzt. Returns the largest step to the
  * boundary (cones, tau, kappa). */
 static double ipm_direction(Workspace *w, double den, double eta, double rk, double rtau,
-                            double hb, double *dtau, double *dkappa) {
+                            double hb, int keep, double *dtau, double *dkappa) {
     idx nr = w->nr, pe = w->pe;
     kkt_core(w, w->dx, w->tmp, w->x2, w->z2);
     /* b'z2 = b_eq'z2_eq + h'(W^-2 G x2 - bzc) = b_eq'z2_eq + gh'x2 - h'bzc */
@@ -1219,9 +1341,9 @@ static double ipm_direction(Workspace *w, double den, double eta, double rk, dou
     }
     double a = INFINITY;
     for (idx b = 0; b < w->nblk; b++) {
-        idx R = w->blk_nrows[b];
+        idx D = w->blk_dim[b];
         double t = INFINITY;
-        BLOCK_DISPATCH_RET(t, R, blk_back, w, b, dt);
+        BLOCK_DISPATCH_RET(t, D, blk_back, w, b, dt, keep);
         if (t < a) a = t;
     }
     double dk = (rk - w->kappa * dt) / w->tau;
@@ -1244,6 +1366,7 @@ static Outcome ipm_run(Workspace *w, double limit, double started, double *xo, d
         w->dirty = 0;
     }
     if (!ipm_start(w)) return oc;
+    pass_G(w, w->x, w->Gx);
     Metrics mt;
     int have_point = 0;
     for (idx it = 0;; it++) {
@@ -1306,9 +1429,9 @@ static Outcome ipm_run(Workspace *w, double limit, double started, double *xo, d
         for (idx i = 0; i < pe; i++) w->tmp[i] = -w->rz[i];
         double hz1 = 0.0, hb = 0.0;
         for (idx b = 0; b < w->nblk; b++) {
-            idx R = w->blk_nrows[b];
+            idx D = w->blk_dim[b];
             double t = 0.0;
-            BLOCK_DISPATCH_RET(t, R, blk_pass2, w, b, &hz1, w->dx);
+            BLOCK_DISPATCH_RET(t, D, blk_pass2, w, b, &hz1, w->dx);
             hb += t;
         }
         double bz1 = hz1 + dot(w->bc, w->z1, pe);
@@ -1329,7 +1452,7 @@ static Outcome ipm_run(Workspace *w, double limit, double started, double *xo, d
         }
         /* pass 3: the predictor's solve and back pass */
         double dta, dka;
-        double aa = ipm_direction(w, den, 1.0, -tau * w->kappa, mt.rtau, hb, &dta, &dka);
+        double aa = ipm_direction(w, den, 1.0, -tau * w->kappa, mt.rtau, hb, 0, &dta, &dka);
         if (aa > 1.0) aa = 1.0;
         double sigma = (1.0 - aa) * (1.0 - aa) * (1.0 - aa);
         double mu = (dot(w->s + pe, w->z + pe, mc) + tau * w->kappa) / (w->nu + 1.0);
@@ -1340,13 +1463,13 @@ static Outcome ipm_run(Workspace *w, double limit, double started, double *xo, d
         for (idx i = 0; i < pe; i++) w->tmp[i] = -eta * w->rz[i];
         hb = 0.0;
         for (idx b = 0; b < w->nblk; b++) {
-            idx R = w->blk_nrows[b];
+            idx D = w->blk_dim[b];
             double t = 0.0;
-            BLOCK_DISPATCH_RET(t, R, blk_rhs_corr, w, b, eta, sigma * mu, w->dx);
+            BLOCK_DISPATCH_RET(t, D, blk_rhs_corr, w, b, eta, sigma * mu, w->dx);
             hb += t;
         }
         double dtau, dkappa;
-        double a = ipm_direction(w, den, eta, rk, mt.rtau, hb, &dtau, &dkappa);
+        double a = ipm_direction(w, den, eta, rk, mt.rtau, hb, 1, &dtau, &dkappa);
         a = 0.99 * a;
         if (a > 1.0) a = 1.0;
         if (!isfinite(a) || !isfinite(dtau) || !isfinite(dkappa)) {
@@ -1362,6 +1485,7 @@ static Outcome ipm_run(Workspace *w, double limit, double started, double *xo, d
             w->z[i] += a * w->dz[i];
             w->s[i] += a * w->ds[i];
         }
+        for (idx i = 0; i < mc; i++) w->Gx[i] += a * (w->Gx2[i] + dtau * w->Gx1[i]);
         w->tau += a * dtau;
         w->kappa += a * dkappa;
         oc.iterations = it + 1;
@@ -1382,7 +1506,8 @@ static Outcome ipm_run(Workspace *w, double limit, double started, double *xo, d
 
 /* Every owned array, for ws_free (NULL-safe). */
 #define OWNED(w)                                                                               \
-    &(w)->blk_kind, &(w)->blk_row0, &(w)->blk_nrows, &(w)->blk_coloff, &(w)->blk_valoff,       \
+    &(w)->blk_kind, &(w)->blk_t0, &(w)->blk_row0, &(w)->blk_dim, &(w)->blk_k, &(w)->blk_cone0, \
+        &(w)->blk_ggoff, &(w)->blk_coloff, &(w)->blk_valoff,                                    \
         &(w)->blk_pairoff, &(w)->blk_cols, &(w)->blk_pairs, &(w)->gath_src, &(w)->gath_dst,    \
         &(w)->eq_src, &(w)->eq_row, &(w)->eq_col, &(w)->eq_env, &(w)->pr_i, &(w)->pr_j,        \
         &(w)->pr_env, &(w)->kkt_pos, &(w)->env_first, &(w)->env_rowptr, &(w)->row_eq,          \
@@ -1396,8 +1521,8 @@ static Outcome ipm_run(Workspace *w, double limit, double started, double *xo, d
         &(w)->dsign, &(w)->kr, &(w)->ks, &(w)->kt, &(w)->x, &(w)->z, &(w)->s, &(w)->dx,        \
         &(w)->dz, &(w)->ds, &(w)->x1, &(w)->z1, &(w)->x2, &(w)->z2, &(w)->rx, &(w)->rz,        \
         &(w)->Px, &(w)->tx, &(w)->tmp, &(w)->wv, &(w)->aux, &(w)->lam, &(w)->linv, &(w)->u,    \
-        &(w)->dst, &(w)->dzt, &(w)->bzc, &(w)->b_eta, &(w)->b_ieta, &(w)->b_c1, &(w)->b_lg,    \
-        &(w)->b_lc1, &(w)->b_il0, &(w)->b_idet, &(w)->ghat, &(w)->sc1, &(w)->scr[0], &(w)->scr[1], &(w)->scr[2], &(w)->gh
+        &(w)->dst, &(w)->dzt, &(w)->bzc, &(w)->c_eta, &(w)->c_ieta, &(w)->c_c1, &(w)->c_lg,    \
+        &(w)->c_lc1, &(w)->c_il0, &(w)->c_idet, &(w)->ghat, &(w)->sc1, &(w)->scr[0], &(w)->scr[1], &(w)->scr[2], &(w)->gh, &(w)->blk_gg, &(w)->Gx, &(w)->Gx1, &(w)->Gx2, &(w)->dinv
 
 static void ws_free(Workspace *w) {
     idx **ip[] = {OWNED(w)};
@@ -1477,20 +1602,20 @@ static int ws_init(Workspace *w, PyObject *args, PyObject *kwds) {
         return -1;
     }
     ws_free(w);
-    long long d[18];
-    if (!PyArg_ParseTuple(dims, "LLLLLLLLLLLLLLLLLL", &d[0], &d[1], &d[2], &d[3], &d[4], &d[5],
-                          &d[6], &d[7], &d[8], &d[9], &d[10], &d[11], &d[12], &d[13], &d[14],
-                          &d[15], &d[16], &d[17]))
+    long long d[20];
+    if (!PyArg_ParseTuple(dims, "LLLLLLLLLLLLLLLLLLLL", &d[0], &d[1], &d[2], &d[3], &d[4],
+                          &d[5], &d[6], &d[7], &d[8], &d[9], &d[10], &d[11], &d[12], &d[13],
+                          &d[14], &d[15], &d[16], &d[17], &d[18], &d[19]))
         return -1;
-    for (int i = 0; i < 18; i++)
+    for (int i = 0; i < 20; i++)
         if (d[i] < 0 || d[i] > ((long long)1 << 31)) {
             PyErr_SetString(PyExc_ValueError, "negative or huge dimension");
             return -1;
         }
     w->n = d[0], w->m = d[1], w->nnz = d[2], w->nr = d[3], w->pe = d[4], w->mc = d[5];
-    w->nblk = d[6], w->ncols = d[7], w->nvals = d[8], w->npairs = d[9], w->ngath = d[10];
-    w->neq = d[11], w->npr = d[12], w->nenv = d[13], w->ps = d[14], w->nE = d[15];
-    w->nB = d[16], w->maxblk = d[17];
+    w->nblk = d[6], w->ncone = d[7], w->ncols = d[8], w->nvals = d[9], w->npairs = d[10];
+    w->ngg = d[11], w->ngath = d[12], w->neq = d[13], w->npr = d[14], w->nenv = d[15];
+    w->ps = d[16], w->nE = d[17], w->nB = d[18], w->maxblk = d[19];
     w->nk = w->nr + w->pe;
     double o[12];
     long long mi, rm;
@@ -1505,7 +1630,7 @@ static int ws_init(Workspace *w, PyObject *args, PyObject *kwds) {
     w->max_iter = mi < 0 ? 0 : mi, w->refine_max = rm < 0 ? 0 : rm;
 
     idx n = w->n, m = w->m, nr = w->nr, pe = w->pe, mc = w->mc, nk = w->nk, ps = w->ps;
-    idx nb = w->nblk, nz = pe + mc;
+    idx nb = w->nblk, nc = w->ncone, nz = pe + mc;
     struct {
         void **dst;
         idx len;
@@ -1513,11 +1638,15 @@ static int ws_init(Workspace *w, PyObject *args, PyObject *kwds) {
         const char *name;
     } spec[] = {
         {(void **)&w->blk_kind, nb, 0, "blk_kind"},
+        {(void **)&w->blk_t0, nb, 0, "blk_t0"},
+        {(void **)&w->blk_dim, nb, 0, "blk_dim"},
+        {(void **)&w->blk_k, nb, 0, "blk_k"},
         {(void **)&w->blk_row0, nb, 0, "blk_row0"},
-        {(void **)&w->blk_nrows, nb, 0, "blk_nrows"},
+        {(void **)&w->blk_cone0, nb, 0, "blk_cone0"},
         {(void **)&w->blk_coloff, nb + 1, 0, "blk_coloff"},
         {(void **)&w->blk_valoff, nb + 1, 0, "blk_valoff"},
         {(void **)&w->blk_pairoff, nb + 1, 0, "blk_pairoff"},
+        {(void **)&w->blk_ggoff, nb + 1, 0, "blk_ggoff"},
         {(void **)&w->blk_cols, w->ncols, 0, "blk_cols"},
         {(void **)&w->blk_pairs, w->npairs, 0, "blk_pairs"},
         {(void **)&w->gath_src, w->ngath, 0, "gath_src"},
@@ -1560,24 +1689,31 @@ static int ws_init(Workspace *w, PyObject *args, PyObject *kwds) {
 
     /* Re-check every index that addresses memory, and the block partition's offsets. */
     int ok = 1;
-    idx row = 0;
+    idx row = 0, cone = 0;
     for (idx b = 0; ok && b < nb; b++) {
-        idx R = w->blk_nrows[b];
+        idx D = w->blk_dim[b], K = w->blk_k[b], soc = w->blk_kind[b] == CONE_SOC;
         idx C = w->blk_coloff[b + 1] - w->blk_coloff[b];
-        int good = (w->blk_kind[b] == CONE_NONNEG || w->blk_kind[b] == CONE_SOC) && R >= 1 &&
-                   C >= 0 && w->blk_row0[b] == row && row + R <= mc;
+        idx np = C * (C + 1) / 2, sk = soc && w->blk_t0[b] == 0;
+        int good = (w->blk_kind[b] == CONE_NONNEG || soc) && D >= 1 && K >= 1 &&
+                   (soc || D == 1) && (w->blk_t0[b] == 0 || w->blk_t0[b] == 1) && C >= 0 &&
+                   w->blk_row0[b] == row && row + K * D <= mc && K * D <= mc;
+        good = good && (!soc || w->blk_cone0[b] == cone);
         good = good && w->blk_coloff[b] >= 0 && w->blk_coloff[b + 1] <= w->ncols;
-        good = good && w->blk_valoff[b] >= 0 && w->blk_valoff[b + 1] - w->blk_valoff[b] == R * C;
-        good = good && w->blk_pairoff[b] >= 0 &&
-               w->blk_pairoff[b + 1] - w->blk_pairoff[b] == C * (C + 1) / 2;
-        good = good && R * C <= w->maxblk;
+        good = good && w->blk_valoff[b] >= 0 &&
+               w->blk_valoff[b + 1] - w->blk_valoff[b] == K * D * C;
+        good = good && w->blk_pairoff[b] >= 0 && w->blk_pairoff[b + 1] - w->blk_pairoff[b] == np;
+        good = good && w->blk_ggoff[b] >= 0 &&
+               w->blk_ggoff[b + 1] - w->blk_ggoff[b] == (sk ? K * np : 0);
+        good = good && K * D * C <= w->maxblk && K * C <= w->maxblk;
         if (!good) ok = 0;
-        row += R;
+        row += K * D;
+        if (soc) cone += K;
     }
-    if (ok && row != mc) ok = 0;
+    if (ok && (row != mc || cone != w->ncone)) ok = 0;
     if (ok && (w->blk_valoff[0] != 0 || w->blk_coloff[0] != 0 || w->blk_pairoff[0] != 0 ||
-               w->blk_valoff[nb] != w->nvals || w->blk_pairoff[nb] != w->npairs ||
-               w->blk_coloff[nb] != w->ncols))
+               w->blk_ggoff[0] != 0 || w->blk_valoff[nb] != w->nvals ||
+               w->blk_pairoff[nb] != w->npairs || w->blk_coloff[nb] != w->ncols ||
+               w->blk_ggoff[nb] != w->ngg))
         ok = 0;
     if (!ok) PyErr_SetString(PyExc_ValueError, "bad cone blocks");
     ok = ok && in_range(w->blk_cols, w->ncols, 0, nr, "blk_cols");
@@ -1615,8 +1751,7 @@ static int ws_init(Workspace *w, PyObject *args, PyObject *kwds) {
     }
     /* degree of the cone */
     w->nu = 0.0;
-    for (idx b = 0; b < nb; b++)
-        w->nu += w->blk_kind[b] == CONE_NONNEG ? (double)w->blk_nrows[b] : 1.0;
+    for (idx b = 0; b < nb; b++) w->nu += (double)w->blk_k[b];
 
     /* work arrays */
     idx big = nr > nz ? nr : nz;
@@ -1627,14 +1762,14 @@ static int ws_init(Workspace *w, PyObject *args, PyObject *kwds) {
                      &w->env_kkt, &w->env_fac, &w->dsign, &w->kr, &w->ks, &w->kt, &w->x,
                      &w->z, &w->s, &w->dx, &w->dz, &w->ds, &w->x1, &w->z1, &w->x2, &w->z2,
                      &w->rx, &w->rz, &w->Px, &w->tx, &w->tmp, &w->wv, &w->aux, &w->lam,
-                     &w->linv, &w->u, &w->dst, &w->dzt, &w->bzc, &w->b_eta, &w->b_ieta,
-                     &w->b_c1, &w->b_lg, &w->b_lc1, &w->b_il0, &w->b_idet, &w->ghat, &w->sc1,
-                     &w->scr[0], &w->scr[1], &w->scr[2]};
+                     &w->linv, &w->u, &w->dst, &w->dzt, &w->bzc, &w->c_eta, &w->c_ieta,
+                     &w->c_c1, &w->c_lg, &w->c_lc1, &w->c_il0, &w->c_idet, &w->ghat, &w->sc1,
+                     &w->scr[0], &w->scr[1], &w->scr[2], &w->blk_gg, &w->Gx, &w->Gx1, &w->Gx2, &w->dinv};
     idx lens[] = {w->nnz, m, n, w->nvals, w->neq, w->npr, nr, nr, nz, ps * ps, ps * nr, ps,
                   ps * nr, ps ? nr * nr : 0, w->nenv, w->nenv, w->nenv, nk, nk, nk, nk,
                   big, big, big, big, big, big, big, big, big, big, big, big, big, big, big,
-                  mc, mc, mc, mc, mc, mc, mc, mc, nb, nb, nb, nb, nb, nb, nb, w->maxblk, mc,
-                  mc, mc, mc};
+                  mc, mc, mc, mc, mc, mc, mc, mc, nc, nc, nc, nc, nc, nc, nc, w->maxblk, mc,
+                  mc, mc, mc, w->ngg, mc, mc, mc, nk};
     if (sizeof dv / sizeof dv[0] != sizeof lens / sizeof lens[0]) {
         PyErr_SetString(PyExc_SystemError, "work array table mismatch");
         ws_free(w);
@@ -1654,6 +1789,9 @@ static int ws_init(Workspace *w, PyObject *args, PyObject *kwds) {
         PyErr_NoMemory();
         return -1;
     }
+    w->dense = 1;
+    for (idx i = 0; i < nk; i++)
+        if (w->env_first[i] != 0) w->dense = 0;
     /* signs of the pivots: +1 for variables, -1 for equality duals (permuted order) */
     for (idx i = 0; i < nr; i++) w->dsign[w->kkt_pos[i]] = 1.0;
     for (idx j = 0; j < pe; j++) w->dsign[w->kkt_pos[nr + j]] = -1.0;
@@ -1757,6 +1895,118 @@ static PyObject *ws_info(Workspace *w, PyObject *unused) {
                          w->info_resd, "tau", w->tau, "kappa", w->kappa);
 }
 
+/* rcm(indptr, indices, order): reverse Cuthill-McKee of a symmetric graph (CSR, n nodes,
+ * int64) into order (int64, n): breadth-first from a node of least degree in each
+ * component, neighbours by increasing degree, then reversed. Pure bookkeeping on the set-up's
+ * pattern (scipy's csgraph costs 0.4 s to import). */
+static PyObject *mod_rcm(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *po, *io, *oo;
+    if (!PyArg_ParseTuple(args, "OOO", &po, &io, &oo)) return NULL;
+    Py_buffer pv, iv, ov;
+    if (PyObject_GetBuffer(po, &pv, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) return NULL;
+    idx n = (idx)(pv.len / 8) - 1;
+    if (n < 0 || pv.itemsize != 8) {
+        PyBuffer_Release(&pv);
+        PyErr_SetString(PyExc_ValueError, "rcm: bad indptr");
+        return NULL;
+    }
+    const idx *ip = (const idx *)pv.buf;
+    idx nnz = ip[n];
+    if (!get_buffer(io, &iv, nnz, 0, 0, "indices")) {
+        PyBuffer_Release(&pv);
+        return NULL;
+    }
+    if (!get_buffer(oo, &ov, n, 0, 1, "order")) {
+        PyBuffer_Release(&pv);
+        PyBuffer_Release(&iv);
+        return NULL;
+    }
+    const idx *ix = (const idx *)iv.buf;
+    idx *order = (idx *)ov.buf;
+    int ok = ip[0] == 0;
+    for (idx i = 0; ok && i < n; i++)
+        if (ip[i + 1] < ip[i] || ip[i + 1] > nnz) ok = 0;
+    for (idx e = 0; ok && e < nnz; e++)
+        if (ix[e] < 0 || ix[e] >= n) ok = 0;
+    idx *deg = ok ? zalloc(n, sizeof(idx)) : NULL, *seen = ok ? zalloc(n, sizeof(idx)) : NULL;
+    if (!ok || deg == NULL || seen == NULL) {
+        PyMem_Free(deg);
+        PyMem_Free(seen);
+        PyBuffer_Release(&pv);
+        PyBuffer_Release(&iv);
+        PyBuffer_Release(&ov);
+        if (ok) return PyErr_NoMemory();
+        PyErr_SetString(PyExc_ValueError, "rcm: bad graph");
+        return NULL;
+    }
+    for (idx i = 0; i < n; i++) deg[i] = ip[i + 1] - ip[i];
+    /* the nodes by increasing degree (a counting sort into seen[], reused below as marks),
+     * so that each component starts at its unvisited node of least degree */
+    idx *bydeg = zalloc(n, sizeof(idx)), *cnt = zalloc(n + 1, sizeof(idx));
+    if (bydeg == NULL || cnt == NULL) {
+        PyMem_Free(bydeg);
+        PyMem_Free(cnt);
+        PyMem_Free(deg);
+        PyMem_Free(seen);
+        PyBuffer_Release(&pv);
+        PyBuffer_Release(&iv);
+        PyBuffer_Release(&ov);
+        return PyErr_NoMemory();
+    }
+    for (idx i = 0; i < n; i++) cnt[deg[i] < n ? deg[i] : n]++;
+    for (idx d = 0, acc = 0; d <= n; d++) {
+        idx t = cnt[d];
+        cnt[d] = acc;
+        acc += t;
+    }
+    for (idx i = 0; i < n; i++) bydeg[cnt[deg[i] < n ? deg[i] : n]++] = i;
+    PyMem_Free(cnt);
+    idx head = 0, tail = 0, scan = 0;
+    while (tail < n) {
+        while (seen[bydeg[scan]]) scan++;
+        idx start = bydeg[scan];
+        seen[start] = 1;
+        order[tail++] = start;
+        while (head < tail) {
+            idx v = order[head++], first = tail;
+            for (idx e = ip[v]; e < ip[v + 1]; e++) {
+                idx u = ix[e];
+                if (!seen[u]) {
+                    seen[u] = 1;
+                    order[tail++] = u;
+                }
+            }
+            for (idx a = first + 1; a < tail; a++) { /* the new ones by degree (few) */
+                idx t = order[a], b = a;
+                while (b > first && deg[order[b - 1]] > deg[t]) {
+                    order[b] = order[b - 1];
+                    b--;
+                }
+                order[b] = t;
+            }
+        }
+    }
+    for (idx i = 0; i < n / 2; i++) {
+        idx t = order[i];
+        order[i] = order[n - 1 - i];
+        order[n - 1 - i] = t;
+    }
+    PyMem_Free(bydeg);
+    PyMem_Free(deg);
+    PyMem_Free(seen);
+    PyBuffer_Release(&pv);
+    PyBuffer_Release(&iv);
+    PyBuffer_Release(&ov);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef mod_methods[] = {
+    {"rcm", mod_rcm, METH_VARARGS,
+     "rcm(indptr, indices, order): reverse Cuthill-McKee order of a symmetric CSR graph."},
+    {NULL, NULL, 0, NULL},
+};
+
 static PyMethodDef ws_methods[] = {
     {"update", (PyCFunction)ws_update, METH_VARARGS,
      "update(A_data, b, q): copy new numbers in (None keeps them); all checked finite first."},
@@ -1783,6 +2033,7 @@ static struct PyModuleDef native_module = {
     .m_name = "_native",
     .m_doc = "Compiled interior-point solver of swmr's conic subproblems (see native.py).",
     .m_size = -1,
+    .m_methods = mod_methods,
 };
 
 PyMODINIT_FUNC PyInit__native(void) {
