@@ -373,8 +373,14 @@ INLINE double dot2(const double *a, const double *b, idx n) {
 /* o = G_b v (o: the block's NR rows) */
 INLINE void blk_gx(const double *G, const idx *cols, idx C, const double *v, double *o,
                    idx NR) {
-    for (idx i = 0; i < NR; i++) o[i] = 0.0;
-    for (idx c = 0; c < C; c++) {
+    if (C == 0) {
+        for (idx i = 0; i < NR; i++) o[i] = 0.0;
+        return;
+    }
+    /* the first column initialises o (no separate zeroing pass, which gcc makes a call) */
+    double x0 = v[cols[0]];
+    for (idx i = 0; i < NR; i++) o[i] = G[i] * x0;
+    for (idx c = 1; c < C; c++) {
         double xc = v[cols[c]];
         const double *g = G + c * NR;
         for (idx i = 0; i < NR; i++) o[i] += g[i] * xc;
@@ -1205,25 +1211,33 @@ static void ipm_residuals(Workspace *w, Metrics *mt) {
     }
     pass_residual(w);
     /* one pass over the variables and one over the rows for the dots and norms */
+    /* (maxima by comparison: libm's fmax is a call per element; a NaN, which comparisons
+     * drop, is caught by the sum of the residuals' magnitudes, which keeps it) */
     double xPx = 0.0, qx = 0.0, bz = 0.0, nx = 0.0, nrx = 0.0, ns = 0.0, nzv = 0.0, nrz = 0.0;
+    double sum = 0.0;
     for (idx i = 0; i < nr; i++) {
+        double a = fabs(w->x[i]), r = fabs(w->rx[i]);
         xPx += w->x[i] * w->Px[i];
         qx += w->qc[i] * w->x[i];
-        nx = fmax(nx, fabs(w->x[i]));
-        nrx = fmax(nrx, fabs(w->rx[i]));
+        nx = a > nx ? a : nx;
+        nrx = r > nrx ? r : nrx;
+        sum += r;
     }
     for (idx i = 0; i < nz; i++) {
+        double a = fabs(w->s[i]), c = fabs(w->z[i]), r = fabs(w->rz[i]);
         bz += w->bc[i] * w->z[i];
-        ns = fmax(ns, fabs(w->s[i]));
-        nzv = fmax(nzv, fabs(w->z[i]));
-        nrz = fmax(nrz, fabs(w->rz[i]));
+        ns = a > ns ? a : ns;
+        nzv = c > nzv ? c : nzv;
+        nrz = r > nrz ? r : nrz;
+        sum += r + a + c;
     }
+    if (!isfinite(sum)) nrz = NAN;
     mt->xPx = xPx;
     mt->rtau = w->kappa + qx + bz + xPx / tau;
     mt->pcost = (0.5 * xPx / tau + qx) / tau;
     mt->dcost = (-0.5 * xPx / tau - bz) / tau;
     mt->gap_abs = fabs(mt->pcost - mt->dcost);
-    double mn = fmin(fabs(mt->pcost), fabs(mt->dcost));
+    double mn = fabs(mt->pcost) < fabs(mt->dcost) ? fabs(mt->pcost) : fabs(mt->dcost);
     mt->gap_rel = mt->gap_abs / (mn > 1.0 ? mn : 1.0);
     nx /= tau, ns /= tau, nzv /= tau;
     double dp = w->normb + nx + ns, dd = w->normq + nx + nzv;
