@@ -214,6 +214,10 @@ typedef struct {
     double *ghat;     /* maxblk */
     double *sc1, *scr[3]; /* mc each: scratch of blocks over MAXD rows */
     double tau, kappa;
+    double *px, *pz, *pS, *pGx, ptau, pkappa; /* the point before the last step */
+    double *rfa, *rfe, *rfg; /* refinement: residuals (big each) */
+    int refine_dual;         /* refine the corrector's dual rows (see ipm_refine) */
+    idx refined;             /* refinement steps taken, over the workspace's life */
 
     /* last solve's report */
     double info_pcost, info_dcost, info_gap, info_resp, info_resd;
@@ -229,6 +233,9 @@ INLINE double dot(const double *a, const double *b, idx n) {
     for (idx i = 0; i < n; i++) s += a[i] * b[i];
     return s;
 }
+
+/* The larger of two numbers (no libm call; neither is NaN where it is used). */
+INLINE double fmax2(double a, double b) { return a > b ? a : b; }
 
 static double norminf(const double *a, idx n) {
     double s = 0.0;
@@ -416,6 +423,19 @@ INLINE void blk_w(const Workspace *w, idx b, const double *v, double *o, const i
     for (idx j = 0; j < k; j++)
         soc_W(w->wv + r0 + j * D, w->c_eta[cone0 + j], w->c_c1[cone0 + j], v + j * D, o + j * D,
               D);
+}
+
+/* o = W^-1 v on block b's rows (block-local; o may alias v). */
+INLINE void blk_winv(const Workspace *w, idx b, const double *v, double *o, const idx D) {
+    BLOCK_VARS(w, b);
+    if (!soc) {
+        const double *ac = w->aux + r0;
+        for (idx i = 0; i < k; i++) o[i] = v[i] * ac[i];
+        return;
+    }
+    for (idx j = 0; j < k; j++)
+        soc_Winv(w->wv + r0 + j * D, w->c_ieta[cone0 + j], w->c_c1[cone0 + j], v + j * D,
+                 o + j * D, D);
 }
 
 /* The NT scaling of one SOC (rows sc, zc; constants of cone c) at (s, z), both strictly
@@ -614,22 +634,37 @@ INLINE double blk_pass2(Workspace *w, idx b, double *hz1, double *tx, const idx 
     return blk_rhs_pred(w, b, 1.0, tx, D);
 }
 
-/* A direction's back pass, one block: z2 = W^-2 G x2 - bzc, dz = z2 + dtau z1,
- * dzt = W dz, dst = u - dzt, ds = W dst; returns the largest step keeping lam + a dst and
- * lam + a dzt in the cones. keep: store G x2 (the corrector's, for G x after the step). */
-INLINE double blk_back(Workspace *w, idx b, double dtau, int keep, const idx D) {
+INLINE double blk_finish(Workspace *w, idx b, const idx D);
+
+/* A direction's back pass, one block, from dx = x2 + dtau x1: ds from the linearised primal
+ * rows, ds = -eta rz_c - G dx + h dtau (so the primal residual falls exactly as intended,
+ * however ill-conditioned W is near the solution), then dst = W^-1 ds, dzt = u - dst (the
+ * linearised complementarity) and dz = W^-1 dzt: never W^2 W^-2, which loses cond(W)^2 of
+ * accuracy there. Returns the largest step keeping lam + a dst and lam + a dzt in the
+ * cones. keep: store G x2 (the corrector's, for G x after the step). */
+INLINE double blk_back(Workspace *w, idx b, double dtau, double eta, int keep, const idx D) {
     BLOCK_VARS(w, b);
     const idx pe = w->pe, NR = k * D;
-    const double *z1 = w->z1 + pe + r0, *bz = w->bzc + r0, *lc = w->lam + r0;
-    const double *u = w->u + r0;
+    const double *lc = w->lam + r0, *u = w->u + r0, *gx1 = w->Gx1 + r0;
+    const double *rz = w->rz + pe + r0, *h = w->bc + pe + r0;
     double *dz = w->dz + pe + r0, *ds = w->ds + pe + r0, *zt = w->dzt + r0, *st = w->dst + r0;
     double *g = keep ? w->Gx2 + r0 : w->scr[0] + r0;
     blk_gx(G, cols, C, w->x2, g, NR);
-    blk_w2inv(w, b, g, dz, D);
-    for (idx i = 0; i < NR; i++) dz[i] += dtau * z1[i] - bz[i];
-    blk_w(w, b, dz, zt, D);
-    for (idx i = 0; i < NR; i++) st[i] = u[i] - zt[i];
-    blk_w(w, b, st, ds, D);
+    for (idx i = 0; i < NR; i++) ds[i] = -eta * rz[i] - (g[i] + dtau * gx1[i]) + h[i] * dtau;
+    (void)st, (void)zt, (void)dz, (void)u, (void)lc;
+    return blk_finish(w, b, D);
+}
+
+/* The rest of a back pass, one block, from its ds: dst = W^-1 ds, dzt = u - dst,
+ * dz = W^-1 dzt, and the largest step keeping lam + a dst and lam + a dzt in the cones. */
+INLINE double blk_finish(Workspace *w, idx b, const idx D) {
+    BLOCK_VARS(w, b);
+    const idx pe = w->pe, NR = k * D;
+    const double *lc = w->lam + r0, *u = w->u + r0;
+    double *dz = w->dz + pe + r0, *ds = w->ds + pe + r0, *zt = w->dzt + r0, *st = w->dst + r0;
+    blk_winv(w, b, ds, st, D);
+    for (idx i = 0; i < NR; i++) zt[i] = u[i] - st[i];
+    blk_winv(w, b, zt, dz, D);
     double amax = INFINITY;
     if (soc) {
         for (idx j = 0; j < k; j++) {
@@ -1337,6 +1372,61 @@ INLINE double dtau_of(const Workspace *w, double den, double eta, double rtau, d
     return num / den;
 }
 
+/* One step of iterative refinement of a direction on the equations its construction does
+ * not meet exactly: the dual rows P dx + A'dz + q dtau = -eta rx, the equality rows and the
+ * tau equation (the cone rows' primal equation and the complementarity hold by
+ * construction, see blk_back). Their residuals are evaluated directly (accurate: dz is of
+ * the iterate's size), and the correction solves the same system for them, so the dual
+ * residual keeps falling where the normal equations' rounding (cond(W)^2 at the active
+ * cones) would stall it. Updates dx, dz, ds, dst, dzt, *dt, *dk and G x2; returns the
+ * largest step to the cones' boundary. */
+static double ipm_refine(Workspace *w, double den, double eta, double rk, double rtau,
+                         double *dt, double *dk) {
+    idx nr = w->nr, pe = w->pe, mc = w->mc;
+    double tau = w->tau, t = *dt;
+    double *ea = w->rfa, *ee = w->rfe, *g = w->rfg, *pdx = w->x2;
+    w->refined++;
+    /* residuals of the dual rows, the equality rows and the tau equation */
+    mul_P(w, w->dx, pdx);
+    for (idx i = 0; i < nr; i++) ea[i] = -eta * w->rx[i] - w->qc[i] * t - pdx[i];
+    for (idx r = 0; r < pe; r++) ee[r] = -eta * w->rz[r] + w->bc[r] * t;
+    for (idx e = 0; e < w->neq; e++) {
+        ea[w->eq_col[e]] -= w->eqval[e] * w->dz[w->eq_row[e]];
+        ee[w->eq_row[e]] -= w->eqval[e] * w->dx[w->eq_col[e]];
+    }
+    for (idx i = 0; i < nr; i++) g[i] = 0.0;
+    pass_Gt(w, w->dz + pe, g);
+    for (idx i = 0; i < nr; i++) ea[i] -= g[i];
+    double bdz = dot(w->bc, w->dz, pe + mc), xp = dot(w->x, w->Px, nr);
+    double ed = -eta * rtau -
+                (*dk + dot(w->qc, w->dx, nr) + bdz + 2.0 * dot(w->Px, w->dx, nr) / tau -
+                 xp / (tau * tau) * t);
+    /* the correction: the same system with these residuals as its right-hand side (no
+     * cone-row or complementarity part) */
+    kkt_core(w, ea, ee, w->x2, w->z2);
+    pass_G(w, w->x2, g); /* G dx2; then b'dz2 = b_eq'dz2_eq + gh'dx2 (dz2_c = W^-2 G dx2) */
+    double bz2 = dot(w->bc, w->z2, pe) + dot(w->gh, w->x2, nr);
+    double dd = (-ed + dot(w->qc, w->x2, nr) + bz2 + 2.0 * dot(w->Px, w->x2, nr) / tau) / den;
+    for (idx i = 0; i < nr; i++) w->dx[i] += w->x2[i] + dd * w->x1[i];
+    for (idx i = 0; i < pe; i++) w->dz[i] += w->z2[i] + dd * w->z1[i];
+    const double *h = w->bc + pe;
+    double *ds = w->ds + pe;
+    for (idx i = 0; i < mc; i++) {
+        ds[i] += -(g[i] + dd * w->Gx1[i]) + h[i] * dd;
+        w->Gx2[i] += g[i]; /* G dx = G x2 + dtau G x1 still */
+    }
+    *dt = t + dd;
+    *dk = (rk - w->kappa * *dt) / tau;
+    double a = INFINITY;
+    for (idx b = 0; b < w->nblk; b++) {
+        idx D = w->blk_dim[b];
+        double tb = INFINITY;
+        BLOCK_DISPATCH_RET(tb, D, blk_finish, w, b);
+        if (tb < a) a = tb;
+    }
+    return a;
+}
+
 /* A direction's solve and back pass, once its right-hand side (tx = w->dx, the equality
  * rows' in w->tmp, the cone rows' in bzc with h'bzc = hb) is in place: x2, z2 from the
  * normal equations, dtau, then dx, dz, ds, dst, dzt. Returns the largest step to the
@@ -1357,10 +1447,11 @@ static double ipm_direction(Workspace *w, double den, double eta, double rk, dou
     for (idx b = 0; b < w->nblk; b++) {
         idx D = w->blk_dim[b];
         double t = INFINITY;
-        BLOCK_DISPATCH_RET(t, D, blk_back, w, b, dt, keep);
+        BLOCK_DISPATCH_RET(t, D, blk_back, w, b, dt, eta, keep);
         if (t < a) a = t;
     }
     double dk = (rk - w->kappa * dt) / w->tau;
+    if (w->refine_dual && keep) a = ipm_refine(w, den, eta, rk, rtau, &dt, &dk);
     if (dt < 0.0 && -w->tau / dt < a) a = -w->tau / dt;
     if (dk < 0.0 && -w->kappa / dk < a) a = -w->kappa / dk;
     *dtau = dt;
@@ -1379,16 +1470,43 @@ static Outcome ipm_run(Workspace *w, double limit, double started, double *xo, d
         }
         w->dirty = 0;
     }
+    w->refine_dual = 0;
     if (!ipm_start(w)) return oc;
     pass_G(w, w->x, w->Gx);
-    Metrics mt;
+    Metrics mt, prev;
     int have_point = 0;
     for (idx it = 0;; it++) {
         ipm_residuals(w, &mt);
-        if (!isfinite(mt.rtau) || !isfinite(mt.res_p) || !isfinite(mt.res_d)) {
+        /* Near the solution of an ill-conditioned problem the normal equations' rounding
+         * (cond(W)^2 at the active cones) can make a step worse than the point it left: a
+         * residual ten times the last (and over the tolerance), or a non-finite one, takes
+         * the last point back and ends the iterations there (Clarabel does the same). */
+        int finite = isfinite(mt.rtau) && isfinite(mt.res_p) && isfinite(mt.res_d);
+        if (it > 0 && (!finite || mt.res_p > 10.0 * fmax2(prev.res_p, w->tol_feas) ||
+                       mt.res_d > 10.0 * fmax2(prev.res_d, w->tol_feas))) {
+            memcpy(w->x, w->px, (size_t)nr * sizeof(double));
+            memcpy(w->z, w->pz, (size_t)nz * sizeof(double));
+            memcpy(w->s, w->pS, (size_t)nz * sizeof(double));
+            memcpy(w->Gx, w->pGx, (size_t)mc * sizeof(double));
+            w->tau = w->ptau;
+            w->kappa = w->pkappa;
+            mt = prev;
+            oc.iterations = it - 1;
+            oc.status = ST_INSUFFICIENT_PROGRESS;
+            break;
+        }
+        if (!finite) {
             oc.status = ST_NUMERICAL_ERROR;
             break;
         }
+        /* the gap or the dual residual, above its tolerance, no longer halves: the
+         * directions' dual rows have hit the normal equations' rounding; refine them from
+         * now on (the planner's subproblems rarely need it) */
+        if (it > 0 && !w->refine_dual &&
+            ((mt.res_d > w->tol_feas && mt.res_d > 0.5 * prev.res_d) ||
+             (mt.gap_abs > w->tol_gap_abs && mt.gap_rel > w->tol_gap_rel &&
+              mt.gap_rel > 0.5 * prev.gap_rel)))
+            w->refine_dual = 1;
         have_point = 1;
         oc.iterations = it;
         w->info_pcost = mt.pcost;
@@ -1494,6 +1612,14 @@ static Outcome ipm_run(Workspace *w, double limit, double started, double *xo, d
             oc.status = ST_INSUFFICIENT_PROGRESS;
             break;
         }
+        /* keep the point for a step that turns out worse (see the top of the loop) */
+        memcpy(w->px, w->x, (size_t)nr * sizeof(double));
+        memcpy(w->pz, w->z, (size_t)nz * sizeof(double));
+        memcpy(w->pS, w->s, (size_t)nz * sizeof(double));
+        memcpy(w->pGx, w->Gx, (size_t)mc * sizeof(double));
+        w->ptau = w->tau;
+        w->pkappa = w->kappa;
+        prev = mt;
         for (idx i = 0; i < nr; i++) w->x[i] += a * w->dx[i];
         for (idx i = 0; i < nz; i++) {
             w->z[i] += a * w->dz[i];
@@ -1536,7 +1662,7 @@ static Outcome ipm_run(Workspace *w, double limit, double started, double *xo, d
         &(w)->dz, &(w)->ds, &(w)->x1, &(w)->z1, &(w)->x2, &(w)->z2, &(w)->rx, &(w)->rz,        \
         &(w)->Px, &(w)->tx, &(w)->tmp, &(w)->wv, &(w)->aux, &(w)->lam, &(w)->linv, &(w)->u,    \
         &(w)->dst, &(w)->dzt, &(w)->bzc, &(w)->c_eta, &(w)->c_ieta, &(w)->c_c1, &(w)->c_lg,    \
-        &(w)->c_lc1, &(w)->c_il0, &(w)->c_idet, &(w)->ghat, &(w)->sc1, &(w)->scr[0], &(w)->scr[1], &(w)->scr[2], &(w)->gh, &(w)->blk_gg, &(w)->Gx, &(w)->Gx1, &(w)->Gx2, &(w)->dinv
+        &(w)->c_lc1, &(w)->c_il0, &(w)->c_idet, &(w)->ghat, &(w)->sc1, &(w)->scr[0], &(w)->scr[1], &(w)->scr[2], &(w)->gh, &(w)->blk_gg, &(w)->Gx, &(w)->Gx1, &(w)->Gx2, &(w)->dinv, &(w)->px, &(w)->pz, &(w)->pS, &(w)->pGx, &(w)->rfa, &(w)->rfe, &(w)->rfg
 
 static void ws_free(Workspace *w) {
     idx **ip[] = {OWNED(w)};
@@ -1569,7 +1695,7 @@ static int get_buffer(PyObject *obj, Py_buffer *view, idx len, int is_float, int
     const char *fmt = view->format ? view->format : "B";
     if (*fmt == '<' || *fmt == '=' || *fmt == '@') fmt++;
     int ok = is_float ? strcmp(fmt, "d") == 0 : (strcmp(fmt, "q") == 0 || strcmp(fmt, "l") == 0);
-    if (!ok || view->itemsize != 8 || view->len != (Py_ssize_t)(len * 8)) {
+    if (!ok || view->itemsize != 8 || view->len != (Py_ssize_t)(len * 8) || view->ndim != 1) {
         PyErr_Format(PyExc_ValueError, "%s: expected %lld %s values", name, (long long)len,
                      is_float ? "float64" : "int64");
         PyBuffer_Release(view);
@@ -1778,12 +1904,12 @@ static int ws_init(Workspace *w, PyObject *args, PyObject *kwds) {
                      &w->rx, &w->rz, &w->Px, &w->tx, &w->tmp, &w->wv, &w->aux, &w->lam,
                      &w->linv, &w->u, &w->dst, &w->dzt, &w->bzc, &w->c_eta, &w->c_ieta,
                      &w->c_c1, &w->c_lg, &w->c_lc1, &w->c_il0, &w->c_idet, &w->ghat, &w->sc1,
-                     &w->scr[0], &w->scr[1], &w->scr[2], &w->blk_gg, &w->Gx, &w->Gx1, &w->Gx2, &w->dinv};
+                     &w->scr[0], &w->scr[1], &w->scr[2], &w->blk_gg, &w->Gx, &w->Gx1, &w->Gx2, &w->dinv, &w->px, &w->pz, &w->pS, &w->pGx, &w->rfa, &w->rfe, &w->rfg};
     idx lens[] = {w->nnz, m, n, w->nvals, w->neq, w->npr, nr, nr, nz, ps * ps, ps * nr, ps,
                   ps * nr, ps ? nr * nr : 0, w->nenv, w->nenv, w->nenv, nk, nk, nk, nk,
                   big, big, big, big, big, big, big, big, big, big, big, big, big, big, big,
                   mc, mc, mc, mc, mc, mc, mc, mc, nc, nc, nc, nc, nc, nc, nc, w->maxblk, mc,
-                  mc, mc, mc, w->ngg, mc, mc, mc, nk};
+                  mc, mc, mc, w->ngg, mc, mc, mc, nk, big, big, big, mc, big, big, big};
     if (sizeof dv / sizeof dv[0] != sizeof lens / sizeof lens[0]) {
         PyErr_SetString(PyExc_SystemError, "work array table mismatch");
         ws_free(w);
@@ -1904,9 +2030,10 @@ static PyObject *ws_solve(Workspace *w, PyObject *args) {
 
 static PyObject *ws_info(Workspace *w, PyObject *unused) {
     (void)unused;
-    return Py_BuildValue("{sdsdsdsdsdsdsd}", "pcost", w->info_pcost, "dcost", w->info_dcost,
+    return Py_BuildValue("{sdsdsdsdsdsdsdsL}", "pcost", w->info_pcost, "dcost", w->info_dcost,
                          "gap", w->info_gap, "res_primal", w->info_resp, "res_dual",
-                         w->info_resd, "tau", w->tau, "kappa", w->kappa);
+                         w->info_resd, "tau", w->tau, "kappa", w->kappa, "refined",
+                         (long long)w->refined);
 }
 
 /* rcm(indptr, indices, order): reverse Cuthill-McKee of a symmetric graph (CSR, n nodes,
