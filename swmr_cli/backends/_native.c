@@ -316,8 +316,9 @@ INLINE double soc_step(const double *lbar, double lg, double lc1, const double *
 /* core's row order (Python orders them so) and its values are the dense column-major          */
 /* (k D) x C box of A (zero-filled before every gather), so a column's entries over the whole  */
 /* group are contiguous: one load of x and one scatter per column serve the group. Per-cone   */
-/* work is instantiated for D = 1..8 by BLOCK_DISPATCH (a literal D lets the compiler unroll   */
-/* the cone's row loops) with a generic copy for larger cones.                                 */
+/* work is instantiated for D = 1..5 by BLOCK_DISPATCH (a literal D lets the compiler unroll   */
+/* the cone's row loops; the planner's cones have 1, 3, 4 or 5 rows), with a generic copy     */
+/* for larger cones (more instances cost build time: 15 s of gcc -O3 for these).              */
 /* ------------------------------------------------------------------------------------------ */
 
 #define MAXD 8 /* cones up to this dimension use stack scratch */
@@ -329,9 +330,6 @@ INLINE double soc_step(const double *lbar, double lg, double lc1, const double *
     case 3: F(__VA_ARGS__, 3); break;                                                          \
     case 4: F(__VA_ARGS__, 4); break;                                                          \
     case 5: F(__VA_ARGS__, 5); break;                                                          \
-    case 6: F(__VA_ARGS__, 6); break;                                                          \
-    case 7: F(__VA_ARGS__, 7); break;                                                          \
-    case 8: F(__VA_ARGS__, 8); break;                                                          \
     default: F(__VA_ARGS__, R); break;                                                         \
     }
 
@@ -343,9 +341,6 @@ INLINE double soc_step(const double *lbar, double lg, double lc1, const double *
     case 3: out = F(__VA_ARGS__, 3); break;                                                    \
     case 4: out = F(__VA_ARGS__, 4); break;                                                    \
     case 5: out = F(__VA_ARGS__, 5); break;                                                    \
-    case 6: out = F(__VA_ARGS__, 6); break;                                                    \
-    case 7: out = F(__VA_ARGS__, 7); break;                                                    \
-    case 8: out = F(__VA_ARGS__, 8); break;                                                    \
     default: out = F(__VA_ARGS__, R); break;                                                   \
     }
 

@@ -86,8 +86,10 @@ _SUBSTITUTION_FAILED = 8
 
 #: Largest reduced problem (variables left after the substitution) solved on the dense
 #: normal equations; above it the full path's banded factorisation is used. The planner's
-#: structure leaves 3K variables: K <= 12 substitutes. Measured by benchmarks/solver.py
-#: (--horizon): at K = 10 (rover6, 30 variables) the dense path is the faster.
+#: structure leaves 3K variables: K <= 12 substitutes. Measured (medians of the planner's
+#: subproblems along the paper reference, both paths in one run): imoro K = 6 substituted
+#: 286 us / banded 319 us, K = 10 582 / 613, K = 12 781 / 794, K = 15 1052 / 985; rover6
+#: (K = 10) 1210 / 1164: the paths cross near 36 variables.
 DENSE_MAX = 36
 #: Interior-point iterations before MAX_ITERATIONS (Clarabel's default is 200; the
 #: planner's subproblems take 6-14).
