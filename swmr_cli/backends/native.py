@@ -31,6 +31,14 @@ Which path: substitution when the reduced problem has at most :data:`DENSE_MAX` 
 else the full path. Plans are cached by pattern (:data:`PLAN_CACHE`), so the planner's
 ``reset()`` and the set-up after a SolverError cost a workspace, not an analysis.
 
+The contract with the planner (as Clarabel's backend keeps it): a time limit is checked at
+the start of each interior-point iteration on the monotonic clock (MAX_TIME, with the current
+iterate, when one more iteration as long as the last would pass the deadline and the
+tolerances are not met yet); SIGINT and SIGTERM during a budgeted solve in the main thread
+are recorded by a C handler chained to Python's, stop the solve at the next iteration and
+are handled by Python after it returns; a non-finite or malformed number is a SolverError
+at set-up or update, which then changes nothing.
+
 Handover: a program without equality rows goes to Clarabel inside this backend (see
 :class:`NativeBackend`): the planner's "small problems" are such programs, dense, of a new
 size at every call and solved once, where Clarabel's set-up (0.1-0.2 ms) costs less than
@@ -625,7 +633,9 @@ class NativeSession:
         x = np.empty(self._n)
         z = np.empty(self._m)
         try:
-            code, iterations, caught, wrote = self._core.ws.solve(limit, defer, x, z)
+            # the budget counts from this call: what is left of it when the C code starts
+            left = limit - (time.perf_counter() - started)
+            code, iterations, caught, wrote = self._core.ws.solve(left, defer, x, z)
             if code == _SUBSTITUTION_FAILED:
                 left = limit - (time.perf_counter() - started)
                 code, iterations, caught, wrote = self._full_core().ws.solve(left, defer, x, z)
