@@ -358,7 +358,10 @@ def test_long_horizons_take_the_banded_path_and_agree(K: int) -> None:
 
 @needs_native
 def test_the_contraction_cone_and_reversible_structures() -> None:
-    for layout, settings in (("imoro.toml", {"contraction": "cone"}), ("imoro_reversible.toml", {})):
+    for layout, settings in (
+        ("imoro.toml", {"contraction": "cone"}),
+        ("imoro_reversible.toml", {}),
+    ):
         programs = planner_programs(layout, 5, **settings)
         session = native().setup(programs[0], PLANNER)
         for p in programs:
@@ -433,7 +436,7 @@ def test_dual_infeasible_gives_a_certificate() -> None:
 def test_zero_dimensional_nonnegative_cone_and_empty_program_parts() -> None:
     rng = np.random.default_rng(5)
     base = random_program(rng, nonneg=0)
-    cones = tuple(c for c in base.cones if not (c.kind is ConeKind.NONNEG))
+    cones = tuple(c for c in base.cones if c.kind is not ConeKind.NONNEG)
     p = ConicProgram(
         base.P, base.q, base.A, base.b, (cones[0], ConeSpec(ConeKind.NONNEG, 0), *cones[1:])
     )
@@ -628,7 +631,9 @@ print("survived")
 @needs_native
 def test_sigterm_with_its_default_action_terminates_after_the_solve() -> None:
     script = SIGTERM_SCRIPT.format(tests=str(ROOT / "tests"), root=str(ROOT))
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == -signal.SIGTERM, (out.returncode, out.stderr[-2000:])
     assert "survived" not in out.stdout
 
