@@ -43,8 +43,8 @@ import swmr_cli as swmr
 from swmr_cli.backends import ConeKind, ConicProgram, SolveResult, SolverOptions, primal_violation
 from swmr_cli.backends.clarabel_ import ClarabelBackend
 from swmr_cli.backends.native import NativeBackend, available
-from swmr_cli.generators import generate
-from swmr_cli.reference import read_reference
+from swmr_cli.references.generators import generate
+from swmr_cli.references.samples import read_reference
 
 ROOT = Path(__file__).resolve().parents[1]
 

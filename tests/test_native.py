@@ -41,7 +41,7 @@ from .conftest import check_simulation
 ROOT = Path(__file__).resolve().parents[1]
 needs_native = pytest.mark.skipif(not native_available(), reason="native extension not built")
 
-#: The planner's subproblem settings (swmr_cli.solve.subproblem_options()).
+#: The planner's subproblem settings (swmr_cli.planner.session.subproblem_options()).
 PLANNER = SolverOptions(tolerance=1e-6, refinement_tolerance=1e-8, presolve=False)
 TIGHT = 1e-9
 
@@ -313,7 +313,7 @@ class Recorder:
 def planner_programs(layout: str, steps: int, **settings: Any) -> list[ConicProgram]:
     """The subproblems the planner solves along the paper's reference (first ``steps``)."""
     import swmr_cli as swmr
-    from swmr_cli.reference import paper_bezier
+    from swmr_cli.references.samples import paper_bezier
 
     model = swmr.load_layout(ROOT / "layouts" / layout)
     if settings:
@@ -669,6 +669,30 @@ def test_without_the_extension_the_default_is_clarabel(monkeypatch: pytest.Monke
         native_mod.NativeBackend().setup(random_program(np.random.default_rng(0)), PLANNER)
 
 
+def test_the_layouts_backend_key_picks_the_planners_solver(tmp_path: Path) -> None:
+    """``[planner] backend`` chooses the planner's solver; a value that is not one names the
+    field; ``swmr version`` says which backend ``auto`` means here."""
+    import swmr_cli as swmr
+
+    from .conftest import LAYOUT, run_cli
+
+    text = LAYOUT.read_text()
+    for name in ("clarabel", "native", "auto"):
+        if name == "native" and not native_available():
+            continue
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text.replace("[planner]", f'[planner]\nbackend = "{name}"', 1))
+        planner = swmr.Planner(swmr.load_layout(path))
+        expected = default_backend().name if name == "auto" else name
+        assert planner.backend.name == expected
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("[planner]", '[planner]\nbackend = "ecos"', 1))
+    code, message = run_cli("plan", str(bad), "--ref", "circle", "-q")
+    assert code == 2 and "planner.backend" in message and len(message.strip().splitlines()) == 1
+    code, message = run_cli("version")
+    assert code == 0 and f"backend: {active_backend_name()}" in message
+
+
 @needs_native
 def test_programs_without_equalities_are_handed_to_clarabel() -> None:
     small = lp(np.array([[-1.0, 0.0], [0.0, -1.0]]), np.zeros(2), np.array([1.0, 2.0]),
@@ -688,8 +712,8 @@ def test_the_planner_plans_the_paper_scenario_with_every_iterate_feasible(
     tmp_path: Path,
 ) -> None:
     import swmr_cli as swmr
-    from swmr_cli.reference import paper_bezier
-    from swmr_cli.solve import is_feasible
+    from swmr_cli.planner.feasibility import is_feasible
+    from swmr_cli.references.samples import paper_bezier
 
     model = swmr.load_layout(ROOT / "layouts" / "imoro.toml")
     ref = swmr.resample(paper_bezier(), model.tau)
@@ -718,7 +742,7 @@ def test_the_planner_plans_the_paper_scenario_with_every_iterate_feasible(
 def test_every_iterate_is_feasible_for_pk_with_the_native_backend(seed: int, tight: bool) -> None:
     """test_theorems' check (its own numpy P^K) on every iterate of Algorithm 1 run to 30
     iterations with the native backend."""
-    from swmr_cli.planner import Planner
+    from swmr_cli.planner.stateful import Planner
 
     from .test_theorems import check_pk, make_case, make_model
 

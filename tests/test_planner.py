@@ -223,7 +223,9 @@ def test_reversal_stops_then_rolls_backward(imoro: Model, tmp_path: Path, revers
     _no_violation(sim, imoro)
     stops = sum(st.endswith(":stop") for st in sim.status)
     assert stops >= 2 if not reversible else stops == 0  # one per turning point, or none
-    assert np.max(np.abs(sim.angles)) < 1e-9  # the wheels never steer
+    # the wheels never steer (the native solver leaves ~1e-9 m/s of lateral noise, whose
+    # heading is a few 1e-9 rad: 1e-6 rad is still no steering a motor could make)
+    assert np.max(np.abs(sim.angles)) < 1e-6
     speeds = signed_speeds(wheel_velocities(sim.nu, imoro.positions), sim.angles)
     assert speeds.min() < -1.0 and speeds.max() > 1.0  # they roll both ways
     err = np.hypot(*(sim.poses[:, :2] - sim.reference[:, :2]).T)

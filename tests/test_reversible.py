@@ -284,7 +284,10 @@ def test_back_and_forth_plan_audits_as_a_reversal(tmp_path: Path) -> None:
     s = 0.4 * np.sin(2 * np.pi * t / 1.5)
     sim = simulate(model, np.column_stack([t, s, 0 * t, 0 * t]), "reference")
     assert not any(st.endswith(":stop") for st in sim.status)  # no stop of the robot
-    assert np.abs(sim.rates).max() < 1e-6 and np.abs(sim.angles).max() < 1e-9  # no steering
+    # no steering: the plan has no lateral motion beyond solver noise (below 1e-9 m/s), and
+    # the angles hold but for what that noise makes of a wheel passing near zero speed
+    assert np.abs(sim.nu[:, 1:]).max() < 1e-9
+    assert np.abs(sim.rates).max() < 1e-4 and np.abs(sim.angles).max() < 1e-6
     speeds = signed_speeds(wheel_velocities(sim.nu, model.positions), sim.angles)
     assert speeds.min() < -1.0 and speeds.max() > 1.0
     check_simulation(model, sim, tmp_path / "plan.csv")

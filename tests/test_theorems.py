@@ -166,6 +166,9 @@ def make_model(positions, vmax, **planner):
     data = {
         "robot": {
             "name": "r",
+            # the paper's P^K: directional cones, which check_pk checks (a reversible robot's
+            # iterate may reverse a wheel, which its own exact check rightly accepts)
+            "reversible": False,
             "wheels": [
                 {"name": f"w{i}", "position": [float(x), float(y)]}
                 for i, (x, y) in enumerate(positions)

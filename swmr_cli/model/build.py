@@ -65,6 +65,8 @@ class Model:
         reversible: A wheel may take the cone about either direction of its line (eq. 12 on
             the line, not the direction): it reverses its drive instead of steering through pi.
         warnings: One line each about the layout that loads but may not be what was meant.
+        backend: The subproblems' solver backend by name (``auto``: the compiled one when
+            built, else Clarabel).
     """
 
     name: str
@@ -94,6 +96,7 @@ class Model:
     prediction: str = "exact"
     reversible: bool = False
     warnings: tuple[str, ...] = ()
+    backend: str = "auto"
 
     @property
     def N(self) -> int:
@@ -387,6 +390,7 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         prediction=p.prediction,
         reversible=config.robot.reversible,
         warnings=_warnings(config, source),
+        backend=p.backend,
     )
 
 

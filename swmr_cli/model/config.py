@@ -145,6 +145,9 @@ class PlannerSettings(Strict):
             frozen at psi(t_0)) or ``exact`` (the plant's integrator along the iterate's
             headings, re-linearised every iteration); the default was chosen by measurement
             (docs/theory.md).
+        backend: The subproblems' solver: ``native`` (the compiled interior-point solver,
+            built at install time when a C compiler is present), ``clarabel``, or ``auto``
+            (native when built, else Clarabel; ``swmr version`` says which).
     """
 
     tau: PositiveFloat = 0.01
@@ -159,6 +162,7 @@ class PlannerSettings(Strict):
     cost_tolerance: Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)] = 1e-4
     solver_tolerance: Annotated[float, Field(ge=1e-10, le=1e-2, allow_inf_nan=False)] = 1e-6
     prediction: Literal["first_order", "exact"] = "exact"
+    backend: Literal["auto", "native", "clarabel"] = "auto"
 
 
 class Initial(Strict):

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from ..backends import Backend, default_backend
+from ..backends import Backend, backend_by_name, default_backend
 from ..bounds import MAX_HEADING
 from ..errors import WATCHDOG, PluginTimeout
 from ..kinematics import STOP_SPEED, next_angles, signed_speeds, wrap_half_pi
@@ -36,7 +36,8 @@ class Planner:
         nu0: Initial chassis velocity [m/s, m/s, rad/s]. With neither ``nu0`` nor
             ``angles`` the layout's ``[initial]`` state; with only ``angles``, at rest.
         angles: Initial steering angles [rad]; default aligned with ``nu0`` (0 at rest).
-        backend: Solver backend (default Clarabel).
+        backend: Solver backend (default: the layout's ``[planner] backend``; ``auto`` is
+            the compiled one when it was built, else Clarabel).
         watchdog: Under a time budget, stop plugin code that would take a step past twice
             the budget and command the last plan's next velocity (see :meth:`step`); needs
             the main thread (SIGALRM), elsewhere it is off.
@@ -52,7 +53,11 @@ class Planner:
     ):
         self.model = model
         self.watchdog = watchdog
-        self.backend = default_backend() if backend is None else backend
+        if backend is None:
+            backend = (
+                default_backend() if model.backend == "auto" else backend_by_name(model.backend)
+            )
+        self.backend = backend
         self._start = (nu0, angles)  # what warm_up() returns to
         self.reset(nu0, angles)
         h = horizon_for(model, self.nu0, np.zeros(3), np.zeros((model.K + 1, 3)))
