@@ -37,7 +37,8 @@ if TYPE_CHECKING:
     from .closed_loop import Simulation, simulate
     from .model.build import Model, build_model
     from .motion import integrate
-    from .planner.results import Measured, ModuleState, StepResult
+    from .planner.budget import BudgetWarning
+    from .planner.results import Measured, ModuleState, StepResult, WarmUp
     from .planner.stateful import Planner
     from .references.samples import read_reference, resample, window
 
@@ -56,6 +57,8 @@ _LAZY = {
     "Measured": ".planner.results",
     "ModuleState": ".planner.results",
     "StepResult": ".planner.results",
+    "WarmUp": ".planner.results",
+    "BudgetWarning": ".planner.budget",
     "Planner": ".planner.stateful",
     "read_reference": ".references.samples",
     "resample": ".references.samples",
@@ -93,6 +96,7 @@ def load_layout(path: str | Path) -> Model:
 
 __all__ = [
     "Backend",
+    "BudgetWarning",
     "ConfigError",
     "First",
     "Measured",
@@ -111,6 +115,7 @@ __all__ = [
     "Status",
     "StepResult",
     "SwmrError",
+    "WarmUp",
     "__version__",
     "build_model",
     "integrate",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -12,6 +13,7 @@ from .errors import ConfigError
 from .kinematics import signed_speeds, wheel_velocities
 from .model.build import Model
 from .motion import integrate, to_body
+from .planner.budget import BudgetWarning
 from .planner.stateful import Planner
 from .references.samples import window
 from .status import START
@@ -31,8 +33,10 @@ class Simulation:
         rates: (angle_k - angle_(k-1)) / tau [rad/s] (0 in row 0).
         reference: Reference poses at t_k.
         iterations, solve_ms, cost, status: Per row, from the step that planned nu^k.
-        solver_ms, solver_iterations: Per row, Clarabel's wall time [ms] and interior-point
+        solver_ms, solver_iterations: Per row, the solver's wall time [ms] and interior-point
             iterations in that step.
+        over_budget: Per row, the step took longer than the layout's ``time_budget_ms``
+            (False in row 0 and without a budget).
         predictions: Planned nu^1..nu^K of each step, shape (T, K, 3).
     """
 
@@ -49,6 +53,7 @@ class Simulation:
     solver_iterations: np.ndarray
     cost: Array
     status: list[str]
+    over_budget: np.ndarray
     predictions: Array
 
     def rows(self) -> Rows:
@@ -70,6 +75,7 @@ class Simulation:
             solver_iterations=self.solver_iterations,
             cost=self.cost,
             status=self.status,
+            over_budget=self.over_budget,
             predictions=np.concatenate([np.full((1, K, 3), np.nan), self.predictions]),
         )
 
@@ -151,8 +157,8 @@ class PlanRow:
         angles, speeds, rates: Per wheel: steering angle [rad], signed speed [m/s],
             (angle_k - angle_(k-1)) / tau [rad/s] (0 in row 0).
         reference: Reference pose at t_k.
-        iterations, solve_ms, solver_ms, solver_iterations, cost, status: From the step that
-            planned nu^k (0 and ``start`` in row 0).
+        iterations, solve_ms, solver_ms, solver_iterations, cost, status, over_budget: From
+            the step that planned nu^k (0, ``start`` and False in row 0).
         prediction: That step's planned nu^1..nu^K, shape (K, 3); None in row 0.
     """
 
@@ -170,6 +176,7 @@ class PlanRow:
     solver_iterations: int
     cost: float
     status: str
+    over_budget: bool
     prediction: Array | None
 
 
@@ -200,6 +207,7 @@ class Rows:
     solver_iterations: np.ndarray
     cost: Array
     status: list[str]
+    over_budget: np.ndarray
     predictions: Array
 
     @property
@@ -243,6 +251,7 @@ class Rows:
             solver_iterations=col("solver_iterations"),
             cost=col("cost"),
             status=[r.status for r in rows],
+            over_budget=col("over_budget"),
             predictions=pred,
         )
 
@@ -254,14 +263,27 @@ def closed_loop(
     progress: Callable[[int, int], None] | None = None,
     trace: list[object] | None = None,
     make_planner: Callable[[Model, Array, Array | None], Any] | None = None,
+    notice: Callable[[str], None] | None = None,
 ) -> Iterator[PlanRow]:
     """The closed loop as a stream of rows 0..T; nothing is kept from one row to the next.
 
     The start state is checked (and the planner built) when this is called, so a refused
-    start raises here, before any row; see :func:`simulate` for the arguments.
+    start raises here, before any row; see :func:`simulate` for the arguments. Under a time
+    budget the planner is warmed up first (:meth:`Planner.warm_up`: the first steps then cost
+    what later ones do, and a budget below this machine's floor is told once): to ``notice``
+    when given, else as a :class:`~swmr_cli.planner.budget.BudgetWarning`.
     """
     pose, nu0, angles0 = start_state(model, samples, start)
     planner = (make_planner or Planner)(model, nu0, angles0)
+    if model.time_budget_ms is not None and hasattr(planner, "warm_up"):
+        if notice is None:
+            planner.warm_up()
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", BudgetWarning)
+                told = planner.warm_up()
+            if told is not None and told.warning is not None:
+                notice(told.warning)
     return _rows(model, samples, planner, pose, progress, trace)
 
 
@@ -316,6 +338,7 @@ def _row(
         solver_iterations=0 if res is None else int(res.solver_iterations),
         cost=0.0 if res is None else float(res.cost),
         status=status,
+        over_budget=False if res is None else bool(res.over_budget),
         prediction=None if res is None else np.array(res.nu[1:], dtype=float),
     )
 
@@ -386,5 +409,6 @@ def collect(rows: Iterable[PlanRow], K: int) -> Simulation:
         solver_iterations=b.solver_iterations,
         cost=b.cost,
         status=b.status,
+        over_budget=b.over_budget,
         predictions=b.predictions[1:],
     )

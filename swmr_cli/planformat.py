@@ -28,8 +28,9 @@ WHEEL_PARTS: tuple[str, ...] = ("angle", "speed", "rate")
 WHEEL_SUFFIXES: tuple[str, ...] = tuple(f"_{part}" for part in WHEEL_PARTS)
 #: The reference pose at t_k [m, m, rad].
 REFERENCE: tuple[str, ...] = ("ref_x", "ref_y", "ref_psi")
-#: What the step that planned nu^k did: subproblems, wall time [ms], g, status.
-OUTCOME: tuple[str, ...] = ("iterations", "solve_ms", "cost", "status")
+#: What the step that planned nu^k did: subproblems, wall time [ms], whether that time was
+#: over the layout's ``time_budget_ms`` (0 or 1; 0 without a budget), g, status.
+OUTCOME: tuple[str, ...] = ("iterations", "solve_ms", "over_budget", "cost", "status")
 #: The predictions file beside a CSV plan (``PLAN.predictions.csv``): the step that planned,
 #: the horizon step j, its time [s] and nu^(k+j).
 PREDICTION_COLUMNS: tuple[str, ...] = ("k", "j", "t", *VELOCITY)

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, TextIO
@@ -13,6 +15,7 @@ import numpy as np
 from .bounds import MAX_COORDINATE, MAX_HEADING, MAX_SPEED
 from .errors import SwmrError, quoted
 from .model.build import Model
+from .planner.budget import BudgetWarning
 from .planner.results import Measured
 from .planner.stateful import Planner
 from .references.samples import window
@@ -261,16 +264,26 @@ class Server:
         self.model = model
         self.samples = samples
         self.planner = Planner(model)  # the layout's [initial] state
-        self.planner.warm_up()  # before the first request: it costs about what later ones do
+        # before the first request, so that it costs about what later ones do; measures the
+        # floor (a budget below it is warned of by the caller, see serve())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", BudgetWarning)
+            self.warmed = self.planner.warm_up()
+        # what start-up made stays: the collector's later passes scan only what the loop
+        # makes (shorter pauses; the step itself makes no reference cycles)
+        gc.collect()
+        gc.freeze()
 
     def ready_line(self) -> str:
         """What the server says once warmed up: the robot, the horizon, the budget."""
         m = self.model
         budget = "none" if m.time_budget_ms is None else f"{m.time_budget_ms:g} ms"
         follows = "requests' windows" if self.samples is None else "the reference file"
+        floor = self.warmed.floor_ms
         return (
             f"ready: {quoted(m.name)} ({m.N} wheels), K = {m.K}, tau = {m.tau:g} s, budget "
-            f"{budget}, following {follows}; one JSON request per line"
+            f"{budget} (floor {floor:.2g} ms here), following {follows}; one JSON request "
+            "per line"
         )
 
     def answer(self, line: str) -> dict[str, Any] | None:
@@ -328,6 +341,7 @@ def serve(
     stdout: TextIO,
     budget: bool = True,
     ready: Callable[[str], None] | None = None,
+    notice: Callable[[str], None] | None = None,
 ) -> None:
     """Answer request lines from ``stdin`` on ``stdout``, one line each, flushed at once,
     until end of input.
@@ -339,8 +353,12 @@ def serve(
         stdout: Answer lines.
         budget: See :class:`Server`.
         ready: Told one line once the planner is warmed up, before the first request is read.
+        notice: Told the warm-up's warning (a budget below this machine's floor), if any,
+            before the ready line.
     """
     server = Server(model, samples, budget)
+    if notice is not None and server.warmed.warning is not None:
+        notice(server.warmed.warning)
     if ready is not None:
         ready(server.ready_line())
     for line in iter(stdin.readline, ""):

@@ -32,6 +32,7 @@ class Outcome(StrEnum):
     IDLE = "idle"  # at rest with nothing to gain by moving
     TURNING = "turning"  # wheels turning in place, the chassis at rest
     PLUGIN_TIMEOUT = "plugin_timeout"  # a plugin hung: the last plan's next command (detail)
+    BUDGET_BRAKE = "budget_brake"  # periods on end without a solve: braking without the solver
     GIVEN = "given"  # row 0: the start state
 
 
@@ -90,6 +91,19 @@ class Status:
         return None
 
     @property
+    def unsolved(self) -> bool:
+        """The time budget kept the period from its solve: Algorithm 1 or a small problem
+        was cut before it had an answer (detail :data:`NO_SOLVE`, or :data:`BUDGET_CUT` where
+        a small problem's failure is named), the robot waits at rest because the step's floor
+        exceeds the budget (:data:`FLOOR`), or it brakes for want of a solve
+        (``budget_brake``)."""
+        if self.outcome is Outcome.BUDGET_BRAKE:
+            return True
+        if self.outcome is Outcome.TIME_BUDGET and self.detail in (NO_SOLVE, FLOOR):
+            return True
+        return self.detail == BUDGET_CUT or self.failure == BUDGET_CUT
+
+    @property
     def failed(self) -> bool:
         """No feasible command existed, or the solver failed in the period."""
         return self.first is First.INFEASIBLE or self.outcome is Outcome.SOLVER_FAILED
@@ -98,6 +112,15 @@ class Status:
     def feasible_command(self) -> bool:
         """The commanded velocity was found feasible (every status but ``infeasible``)."""
         return self.first is not First.INFEASIBLE
+
+
+#: Detail of ``time_budget``: the budget ended the period before any answer was accepted.
+NO_SOLVE = "no_solve"
+#: Detail of ``rest:time_budget``: the robot stays at rest because the step without a solve
+#: (its floor) takes longer than the budget.
+FLOOR = "floor"
+#: A small problem's failure when the budget cut it (a budget cut, never a solver failure).
+BUDGET_CUT = "time_budget"
 
 
 def status(first: First, outcome: Outcome, detail: str | None = None) -> str:

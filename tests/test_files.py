@@ -338,7 +338,8 @@ def test_json_plan_never_holds_a_non_finite_number(tmp_path: Path) -> None:
         nu=np.zeros((1, 3)), angles=np.zeros((1, 1)), speeds=np.zeros((1, 1)),
         rates=np.zeros((1, 1)), reference=np.zeros((1, 3)), iterations=np.zeros(1, int),
         solve_ms=np.zeros(1), solver_ms=np.zeros(1), solver_iterations=np.zeros(1, int),
-        cost=np.array([math.inf]), status=["start"], predictions=np.full((1, 2, 3), np.nan),
+        cost=np.array([math.inf]), status=["start"], over_budget=np.zeros(1, bool),
+        predictions=np.full((1, 2, 3), np.nan),
     )  # fmt: skip
     out = tmp_path / "p.json"
     writer = plan_writer.PlanWriter(out, ["w"], True)

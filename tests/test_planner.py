@@ -13,6 +13,7 @@ from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import parse_config
 from swmr_cli.planner.stateful import Planner
 from swmr_cli.references.samples import paper_bezier, resample
+from swmr_cli.status import Outcome, Status
 
 from .conftest import SlowBackend, check_simulation, fake_clock, imoro_variant, patch_planner
 
@@ -134,11 +135,30 @@ def test_time_budget_is_anytime(imoro: Model, monkeypatch: pytest.MonkeyPatch) -
     assert np.mean(err) < 0.05
 
 
-def test_budget_below_one_solve_holds_feasibly(imoro: Model) -> None:
-    # far too small for one subproblem: the warm start (feasible) is what comes back
+def test_a_budget_below_the_floor_warns_brakes_and_waits(imoro: Model) -> None:
+    """1 us is below any machine's floor (the step without a solve): the warm-up warns once,
+    the robot (started moving) keeps a feasible command without a solve for 0.1 s, then
+    brakes without the solver (``brake:budget_brake``) down to rest, and waits there
+    (``rest:time_budget:floor``) instead of coasting on a stale command or driving off."""
+    from swmr_cli.planner.budget import BudgetWarning, brake_after
+
     tiny = imoro.with_settings(max_iterations=5, time_budget_ms=0.001)
-    sim = simulate(tiny, resample(paper_bezier(), tiny.tau), "reference")
+    with pytest.warns(BudgetWarning, match="below this machine's floor"):
+        sim = simulate(tiny, resample(paper_bezier(), tiny.tau), "reference")
     _no_violation(sim, tiny)
+    statuses = [Status.parse(s) for s in sim.status[1:]]
+    assert all(s.unsolved for s in statuses), sim.status
+    assert sim.over_budget[1:].all() and not sim.over_budget[0]
+    n = brake_after(tiny.tau)
+    assert n == 10
+    assert not any(s.outcome is Outcome.BUDGET_BRAKE for s in statuses[: n - 1])
+    braking = [i for i, s in enumerate(statuses) if s.outcome is Outcome.BUDGET_BRAKE]
+    assert braking and braking[0] == n - 1  # the 10th period without a solve brakes
+    speed = np.hypot(sim.nu[1:, 0], sim.nu[1:, 1])
+    assert np.all(np.diff(speed[n - 1 :]) <= 1e-12)  # never faster again
+    assert speed[-1] == 0.0 and np.all(sim.nu[-1] == 0.0)
+    tail = statuses[braking[-1] + 1 :]
+    assert tail and all(str(s) == "rest:time_budget:floor" for s in tail)
 
 
 def test_more_iterations_never_cost_more_within_a_step(imoro: Model) -> None:
@@ -373,37 +393,40 @@ def test_a_period_checks_the_point_beyond_instead_of_the_answer() -> None:
     assert calls[0] >= 2 * warm  # the warm start's check and at least one after each solve
 
 
-def test_the_check_estimate_leaves_out_the_extensions_tries() -> None:
+def test_the_check_estimate_leaves_out_the_extensions_tries(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """``SubproblemSolver.check_s`` (what a deadline keeps back for one exact check) learns
     from the checks themselves: extension tries that take 5 ms each and find nothing do not
-    enter it."""
-    import time
-
+    enter it. On a fake clock: a check costs 0.1 ms of it, an extension's tries 5 ms."""
+    import swmr_cli.planner.feasibility
     from swmr_cli.planner import extension
 
+    clock = fake_clock(monkeypatch)
     model = imoro_variant().with_settings(max_iterations=1, prediction="first_order")
     ref = resample(paper_bezier(), model.tau)
-    real = extension._extended
+    real, check = extension._extended, swmr_cli.planner.feasibility.is_feasible
 
     def slow(*args: object, **kwargs: object) -> None:
         real(*args, **kwargs)  # type: ignore[arg-type]
-        time.sleep(0.005)
+        clock.now += 5e-3
         return None
 
-    mp = pytest.MonkeyPatch()
-    patch_planner(mp, "_extended", slow)
-    try:
-        planner = Planner(model, (ref[1, 1:4] - ref[0, 1:4]) / model.tau)
-        pose = ref[0, 1:4].copy()
-        from swmr_cli.closed_loop import integrate
-        from swmr_cli.references.samples import window
+    def timed_check(*args: object) -> bool:
+        clock.now += 1e-4
+        return check(*args)  # type: ignore[arg-type]
 
-        for k in range(12):
-            res = planner.step(pose, window(ref, k, model.K))
-            pose = integrate(pose, res.nu[0], model.tau)
-    finally:
-        mp.undo()
-    assert 0.0 < planner._solver.check_s < 1e-3
+    patch_planner(monkeypatch, "_extended", slow)
+    patch_planner(monkeypatch, "is_feasible", timed_check)
+    planner = Planner(model, (ref[1, 1:4] - ref[0, 1:4]) / model.tau)
+    pose = ref[0, 1:4].copy()
+    from swmr_cli.closed_loop import integrate
+    from swmr_cli.references.samples import window
+
+    for k in range(12):
+        res = planner.step(pose, window(ref, k, model.K))
+        pose = integrate(pose, res.nu[0], model.tau)
+    assert 0.5e-4 < planner._solver.check_s < 1e-3
 
 
 def test_a_stop_reports_its_own_cost(imoro: Model) -> None:

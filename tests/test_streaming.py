@@ -59,6 +59,7 @@ def split(rows: Rows, sizes: list[int]) -> list[Rows]:
                 "solver_iterations",
                 "cost",
                 "status",
+                "over_budget",
                 "predictions",
             )
         }

@@ -167,6 +167,7 @@ def plan_command(
                 make_planner=make_planner,
                 explain=_explainer(model, quiet) if explain else None,
                 replace_read_only=replace_read_only,
+                notice=warn,
             )
     except SwmrError as e:
         raise fail(e) from None

@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 
 from ..errors import OutputError, SwmrError
-from .app import app, err, fail, notes
+from .app import app, err, fail, notes, warn
 from .options import (
     NO_UNWRAP_HELP,
     load,
@@ -68,7 +68,9 @@ def serve_cmd(
     if isinstance(sys.stdin, io.TextIOWrapper):
         sys.stdin.reconfigure(errors="replace")
     try:
-        serve(model, samples, sys.stdin, sys.stdout, budget=budget_ms != 0, ready=_ready)
+        serve(
+            model, samples, sys.stdin, sys.stdout, budget=budget_ms != 0, ready=_ready, notice=warn
+        )
     except BrokenPipeError:  # the client closed our stdout: it is gone, as at end of input
         _stdout_gone()
     except OSError as e:  # a full device, a lost terminal: say so once, on stderr

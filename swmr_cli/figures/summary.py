@@ -77,6 +77,8 @@ class PlanFigures:
         self._worst: dict[str, LimitUse] = {}  # per evaluation (full name)
         self._solve_ms = array("d")
         self._iterations = 0
+        self._over = 0  # steps over the time budget
+        self._unsolved = 0  # periods the budget kept from a solve (Status.unsolved)
         self._first: Counter[str] = Counter()
         self._outcome: Counter[str] = Counter()
         # the last K rows' uses, for the limit binding before the worst position error
@@ -121,10 +123,12 @@ class PlanFigures:
         start = 1 if rows.k0 == 0 else 0
         self._solve_ms.extend(rows.solve_ms[start:].tolist())
         self._iterations += int(np.sum(rows.iterations[start:]))
+        self._over += int(np.count_nonzero(rows.over_budget[start:]))
         for s in rows.status[start:]:
             p = s.split(":")
             self._first[p[0]] += 1
             self._outcome[p[1] if len(p) > 1 else p[0]] += 1
+            self._unsolved += _unsolved(s)
         keep = min(self.rows - k0, m.K)
         end = self.rows - k0
         self._tail = (
@@ -178,6 +182,11 @@ class PlanFigures:
             "heading_error": self._heading.result(),
             "limits": {name: use.to_dict() for name, use in limits.items()},
             "solve_ms": timing,
+            "time_budget": {
+                "budget_ms": self.model.time_budget_ms,
+                "over_budget": self._over,
+                "unsolved": self._unsolved,
+            },
             "iterations_mean": self._iterations / steps if steps else None,
             "status": {
                 "first": dict(sorted(self._first.items())),
@@ -189,6 +198,15 @@ class PlanFigures:
                 for name, (count, first) in sorted(self._broken.items())
             },
         }
+
+
+def _unsolved(text: str) -> bool:
+    """The status says the time budget kept its period from a solve (a status that is not
+    the planner's grammar, e.g. a baseline's own, says nothing of the budget)."""
+    try:
+        return Status.parse(text).unsolved
+    except ValueError:
+        return False
 
 
 def violation_lines(summary: dict[str, Any]) -> list[str]:
@@ -211,7 +229,10 @@ def plan_summary(model: Model, sim: Simulation) -> dict[str, Any]:
     ``heading_error``, each ``{"max", "rms", "final", "max_k", "max_t", "unit"}`` over rows
     0..T [m] / [rad] (heading error wrapped into [-pi, pi)); ``limits``: per limit group the
     worst row (see :class:`LimitUse`); ``solve_ms``: ``{"median", "p90", "max"}`` over the
-    planned steps (None for a plan with no step); ``iterations_mean``; ``status``: counts of
+    planned steps (None for a plan with no step); ``time_budget``: ``{"budget_ms",
+    "over_budget", "unsolved"}``, the layout's budget (None without one), the steps that took
+    longer, the periods it kept from a solve (:attr:`Status.unsolved`); ``iterations_mean``;
+    ``status``: counts of
     rows 1..T by the status's first part (``status.split(":")[0]``) and by its outcome (the
     second part, or the first when there is only one); ``binding``: which limits bind at the
     executed commands, per term and evaluation (see :meth:`BindingTable.result`). See
@@ -257,6 +278,15 @@ def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
                 f"{ms['median']:.3f} / {ms['p90']:.3f} / {ms['max']:.3f}",
             )
         )
+    budget = summary["time_budget"]
+    if budget["budget_ms"] is not None:
+        rows.append(
+            (
+                f"time budget {budget['budget_ms']:g} ms",
+                f"over it in {budget['over_budget']} of {summary['steps']} steps; "
+                f"no solve in {budget['unsolved']}",
+            )
+        )
     if summary["iterations_mean"] is not None:
         rows.append(("iterations mean", f"{summary['iterations_mean']:.2f}"))
     first = summary["status"]["first"]
@@ -275,6 +305,7 @@ class Stops:
         self.first: int | None = None
         self.periods = 0  # planned periods (row 0 is the start)
         self.failed = 0  # periods in which the solver failed or nothing was feasible
+        self.unsolved = 0  # periods the time budget kept from a solve
         self.limits: dict[str, int] = {}  # per limit named by an infeasible status, periods
 
     def add(self, rows: Rows) -> None:
@@ -284,6 +315,7 @@ class Stops:
                 continue
             self.periods += 1
             self.failed += parsed.failed
+            self.unsolved += parsed.unsolved
             if not parsed.feasible_command:
                 self.count += 1
                 self.first = k if self.first is None else self.first
@@ -299,6 +331,11 @@ class Stops:
     def mostly_failed(self) -> bool:
         """More than half the periods failed: the plan says little about the planner."""
         return 2 * self.failed > self.periods
+
+    @property
+    def mostly_unsolved(self) -> bool:
+        """More than half the periods had no solve within the time budget."""
+        return 2 * self.unsolved > self.periods
 
 
 def tracking_warning(figures: dict[str, Any], bind: LimitUse, max_error: float) -> str | None:

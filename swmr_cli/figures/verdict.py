@@ -1,6 +1,7 @@
 """What ``swmr plan`` says of a finished plan, beyond its figures: the warnings, in the order
 printed, and the exit code (0 good, 1 when a limit was broken, a period had no feasible
-command, most periods failed, or with ``--strict`` the robot got too far off)."""
+command, most periods failed or had no solve within the time budget, or with ``--strict``
+the robot got too far off)."""
 
 from __future__ import annotations
 
@@ -46,7 +47,9 @@ def plan_verdict(
     """
     check = f"run swmr check {quoted(files[0])} {quoted(files[1])}"
     lines: list[tuple[str, bool]] = []
-    off = tracking_warning(figures, binding, max_error)
+    # a robot that mostly waited for want of time is off the reference for that reason,
+    # which the budget's own line says (not "slow the reference or raise the limit")
+    off = None if stops.mostly_unsolved else tracking_warning(figures, binding, max_error)
     if off:
         lines.append((off, False))
     broken = violation_lines(figures)
@@ -73,6 +76,19 @@ def plan_verdict(
                 f"the solver failed in {stops.failed} of {stops.periods} periods (status "
                 "solver_failed); every command is feasible, but the plan is not the planner's: "
                 "check the layout's limits and the reference",
+                True,
+            )
+        )
+        return Verdict(tuple(lines), 1)
+    if stops.mostly_unsolved:
+        budget = figures["time_budget"]["budget_ms"]
+        lines.append(
+            (
+                f"{stops.unsolved} of {stops.periods} periods had no solve within "
+                f"[planner] time_budget_ms = {budget:g} (statuses time_budget:no_solve, "
+                "time_budget:floor, budget_brake); every command is feasible, but the robot "
+                "mostly braked or waited instead of following the reference: raise "
+                "time_budget_ms or plan on a faster or less busy computer",
                 True,
             )
         )

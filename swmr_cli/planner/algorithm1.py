@@ -21,7 +21,7 @@ from ..program.iteration import (
 )
 from ..program.step import StepData, step_directions_rows, with_headings
 from ..program.structure import Structure
-from ..status import Outcome
+from ..status import NO_SOLVE, Outcome
 from ..terms import Array
 from .extension import _extended
 from .feasibility import branch_signs, is_feasible
@@ -155,7 +155,7 @@ def algorithm1(
             # what is left when the usual reserve would leave it nothing
             reserve = min(reserve, 0.5 * left) if not iterations else reserve
             if left - reserve <= 0.0:
-                outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
+                outcome, detail = Outcome.TIME_BUDGET, _cut(history)
                 break
         A_data, b, q = sub.about(nu_hat)
         limit = None
@@ -164,7 +164,7 @@ def algorithm1(
             # a later subproblem given less than MIN_LATER_SOLVE ends at its set-up or after
             # one interior-point iteration (about 0.08 ms each here) with nothing to show
             if limit <= 0.0 or (iterations and limit < MIN_LATER_SOLVE):
-                outcome, detail = Outcome.TIME_BUDGET, None if iterations else "no_solve"
+                outcome, detail = Outcome.TIME_BUDGET, _cut(history)
                 break
         try:
             result = solver.solve(A_data, b, q, limit)
@@ -177,7 +177,10 @@ def algorithm1(
         ipm += result.iterations
         iterations += 1
         if not result.usable:
-            outcome, detail = Outcome.SOLVER_FAILED, unusable_reason(result)
+            if result.status is SolveStatus.MAX_TIME:  # cut before it had a point: the budget
+                outcome, detail = Outcome.TIME_BUDGET, _cut(history)
+            else:
+                outcome, detail = Outcome.SOLVER_FAILED, unusable_reason(result)
             if trace is not None:
                 kept = nu_hat.copy()
                 trace.append(IterationRecord(kept, None, kept, g_hat, None, g_hat, 0.0))
@@ -190,8 +193,8 @@ def algorithm1(
         )
         solver.post_s = running_estimate(solver.post_s, time.perf_counter() - solved_at)
         if verdict.accepted is None:
-            if verdict.cut:
-                outcome, detail = Outcome.TIME_BUDGET, None
+            if verdict.cut or result.status is SolveStatus.MAX_TIME:  # the budget's doing
+                outcome, detail = Outcome.TIME_BUDGET, _cut(history)
             else:  # no-descent: every step length raised g (the answer is at solver noise)
                 why = "infeasible" if verdict.descent_seen else "no_descent"
                 outcome, detail = Outcome.KEPT, why
@@ -226,6 +229,12 @@ def algorithm1(
         if t_len == 1.0:
             outcome, detail = Outcome.MAX_ITERATIONS, None
     return Solution(nu_hat, g_hat, iterations, outcome, detail, 1e3 * solver_s, history, ipm)
+
+
+def _cut(history: list[float]) -> str | None:
+    """The detail of a period the budget ended: :data:`NO_SOLVE` while no answer has been
+    accepted (the first iterate stands), else none."""
+    return NO_SOLVE if len(history) == 1 else None
 
 
 class _Subproblems:

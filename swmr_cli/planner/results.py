@@ -28,6 +28,24 @@ class Measured:
 
 
 @dataclass(frozen=True)
+class WarmUp:
+    """What :meth:`Planner.warm_up` measured on this machine.
+
+    Attributes:
+        floor_ms: The step without a solve (the made-up motion with no time left for any
+            subproblem): the least a budgeted step costs here, from rest or moving [ms].
+        step_ms: The step with its solves (the layout's iterations, no budget), median [ms].
+        warning: One line when the layout's ``time_budget_ms`` is below the floor (no
+            period could solve: the robot would not drive off), naming the budget, the floor
+            and the fix; else None.
+    """
+
+    floor_ms: float
+    step_ms: float
+    warning: str | None
+
+
+@dataclass(frozen=True)
 class ModuleState:
     """One wheel's command, as WPILib's ``SwerveModuleState`` (plus its steering rate).
 

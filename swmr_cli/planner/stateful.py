@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 
 import numpy as np
 
@@ -12,14 +13,17 @@ from ..bounds import MAX_HEADING
 from ..errors import WATCHDOG, PluginTimeout
 from ..kinematics import STOP_SPEED, next_angles, signed_speeds, wrap_half_pi
 from ..model.build import Model
+from ..program.iteration import cost_value, decision_vector
 from ..program.structure import Structure, build_structure, horizon_for
-from ..status import First, Outcome, Status, status
+from ..status import NO_SOLVE, First, Outcome, Status, status
 from ..terms import Array
 from .algorithm1 import IterationRecord, Solution, algorithm1
+from .budget import BudgetState, BudgetWarning, budget_warning
 from .pricing import price_reversal, price_stop
-from .results import Measured, StepResult
+from .results import Measured, StepResult, WarmUp
 from .session import SubproblemSolver, running_estimate, subproblem_options
 from .starts import first_iterate
+from .starts.moving import budget_brake
 from .starts.period import Period
 from .states import VELOCITY_BOUNDS, _vector, check_window
 from .wheel_state import WheelState
@@ -59,6 +63,10 @@ class Planner:
             )
         self.backend = backend
         self._start = (nu0, angles)  # what warm_up() returns to
+        self._budget = BudgetState(model.tau)
+        #: The warm-up's override of the budget: None (the layout's), "free" (no deadline)
+        #: or "none_left" (a deadline already passed: the step without a solve).
+        self._mode: str | None = None
         self.reset(nu0, angles)
         h = horizon_for(model, self.nu0, np.zeros(3), np.zeros((model.K + 1, 3)))
         self._structure: Structure = build_structure(model, h)
@@ -68,25 +76,60 @@ class Planner:
         options = subproblem_options(self.model.solver_tolerance)
         return SubproblemSolver(self._structure, self.backend, options=options)
 
-    def warm_up(self) -> None:
-        """Run the step's code paths once on a made-up motion, then return to the start state.
+    def warm_up(self) -> WarmUp:
+        """Run the step's code paths on a made-up motion, measure this machine's floor, then
+        return to the start state.
 
-        Optional: a real-time program calls it after construction, before its loop, so that
-        the first real step costs about what later ones do (Python and numpy fill their
-        caches on first use). The solver session is set up again by the first real step,
-        which therefore plans exactly as a planner that never warmed up.
+        A real-time program calls it after construction, before its loop, so that the first
+        real step costs about what later ones do (Python and numpy fill their caches on first
+        use, the solver sets up its session). It measures the step with its solves and the
+        step without one (the floor: no time left for any subproblem, from rest and moving);
+        when the layout's ``time_budget_ms`` is below the floor it warns once
+        (:class:`BudgetWarning`) and the planner keeps a robot at rest from driving off.
+
+        The solver session is kept: with the compiled backend its answers depend only on the
+        numbers sent, so the plans are those of a planner that never warmed up; Clarabel's
+        keeps the scaling of its first problem, so its plans may differ at the solver's
+        tolerance.
+
+        Returns:
+            What was measured, and the warning if any.
         """
         m = self.model
+        moving: list[float] = []
+        floors: list[float] = []
+        try:
+            self._mode = "free"
+            moving = self._made_up_run(4)[1:]
+            self._mode = "none_left"  # the floor, at rest and moving: medians of 3 and 4
+            at_rest = [self._made_up_run(1)[0] for _ in range(3)]
+            floors = [float(np.median(at_rest)), float(np.median(self._made_up_run(5)[1:]))]
+        finally:
+            self._mode = None
+            self._restart(*self._start, new_session=False)
+        floor = max(floors)
+        self._budget.floor_s = 1e-3 * floor
+        step_ms = float(np.median(moving))
+        warning = budget_warning(m.time_budget_ms, floor, step_ms)
+        if warning is not None:
+            warnings.warn(warning, BudgetWarning, stacklevel=2)
+        return WarmUp(floor, step_ms, warning)
+
+    def _made_up_run(self, steps: int) -> list[float]:
+        """``steps`` steps from rest along a made-up motion (0.5 m/s forward): their times [ms]."""
+        m = self.model
         ahead = np.zeros((m.K + 1, 3))
-        ahead[:, 0] = np.linspace(0.0, 0.5 * m.K * m.tau, m.K + 1)  # 0.5 m/s forward
-        self.reset(np.zeros(3), np.zeros(m.N))
+        ahead[:, 0] = np.linspace(0.0, 0.5 * m.K * m.tau, m.K + 1)
+        self._restart(np.zeros(3), np.zeros(m.N), new_session=False)
         pose = np.zeros(3)
-        for _ in range(3):  # from rest, then moving
+        times = []
+        for _ in range(steps):
             result = self.step(pose, ahead)
+            times.append(result.solve_ms)
             pose = pose + m.tau * result.command
             ahead = ahead + (ahead[1] - ahead[0])
         _ = result.modules
-        self.reset(*self._start)
+        return times
 
     # -- state --------------------------------------------------------------------------
     def reset(self, nu0: Array | None = None, angles: Array | None = None) -> None:
@@ -95,6 +138,9 @@ class Planner:
         Raises:
             StateError: a value that is not finite or has the wrong shape.
         """
+        self._restart(nu0, angles, new_session=True)
+
+    def _restart(self, nu0: Array | None, angles: Array | None, new_session: bool) -> None:
         m = self.model
         if nu0 is None and angles is None:
             nu0, angles = m.initial_velocity, m.initial_angles
@@ -109,7 +155,8 @@ class Planner:
         self._psi: float | None = None  # the last pose's yaw, to unwrap the next one
         self._tail_s = 0.0  # recent time from Algorithm 1's end to the step's [s]
         self._checked_ahead = 0  # checked steps of the last plan after its command
-        if hasattr(self, "_structure"):  # a new solver session: a reset replays a fresh start
+        self._budget.unsolved = 0
+        if new_session and hasattr(self, "_structure"):  # a reset replays a fresh start
             self._solver = self._new_solver()
 
     @property
@@ -201,11 +248,15 @@ class Planner:
         t0 = time.perf_counter()
         m = self.model
         deadline = None if m.time_budget_ms is None else t0 + 1e-3 * m.time_budget_ms
+        if self._mode is not None:  # the warm-up's: no deadline, or none left at all
+            deadline = None if self._mode == "free" else t0
         pose, reference = check_window(pose, reference, m.K)
         if measured is not None:
             self._measure(measured)
         pose = self._unwrap(pose, reference)
-        watched = deadline is not None and self.watchdog and WATCHDOG.usable()
+        watched = (
+            deadline is not None and self._mode is None and self.watchdog and WATCHDOG.usable()
+        )
         if watched:
             # plugin code that would take the step past twice its budget is stopped there
             budget = 1e-3 * float(m.time_budget_ms or 0.0)
@@ -230,14 +281,18 @@ class Planner:
         m = self.model
         s = self._state
         h = horizon_for(m, s.nu0, pose, reference, s.turn_rates())
-        p = Period(m, self._structure, h, s, pose, reference, deadline, self.backend)
+        floor_over = self._mode is None and self._budget.floor_over(m.time_budget_ms)
+        p = Period(m, self._structure, h, s, pose, reference, deadline, self.backend, floor_over)
         start = first_iterate(p)
         if start.final is not None:
-            detail = start.detail
-            return self._finish(
-                start.plan, None, status(start.first, start.final, detail), t0, start.angles
-            )
+            text = status(start.first, start.final, start.detail)
+            result = self._finish(start.plan, None, text, t0, start.angles)
+            self._budget.count(False)  # at rest, or stopped: nothing coasts
+            if deadline is not None and self._mode is None:  # the floor: all but the solves
+                self._budget.sample_floor(1e-3 * result.solve_ms - p.solver_s)
+            return result
         assert start.step is not None and start.directions is not None
+        before = time.perf_counter()
         # what follows Algorithm 1 (the reversal and stop pricing, the commit) counts too
         until = None if deadline is None else deadline - 1.5 * self._tail_s
         solution = algorithm1(
@@ -257,10 +312,40 @@ class Planner:
         stopped = price_stop(p, start, solution)
         if stopped is not None:
             solution = stopped
-        text = status(start.first, solution.outcome, solution.detail)
+        unsolved = solution.outcome is Outcome.TIME_BUDGET and solution.detail == NO_SOLVE
+        first = start.first
+        if deadline is not None:
+            self._budget.count(unsolved)
+            if self._budget.must_brake():  # no solve for BRAKE_AFTER_S: no coasting on
+                braked = self._braked(p, solution)
+                if braked is not None:
+                    first, solution = First.BRAKE, braked
+        text = status(first, solution.outcome, solution.detail)
         result = self._finish(solution.nu, solution, text, t0)
-        self._tail_s = running_estimate(self._tail_s, time.perf_counter() - ended)
+        tail = time.perf_counter() - ended
+        self._tail_s = running_estimate(self._tail_s, tail)
+        if deadline is not None and self._mode is None:  # the floor: the step but Algorithm 1
+            self._budget.sample_floor(before - t0 - p.solver_s + tail)
         return result
+
+    def _braked(self, p: Period, solution: Solution) -> Solution | None:
+        """The budget brake's plan in place of ``solution`` (see
+        :func:`.starts.moving.budget_brake`), or None when no ramp passes the check (the plan
+        stands)."""
+        braked = budget_brake(p)
+        if braked is None or braked.step is None:
+            return None
+        g = cost_value(braked.step, decision_vector(self.model, braked.step, braked.plan))
+        return Solution(
+            braked.plan,
+            g,
+            solution.iterations,
+            Outcome.BUDGET_BRAKE,
+            None,
+            solution.solver_ms,
+            [*solution.history, g],
+            solution.solver_iterations,
+        )
 
     def _reserve(self, late: PluginTimeout, t0: float) -> StepResult:
         """A plugin hung (the watchdog stopped it): the command is the next of the last plan

@@ -54,10 +54,17 @@ def plan_rows(
     sources: tuple[str, str],
     progress: Callable[[int, int], None] | None = None,
     make_planner: Any = None,
+    notice: Callable[[str], None] | None = None,
 ) -> Iterator[PlanRow]:
-    """The closed loop's rows; an error names the file it is about: (layout, reference)."""
+    """The closed loop's rows; an error names the file it is about: (layout, reference).
+
+    Args:
+        notice: Told the warm-up's warning, if any (see :func:`.closed_loop.closed_loop`).
+    """
     try:
-        rows = closed_loop(model, samples, start, progress, make_planner=make_planner)
+        rows = closed_loop(
+            model, samples, start, progress, make_planner=make_planner, notice=notice
+        )
     except SwmrError as e:
         e.source = e.source or (sources[1] if e.field == "--start" else sources[0])
         raise
@@ -89,6 +96,7 @@ def write_plan(
     make_planner: Any = None,
     explain: Explainer | None = None,
     replace_read_only: bool = False,
+    notice: Callable[[str], None] | None = None,
 ) -> PlanRun:
     """Plan the closed loop along ``samples`` and write it to ``output`` in ``kind``.
 
@@ -96,6 +104,8 @@ def write_plan(
         sources: (layout, reference) files, for errors and the header.
         interop: A ``.traj`` plan's config block (see :func:`.formats.interop_inputs`).
         explain: Run after the summary and before the header is written (``--explain``).
+        notice: Told a warning of the planner's warm-up (a time budget below this
+            machine's floor), once, before the first row.
 
     Raises:
         SwmrError: naming the file it is about; no output file is written then.
@@ -107,7 +117,7 @@ def write_plan(
     def again(relaxed: Model) -> Iterator[PlanRow]:
         return plan_rows(relaxed, samples, start, names, make_planner=make_planner)
 
-    rows = plan_rows(model, samples, start, names, progress, make_planner)
+    rows = plan_rows(model, samples, start, names, progress, make_planner, notice)
     if kind in (PlanFormat.csv, PlanFormat.json):
         json_format = kind is PlanFormat.json
         with PlanWriter(

@@ -37,7 +37,8 @@ def plan_rows(rows: Rows | Simulation) -> list[list[object]]:
     out: list[list[object]] = []
     for i, numbers in enumerate(_numbers(b)):
         row: list[object] = [b.k0 + i, *map(repr, numbers)]
-        row += [int(b.iterations[i]), repr(float(b.solve_ms[i])), repr(float(b.cost[i]))]
+        row += [int(b.iterations[i]), repr(float(b.solve_ms[i])), int(b.over_budget[i])]
+        row.append(repr(float(b.cost[i])))
         row.append(b.status[i])
         out.append(row)
     return out
@@ -51,6 +52,7 @@ def _json_rows(b: Rows) -> list[list[object]]:
             *numbers,
             int(b.iterations[i]),
             float(b.solve_ms[i]),
+            int(b.over_budget[i]),
             float(b.cost[i]),
             b.status[i],
         ]

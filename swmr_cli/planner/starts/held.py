@@ -13,6 +13,7 @@ from ...backends import SolverOptions, SolveStatus, primal_violation, solve_once
 from ...program.small import small_program_data
 from ...program.step import StepData
 from ...program.structure import Structure
+from ...status import BUDGET_CUT
 from ...terms import Array
 from ..feasibility import is_feasible, terms_satisfied
 from ..session import unusable_reason
@@ -241,20 +242,30 @@ def small_program(
     constraint term strictly (inequalities and cone radii tightened by a small margin, so
     the exact check passes), and the extra rows ``G theta <= h`` given as (G, h).
 
-    An answer cut short by the deadline is returned too: callers check what they use.
+    An answer cut short by the deadline is returned too: callers check what they use. With
+    the deadline passed no solve starts; a cut-short answer that is not yet a point of the
+    problem is a budget cut too (:data:`~swmr_cli.status.BUDGET_CUT`), not a solver failure.
 
     Returns:
-        (theta, None), or (None, why not: the solver's status or ``raised``).
+        (theta, None), or (None, why not: the solver's status, ``raised``, ``bad_answer``
+        or :data:`~swmr_cli.status.BUDGET_CUT`).
     """
+    if deadline is not None and time.perf_counter() >= deadline:  # the solver-free ones go on
+        p.failures.append(BUDGET_CUT)
+        return None, BUDGET_CUT
     program = small_program_data(p.structure, step, x0, T, P, q, extra, SMALL_MARGIN)
     limit = None if deadline is None else max(deadline - time.perf_counter(), 1e-4)
+    started = time.perf_counter()
     try:
         result = solve_once(p.backend, program, SolverOptions(), limit)
     except Exception:  # SolverError, or whatever a third-party backend raises
         p.failures.append("raised")
         return None, "raised"
+    finally:
+        p.solver_s += time.perf_counter() - started
+    cut = result.status is SolveStatus.MAX_TIME
     if result.status not in _ANSWERED or result.x is None:
-        why = unusable_reason(result)
+        why = BUDGET_CUT if cut else unusable_reason(result)
         if not result.status.infeasible:
             p.failures.append(why)
         return None, why
@@ -262,8 +273,9 @@ def small_program(
     # the problem (a cut-short answer may be a little outside; garbage is far outside)
     scale = 1.0 + float(np.abs(program.b).max(initial=0.0))
     if primal_violation(program, result.x) > SMALL_ANSWER_TOLERANCE * scale:
-        p.failures.append("bad_answer")
-        return None, "bad_answer"
+        why = BUDGET_CUT if cut else "bad_answer"
+        p.failures.append(why)
+        return None, why
     return result.x, None
 
 

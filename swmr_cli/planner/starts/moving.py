@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...status import First
-from .held import brake_profile, nearest_hold, scaled_hold
+from ...status import First, Outcome
+from ..feasibility import is_feasible
+from .held import RAMP_SLOPES, brake_profile, nearest_hold, scaled_hold
 from .period import FirstIterate, Period, Strategy, _candidate_start
 
 
@@ -28,12 +29,17 @@ def brake(p: Period) -> FirstIterate | None:
     directions = s.directions(s.wheels(s.nu0))
     step = p.step_for(directions)
     # nu^0 held is what failed: try it scaled down at once, then the best profile along it
-    # (one small problem covers every ramp), and the fixed ramps only if that fails
+    # (one small problem covers every ramp), and the fixed ramps only if that fails. Under a
+    # time budget the solver-free ramps come before the small problem: a feasible command
+    # matters more than the best one
     init = scaled_hold(p, s.nu0, step, directions, slopes=(1.0,), skip_full=True)
+    if init is None and p.deadline is not None:
+        init = scaled_hold(p, s.nu0, step, directions, slopes=RAMP_SLOPES[1:], skip_full=True)
     if init is None:
         before = len(p.failures)
         init = brake_profile(p, step, directions)
-        if init is None and len(p.failures) > before:  # not solved, so not known infeasible
+        # not solved, so not known infeasible (under a budget the ramps were tried above)
+        if init is None and len(p.failures) > before and p.deadline is None:
             init = scaled_hold(p, s.nu0, step, directions, skip_full=True)
     return None if init is None else FirstIterate(First.BRAKE, init, step, directions)
 
@@ -51,3 +57,20 @@ def steer(p: Period) -> FirstIterate | None:
 
 #: The strategies tried, in order, when the robot moves.
 MOVING: tuple[Strategy, ...] = (warm, hold, brake, steer)
+
+
+def budget_brake(p: Period) -> FirstIterate | None:
+    """Periods on end without a solve (see :mod:`..budget`): the quickest ramp along nu^0
+    down to rest, nu^k = max(0, 1 - slope k) nu^0 for the slopes of :data:`RAMP_SLOPES`
+    (a stop at once first), that passes the exact check; None when none does (the caller
+    keeps its plan). No solver: every step is a non-negative multiple of nu^0, so each
+    wheel keeps its heading and the steering cones hold; the check decides the rest."""
+    s, m = p.state, p.model
+    directions = s.directions(s.wheels(s.nu0))
+    step = p.step_for(directions)
+    k = np.arange(1.0, m.K + 1.0)[:, None]
+    for slope in RAMP_SLOPES:
+        cand = np.maximum(0.0, 1.0 - slope * k) * s.nu0
+        if is_feasible(m, step, directions, cand):
+            return FirstIterate(First.BRAKE, cand, step, directions, Outcome.BUDGET_BRAKE)
+    return None

@@ -32,6 +32,8 @@ class Period:
         reference: Reference poses at t_0..t_K, shape (K+1, 3).
         deadline: ``time.perf_counter()`` value the step should end by, or None.
         backend: The solver backend (for the small problems).
+        floor_over_budget: The step without a solve (its floor) takes longer than the
+            budget: a robot at rest stays at rest (see :func:`.rest.from_rest`).
     """
 
     model: Model
@@ -42,6 +44,8 @@ class Period:
     reference: Array
     deadline: float | None
     backend: Backend
+    floor_over_budget: bool = False
+    solver_s: float = 0.0  # time in the small problems' solves [s]
     _step: StepData | None = None
     _dirs: Array | None = None
     failures: list[str] = field(default_factory=list)  # why small problems went unsolved

@@ -6,7 +6,7 @@ import numpy as np
 
 from ...kinematics import STOP_SPEED, wrap_half_pi
 from ...program.step import StepData
-from ...status import First, Outcome
+from ...status import BUDGET_CUT, FLOOR, NO_SOLVE, First, Outcome
 from ...terms import Array
 from ..feasibility import CHECK_TIGHTEN, is_feasible
 from .held import _normal_equations, held_motion, held_qp, plan_map, scaled_hold
@@ -51,9 +51,13 @@ def from_rest(p: Period) -> FirstIterate:
     g_rest = float(step.cost_w @ (f * f))  # = cost_value(step, step.x_stop)
     if not g_rest > 0.0:
         return stay(Outcome.IDLE)
+    if p.floor_over_budget:  # driving off would leave the robot moving without a solve
+        return stay(Outcome.TIME_BUDGET, FLOOR)
     qp = held_qp(p.structure, step, g_rest, f)
     # the constant motion the cost likes best among those every constraint term allows
     target, why = held_motion(p, step, None, qp)
+    if target is None and why == BUDGET_CUT:
+        return stay(Outcome.TIME_BUDGET, NO_SOLVE)
     if target is None:
         # a problem proven infeasible means no held motion is allowed: nothing to gain
         failed = why not in ("primal_infeasible", "dual_infeasible")
