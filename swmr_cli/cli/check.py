@@ -12,7 +12,7 @@ from rich import box
 from rich.markup import escape
 from rich.table import Table
 
-from ..errors import ConfigError, PluginError, SwmrError, one_line
+from ..errors import ConfigError, PlanError, PluginError, SwmrError, one_line
 from .app import app, fail, out
 from .options import (
     load,
@@ -23,7 +23,10 @@ from .options import (
 def check(
     layout: Annotated[Path, typer.Argument(help="Robot layout TOML file.")],
     plan_file: Annotated[
-        Path, typer.Argument(metavar="PLAN", help="Plan CSV or JSON, or a Choreo .traj.")
+        Path,
+        typer.Argument(
+            metavar="PLAN", help="Plan CSV or JSON, a Choreo .traj, or a PathPlanner .path."
+        ),
     ],
     as_json: Annotated[
         bool,
@@ -46,7 +49,14 @@ def check(
         str | None,
         typer.Option(
             "--initial-angles",
-            help='.traj: wheel angles at t = 0, "a,b,..." \\[rad] in layout order.',
+            help='.traj, .path: wheel angles at t = 0, "a,b,..." \\[rad] in layout order.',
+        ),
+    ] = None,
+    pathplanner_settings: Annotated[
+        Path | None,
+        typer.Option(
+            "--pathplanner-settings",
+            help=".path: the robot's settings.json (default: the path's project's).",
         ),
     ] = None,
 ) -> None:
@@ -58,6 +68,7 @@ def check(
     from ..audit.checks import audit
     from ..audit.layout_match import check_layout
     from ..audit.report import COMPACT_COLUMNS
+    from ..plans.formats import pathplanner_settings as settings_of
     from ..plans.formats import read_plan_file
 
     try:
@@ -67,7 +78,8 @@ def check(
                 field="--tolerance",
             )
         _, model = load(layout)
-        plan = read_plan_file(plan_file, model, initial_angles)
+        settings = settings_of(plan_file, pathplanner_settings, PlanError)
+        plan = read_plan_file(plan_file, model, initial_angles, settings)
         if not force:
             check_layout(model, plan)
         try:

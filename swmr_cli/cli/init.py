@@ -1,4 +1,4 @@
-"""``swmr init``: a commented starter layout, or one from a Choreo robot."""
+"""``swmr init``: a commented starter layout, or one from a Choreo or PathPlanner robot."""
 
 from __future__ import annotations
 
@@ -25,19 +25,35 @@ class LayoutKind(StrEnum):
     regular_polygon = "regular_polygon"
 
 
-def _layout_from_choreo(path: Path, source: Path | None, steer_rate: float | None) -> str:
-    """``swmr init --from-choreo``: the layout text for a Choreo robot config."""
-    from ..interop.choreo.robot import layout_from_robot, read_robot
-
-    if source is None:
-        raise ConfigError("needs --from-choreo PATH.traj|PATH.chor", field="--steer-rate")
-    if steer_rate is None or not steer_rate > 0:
+def _layout_from_robot(
+    path: Path, choreo: Path | None, pathplanner: Path | None, steer_rate: float | None
+) -> str:
+    """``swmr init --from-choreo`` or ``--from-pathplanner``: the layout text for a Choreo or
+    PathPlanner robot config."""
+    if choreo is not None and pathplanner is not None:
+        raise ConfigError("give one of --from-choreo and --from-pathplanner", field="--from-choreo")
+    if choreo is None and pathplanner is None:
         raise ConfigError(
-            "required with --from-choreo (Choreo does not know it): a swerve module typically "
-            "turns at 10-30 rad/s",
+            "needs --from-choreo PATH.traj|PATH.chor or --from-pathplanner settings.json",
             field="--steer-rate",
         )
-    return layout_from_robot(path.stem, read_robot(source), steer_rate)
+    option = "--from-choreo" if choreo is not None else "--from-pathplanner"
+    if steer_rate is None or not steer_rate > 0:
+        raise ConfigError(
+            f"required with {option} (neither Choreo nor PathPlanner knows it): a swerve module "
+            "typically turns at 10-30 rad/s",
+            field="--steer-rate",
+        )
+    if choreo is not None:
+        from ..interop.choreo.robot import layout_from_robot, read_robot
+
+        return layout_from_robot(path.stem, read_robot(choreo), steer_rate)
+    from ..interop.pathplanner.robot import layout_from_settings
+    from ..interop.pathplanner.settings import drive_motor, read_settings
+
+    assert pathplanner is not None
+    robot = read_settings(pathplanner)
+    return layout_from_settings(path.stem, robot, drive_motor(robot), steer_rate)
 
 
 @app.command()
@@ -54,9 +70,17 @@ def init(
         Path | None,
         typer.Option("--from-choreo", help="Take the robot from a Choreo .traj or .chor file."),
     ] = None,
+    from_pathplanner: Annotated[
+        Path | None,
+        typer.Option("--from-pathplanner", help="Take the robot from a PathPlanner settings.json."),
+    ] = None,
     steer_rate: Annotated[
         float | None,
-        typer.Option("--steer-rate", min=0.0, help="--from-choreo: steering-rate limit \\[rad/s]."),
+        typer.Option(
+            "--steer-rate",
+            min=0.0,
+            help="--from-choreo, --from-pathplanner: steering-rate limit \\[rad/s].",
+        ),
     ] = None,
     replace_read_only: ReplaceReadOnlyOption = False,
 ) -> None:
@@ -70,14 +94,17 @@ def init(
             raise ConfigError("exists; choose another name or pass --force", source=str(path))
         if not path.parent.exists():
             raise ConfigError("folder does not exist; create it first", source=str(path.parent))
-        if from_choreo is not None:
-            refuse_overwriting_inputs([(path, "PATH")], [(from_choreo, "the --from-choreo file")])
-        if from_choreo is not None or steer_rate is not None:
-            text = _layout_from_choreo(path, from_choreo, steer_rate)
+        sources = [(from_choreo, "the --from-choreo file")]
+        sources.append((from_pathplanner, "the --from-pathplanner file"))
+        given = [(p, what) for p, what in sources if p is not None]
+        if given:
+            refuse_overwriting_inputs([(path, "PATH")], given)
+        if given or steer_rate is not None:
+            text = _layout_from_robot(path, from_choreo, from_pathplanner, steer_rate)
             atomic_write(path, text, replace_read_only)
+            ref = "PATH.traj" if from_pathplanner is None else "PATH.path"
             out.print(
-                f"wrote {escape(quoted(path))}; try: swmr plan {escape(quoted(path))} "
-                "--ref PATH.traj",
+                f"wrote {escape(quoted(path))}; try: swmr plan {escape(quoted(path))} --ref {ref}",
                 highlight=False,
             )
             return

@@ -46,7 +46,10 @@ class Method(StrEnum):
 def plan_command(
     layout: Annotated[Path, typer.Argument(help="Robot layout TOML file.")],
     ref: Annotated[
-        Path, typer.Option("--ref", help="Reference CSV with t,x,y,psi, or a Choreo .traj.")
+        Path,
+        typer.Option(
+            "--ref", help="Reference CSV with t,x,y,psi, a Choreo .traj or a PathPlanner .path."
+        ),
     ],
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Plan file to write (.csv, .json, .traj).")
@@ -59,6 +62,13 @@ def plan_command(
         Path | None,
         typer.Option(
             "--choreo-config", help="A .traj or .chor whose robot config a .traj plan carries."
+        ),
+    ] = None,
+    pathplanner_settings: Annotated[
+        Path | None,
+        typer.Option(
+            "--pathplanner-settings",
+            help="--ref .path: the robot's settings.json (default: the path's project's).",
         ),
     ] = None,
     start: Annotated[
@@ -115,6 +125,7 @@ def plan_command(
     from ..figures.summary import summary_rows
     from ..figures.verdict import plan_verdict
     from ..plans.formats import check_outputs, interop_inputs, plan_format
+    from ..plans.formats import pathplanner_settings as settings_of
     from ..plans.run import write_plan
     from ..references.samples import heading_in_degrees, load_samples
 
@@ -136,8 +147,11 @@ def plan_command(
         ]
         if choreo_config is not None:
             inputs.append((choreo_config, "the --choreo-config file"))
+        settings = settings_of(ref, pathplanner_settings, ReferenceFileError)
+        if settings is not None:
+            inputs.append((settings, "the PathPlanner settings"))
         check_outputs(output, kind, predictions, inputs, replace_read_only)
-        samples = load_samples(ref, model.tau, not no_unwrap, unwrapped)
+        samples = load_samples(ref, model.tau, not no_unwrap, unwrapped, settings)
         if samples.shape[0] < 2:
             raise ReferenceFileError(
                 "shorter than one planner.tau; give a longer reference", source=str(ref)

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..closed_loop import Simulation
-from ..errors import ConfigError
+from ..errors import ConfigError, SwmrError
 from ..model.build import Model
 from ..model.config import Config
 from ..outputs import check_targets, is_stdout
@@ -118,20 +118,51 @@ def interop_text(
     return traj_text(output.stem, sim.t, sim.poses, sim.nu, choreo_config)
 
 
-def read_plan_file(path: Path, model: Model, initial_angles: str | None) -> Any:
+def pathplanner_settings(path: Path, given: Path | None, error: type[SwmrError]) -> Path | None:
+    """The robot config a PathPlanner ``.path`` input is timed with (``given``, else its
+    project's ``settings.json``), or None for another file.
+
+    Raises:
+        SwmrError: of class ``error``: no settings for a ``.path``; ``ConfigError``:
+            ``--pathplanner-settings`` given for another file.
+    """
+    if path.suffix.lower() == ".path":
+        from ..interop.pathplanner.path import settings_for
+
+        return settings_for(path, given, error)
+    if given is not None:
+        raise ConfigError(
+            "applies to PathPlanner .path files only; drop it", field="--pathplanner-settings"
+        )
+    return None
+
+
+def read_plan_file(
+    path: Path, model: Model, initial_angles: str | None, settings: Path | None = None
+) -> Any:
     """A plan file for ``swmr check``: CSV or JSON by the audit's reader, a Choreo ``.traj``
-    read as the layout's robot runs it (``initial_angles``: ``"a,b,..."`` [rad], .traj only).
+    read as the layout's robot runs it, or a PathPlanner ``.path`` as the trajectory
+    PathPlannerLib generates for it with the robot config ``settings``
+    (``initial_angles``: ``"a,b,..."`` [rad], .traj and .path only).
 
     Raises:
         PlanError, ConfigError: an unusable file, or ``--initial-angles`` with another format.
     """
     from ..audit.planfile import load_plan
 
-    if path.suffix.lower() != ".traj":
+    suffix = path.suffix.lower()
+    if suffix not in (".traj", ".path"):
         if initial_angles is not None:
-            raise ConfigError("applies to .traj plans only; drop it", field="--initial-angles")
+            raise ConfigError(
+                "applies to .traj and .path plans only; drop it", field="--initial-angles"
+            )
         return load_plan(path)
     from ..interop.choreo.traj_plan import load_traj_plan, parse_angles
 
     angles = None if initial_angles is None else parse_angles(initial_angles, model.N)
+    if suffix == ".path":
+        from ..interop.pathplanner.reference import load_path_plan
+
+        assert settings is not None  # see pathplanner_settings
+        return load_path_plan(path, model, settings, angles)
     return load_traj_plan(path, model, angles)

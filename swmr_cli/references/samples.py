@@ -220,14 +220,23 @@ def paper_bezier(duration: float = 1.0, samples: int = 101, turns: float = 1.0) 
 
 
 def load_samples(
-    path: Path, tau: float, unwrap: bool = True, notes: list[str] | None = None
+    path: Path,
+    tau: float,
+    unwrap: bool = True,
+    notes: list[str] | None = None,
+    pathplanner_settings: Path | None = None,
 ) -> Array:
-    """A reference file on the planner's grid: a CSV resampled to ``tau``, or a Choreo
-    ``.traj`` sampled every ``tau`` as ChoreoLib does.
+    """A reference file on the planner's grid: a CSV resampled to ``tau``, a Choreo ``.traj``
+    sampled every ``tau`` as ChoreoLib does, or a PathPlanner ``.path`` as the trajectory
+    PathPlannerLib generates for it, sampled every ``tau`` by the library.
 
     A CSV's heading is unwrapped unless ``unwrap`` is False; where it wrapped is appended to
     ``notes`` (for the caller to print once its input checks pass, so that unusable input
     still ends in one line).
+
+    Args:
+        pathplanner_settings: A ``.path``'s robot config; default: the ``settings.json`` of
+            the path's project (beside its ``paths`` folder).
 
     Raises:
         ReferenceFileError: naming the file, the line and the column.
@@ -237,6 +246,12 @@ def load_samples(
             from ..interop.choreo.traj import reference_samples
 
             return reference_samples(path, tau)
+        if path.suffix.lower() == ".path":
+            from ..interop.pathplanner.path import settings_for
+            from ..interop.pathplanner.reference import reference_samples as path_samples
+
+            settings = settings_for(path, pathplanner_settings, ReferenceFileError)
+            return path_samples(path, tau, settings)
         data = read_reference(path, unwrap=False)
         if unwrap:
             data, wraps = unwrap_psi(data)
