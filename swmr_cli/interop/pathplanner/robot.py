@@ -70,20 +70,22 @@ def layout_from_settings(
         'type = "wheel_speed"',
         f"max = {_n(robot.max_drive_speed)}  # m/s: maxDriveSpeed",
         "",
-        "# Module force: each module pushes with at most motor_torque * gearing / wheel_radius",
+        "# Module force: at most motor_torque * gearing / wheel_radius per module",
         f"# = {motor.torque:.6g} N m * {robot.gearing:.6g} / {r:.6g} m = {motor_force:.6g} N, "
-        "capped by friction",
-        f"# cof * mass * g / 4 = {robot.wheel_cof:.6g} * {robot.mass:.6g} kg * {G:g} m/s^2 / 4 = "
-        f"{robot.grip_force:.6g} N.",
-        f"# motor_torque: driveMotorType {robot.drive_motor!r} as WPILib's {motor.factory} "
-        "models it (the motor",
-        f"# model PathPlannerLib uses): Kt = {motor.kt:.6g} N m/A times min(driveCurrentLimit "
-        f"{robot.current_limit:.6g} A,",
-        f"# stall current {motor.stall_current:.6g} A); its stall torque is "
-        f"{motor.stall_torque:.6g} N m at {motor.stall_current:.6g} A.",
+        "capped by friction cof * mass * g / 4",
+        f"# = {robot.wheel_cof:.6g} * {robot.mass:.6g} kg * {G:g} m/s^2 / 4 = "
+        f"{robot.grip_force:.6g} N (g as PathPlannerLib takes it).",
+        "# motor_torque = Kt * min(driveCurrentLimit, stall current) = "
+        f"{motor.kt:.6g} N m/A * min({robot.current_limit:.6g} A, {motor.stall_current:.6g} A):",
+        f"# driveMotorType {robot.drive_motor!r} as WPILib's {motor.factory} models it, the "
+        "motor model",
+        f"# PathPlannerLib uses (stall torque {motor.stall_torque:.6g} N m at "
+        f"{motor.stall_current:.6g} A).",
         "# Not modelled: the torque falling with speed (back-EMF), and the loss PathPlannerLib",
-        f"# subtracts while accelerating ({motor.loss:.6g} N m at the wheel, "
-        f"{motor.loss / r:.6g} N: the torque drawn at maxDriveSpeed).",
+        f"# subtracts while accelerating ({motor.loss:.6g} N m at the wheel, {motor.loss / r:.6g} "
+        "N: the torque",
+        "# drawn at maxDriveSpeed and 12 V). PathPlannerLib limits cornering by friction alone,",
+        "# so its own trajectories can need more than this cap where they turn fast.",
         "[[constraints]]",
         f'type = "{MODULE_FORCE}"',
         f"mass = {_n(robot.mass)}  # kg: robotMass",
