@@ -28,7 +28,7 @@ nav:
       - Commands: commands.md
       - Layout file: layout.md
       - Plan and reference files: files.md
-      - Choreo, WPILib and ROS: interop.md
+      - Choreo, PathPlanner, WPILib and ROS: interop.md
   - Embedding the planner:
       - Python API: python.md
       - Serve protocol: serve.md
