@@ -1,24 +1,27 @@
-"""Latency of Planner.step in closed loop: median, p90, p99, max and first call, with budgets.
+"""Latency of Planner.step in closed loop under time budgets: p50 / p99 / max per configuration.
 
-Two scenarios, each about 10,000 steps per configuration:
+Scenarios:
 
 - ``paper``: the paper's scenario (layouts/imoro.toml, its Bezier reference, ``--start
-  reference``), 100 runs of 100 steps, each with a new Planner (so "first" is the first call
-  after constructing one and calling its ``warm_up()``, as a robot's program does once);
-- ``stops``: one run of about 100 s on a square driven with stops and spins in place at the
-  corners, from rest (periods at rest, turning in place, braking and driving).
+  reference``), runs of 100 steps, each on a new Planner after ``warm_up()``;
+- ``stops``: a 1 m square driven from rest with a stop, a half turn in place and a quarter turn
+  at every corner (periods at rest, turning in place, braking and driving);
+- ``layouts``: every shipped layout along ``swmr ref circle`` from rest (8 s).
 
-Configurations: 1 and 3 iterations without a budget, and 3 iterations with
-``time_budget_ms`` = 1 and 2. Every configuration runs once untimed first; rounds are
-interleaved in a shuffled order.
+Configurations: no budget at 1 and 3 iterations, and 3 iterations with ``time_budget_ms`` of
+each ``--budgets`` value ("default" is ``swmr serve``'s: half of tau). Each configuration runs
+once untimed first; rounds are interleaved in a shuffled order. Per configuration: p50 / p99 /
+max of ``solve_ms``, the share of steps over B, over 1.1 B and over 1.5 B, and the periods the
+budget kept from a solve (``Status.unsolved``).
 
-``--period MS`` paces the loop as a robot's control loop is paced: each step starts MS after
-the one before (the time between is slept), so the planner's code and data are no longer in
-the caches when a step begins, as on a robot whose loop does other work between periods.
-``--only TEXT`` runs only the configurations whose name contains TEXT.
+``--gc on|off|freeze``: the cyclic garbage collector on (the default), off, or on with
+everything made before the loop frozen (``gc.freeze()`` after the warm-up, as ``swmr serve``
+does). ``--condition`` runs everything under an emulated robot computer (see
+``benchmarks/emulate.py``). ``--period MS`` paces the loop (each step starts MS after the one
+before, the time between slept), as a robot's control loop is paced.
 
-Run: python benchmarks/latency.py [--steps 10000] [--rounds 2] [--no-gc] [--period 10]
-[--only "paper, 1"]
+Run: python benchmarks/latency.py [--steps 3000] [--rounds 2] [--gc freeze] [--period 10]
+     [--budgets 1 2 5 default] [--scenarios paper stops layouts] [--condition contend]
 """
 
 from __future__ import annotations
@@ -27,12 +30,16 @@ import argparse
 import gc
 import platform
 import random
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from emulate import condition, describe
 
 import swmr_cli as swmr
 from swmr_cli.closed_loop import start_state
@@ -75,20 +82,20 @@ class Figures:
 
     steps: list[float] = field(default_factory=list)
     firsts: list[float] = field(default_factory=list)
-    outside: list[float] = field(default_factory=list)
+    unsolved: int = 0
     kinds: dict[str, list[float]] = field(default_factory=dict)
-    over: int = 0
 
     def add(self, res: swmr.StepResult, first: bool) -> None:
         (self.firsts if first else self.steps).append(res.solve_ms)
-        if res.solver_ms > 0.0:
-            self.outside.append(1.0 - res.solver_ms / res.solve_ms)
-        kind = swmr.Status.parse(res.status).first.value
-        self.kinds.setdefault(kind, []).append(res.solve_ms)
+        status = swmr.Status.parse(res.status)
+        self.unsolved += status.unsolved
+        self.kinds.setdefault(status.first.value, []).append(res.solve_ms)
 
 
 #: Seconds from the start of one step to the start of the next (0: back to back).
 PERIOD = 0.0
+#: The collector's setting: on, off or freeze.
+GC = "on"
 
 
 def run(model: Model, ref: np.ndarray, start: str, fig: Figures) -> None:
@@ -96,6 +103,9 @@ def run(model: Model, ref: np.ndarray, start: str, fig: Figures) -> None:
     pose, nu0, angles = start_state(model, ref, start)
     planner = swmr.Planner(model, nu0, angles)
     planner.warm_up()
+    if GC == "freeze":
+        gc.collect()
+        gc.freeze()
     due = time.perf_counter()
     for k in range(ref.shape[0] - 1):
         if PERIOD:
@@ -106,93 +116,112 @@ def run(model: Model, ref: np.ndarray, start: str, fig: Figures) -> None:
         left = due - time.perf_counter()
         if left > 0.0:
             time.sleep(left)
+    if GC == "freeze":
+        gc.unfreeze()
 
 
-def run_paper(model: Model, ref: np.ndarray, runs: int, fig: Figures) -> None:
-    for _ in range(runs):
-        run(model, ref, "reference", fig)
-
-
-def run_stops(model: Model, ref: np.ndarray, fig: Figures) -> None:
-    run(model, ref, "rest", fig)
-
-
-def describe(name: str, fig: Figures, budget: float | None) -> str:
+def describe_figures(name: str, fig: Figures, budget: float | None) -> str:
     a = np.array(fig.steps)
-    p50, p90, p99 = np.percentile(a, [50, 90, 99])
-    line = (
-        f"{name:34s} median {p50:6.3f}  p90 {p90:6.3f}  p99 {p99:6.3f}  max {a.max():7.3f}  "
-        f"first {np.median(fig.firsts):6.3f} (max {max(fig.firsts):6.3f}) ms  "
-        f"outside solver {100 * np.median(fig.outside):4.1f}%"
-    )
-    if budget is not None:
-        over = np.count_nonzero(a > budget + 0.3)
-        line += f"  over B+0.3 ms: {over}/{a.size}"
-    kinds = "  ".join(f"{k} {np.median(v):.3f} (n={len(v)})" for k, v in sorted(fig.kinds.items()))
-    return line + "\n" + " " * 36 + "median per first iterate [ms]: " + kinds
+    p50, p99 = np.percentile(a, [50, 99])
+    line = f"| {name} | {p50:.3f} | {p99:.3f} | {a.max():.3f} | {np.median(fig.firsts):.3f} |"
+    if budget is None:
+        return line + " - | - | - | - |"
+    over = [100.0 * np.count_nonzero(a > f * budget) / a.size for f in (1.0, 1.1, 1.5)]
+    return line + "".join(f" {o:.1f} % |" for o in over) + f" {fig.unsolved} |"
+
+
+def circle(tau: float) -> np.ndarray:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "circle.csv"
+        subprocess.run(
+            [sys.executable, "-m", "swmr_cli", "ref", "circle", "-o", str(out)],
+            check=True, capture_output=True,
+        )  # fmt: skip
+        return swmr.resample(swmr.read_reference(out), tau)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--steps", type=int, default=10_000, help="steps per configuration")
+    ap.add_argument("--steps", type=int, default=3000, help="steps per configuration (paper)")
     ap.add_argument("--rounds", type=int, default=2, help="interleaved rounds")
-    ap.add_argument(
-        "--no-gc",
-        action="store_true",
-        help="run with Python's cyclic garbage collector off, as a real-time loop may (the "
-        "planner's step makes no reference cycles)",
-    )
+    ap.add_argument("--gc", choices=("on", "off", "freeze"), default="on")
     ap.add_argument("--period", type=float, default=0.0, help="ms from step to step (0: none)")
-    ap.add_argument("--only", default="", help="run only configurations whose name contains this")
+    ap.add_argument("--budgets", nargs="*", default=["1", "2", "5", "default"])
+    ap.add_argument("--scenarios", nargs="*", default=["paper", "stops", "layouts"])
+    ap.add_argument("--condition", default="quiet", help="quiet, contend or share:F")
+    ap.add_argument("--busy", type=int, default=1, help="contend: busy processes on the core")
     args = ap.parse_args()
-    global PERIOD
-    PERIOD = 1e-3 * args.period
-    if args.no_gc:
+    global PERIOD, GC
+    PERIOD, GC = 1e-3 * args.period, args.gc
+    if args.gc == "off":
         gc.collect()
         gc.disable()
     base = swmr.load_layout(ROOT / "layouts" / "imoro.toml")
     paper = swmr.resample(swmr.read_reference(ROOT / "examples" / "paper_bezier.csv"), base.tau)
     lap_steps = 1.0 / base.tau * (4 * (1.25 + 0.5 + 0.5 + 0.3 + 0.25))
-    stops = stops_reference(max(1, round(args.steps / lap_steps)), base.tau)
-    settings: dict[str, dict[str, object]] = {
-        "1 iteration": {"max_iterations": 1},
-        "3 iterations": {"max_iterations": 3},
-        "3 iterations, budget 1 ms": {"max_iterations": 3, "time_budget_ms": 1.0},
-        "3 iterations, budget 2 ms": {"max_iterations": 3, "time_budget_ms": 2.0},
-    }
+    stops = stops_reference(max(1, round(args.steps / lap_steps / args.rounds)), base.tau)
     runs_paper = max(1, args.steps // (paper.shape[0] - 1) // args.rounds)
+
+    def budget_of(label: str, model: Model) -> float:
+        return 0.5e3 * model.tau if label == "default" else float(label)
+
+    settings: list[tuple[str, dict[str, object] | None]] = [
+        ("1 iteration", {"max_iterations": 1}),
+        ("3 iterations", {"max_iterations": 3}),
+    ] + [(f"3 iterations, B = {b}", None) for b in args.budgets]
     jobs: dict[str, Callable[[Figures], None]] = {}
     budgets: dict[str, float | None] = {}
-    for label, change in settings.items():
-        model = base.with_settings(**change)
-        budgets[f"paper, {label}"] = change.get("time_budget_ms")  # type: ignore[assignment]
-        budgets[f"stops, {label}"] = change.get("time_budget_ms")  # type: ignore[assignment]
-        jobs[f"paper, {label}"] = lambda f, m=model: run_paper(m, paper, runs_paper, f)
-        jobs[f"stops, {label}"] = lambda f, m=model: run_stops(m, stops, f)
-    jobs = {name: job for name, job in jobs.items() if args.only in name}
-    if not jobs:
-        ap.error(f"--only {args.only!r} matches no configuration; names are: {', '.join(budgets)}")
-    for job in jobs.values():  # untimed warm-up run of each
-        job(Figures())
-    figs = {name: Figures() for name in jobs}
-    order = list(jobs)
-    rng = random.Random(0)
-    for _ in range(args.rounds):
-        rng.shuffle(order)
-        for name in order:
-            jobs[name](figs[name])
+
+    def add(name: str, model: Model, job: Callable[[Model, Figures], None]) -> None:
+        budgets[name] = model.time_budget_ms
+        jobs[name] = lambda f, m=model: job(m, f)
+
+    for label, change in settings:
+        for scen in args.scenarios:
+            models: list[Model] = (
+                [swmr.load_layout(p) for p in sorted((ROOT / "layouts").glob("*.toml"))]
+                if scen == "layouts"
+                else [base]
+            )
+            for m0 in models:
+                if change is None:
+                    b = label.split("B = ")[1]
+                    model = m0.with_settings(max_iterations=3, time_budget_ms=budget_of(b, m0))
+                else:
+                    model = m0.with_settings(**change)
+                name = f"{scen}, {label}" if scen != "layouts" else f"{m0.name} circle, {label}"
+                if scen == "paper":
+                    add(
+                        name,
+                        model,
+                        lambda m, f: [run(m, paper, "reference", f) for _ in range(runs_paper)],
+                    )
+                elif scen == "stops":
+                    add(name, model, lambda m, f: run(m, stops, "rest", f))
+                else:
+                    ref = circle(model.tau)
+                    add(name, model, lambda m, f, r=ref: run(m, r, "rest", f))
+    with condition(args.condition, args.busy):
+        for job in jobs.values():  # untimed warm-up run of each
+            job(Figures())
+        figs = {name: Figures() for name in jobs}
+        order = list(jobs)
+        rng = random.Random(0)
+        for _ in range(args.rounds):
+            rng.shuffle(order)
+            for name in order:
+                jobs[name](figs[name])
     print(
         f"# {platform.machine()}, python {platform.python_version()}, swmr {swmr.__version__}, "
-        f"garbage collector {'off' if args.no_gc else 'on'}"
+        f"backend {swmr.Planner(base).backend.name}, garbage collector {args.gc}"
     )
-    print(
-        f"# paper: {runs_paper * args.rounds} runs of {paper.shape[0] - 1} steps; stops: "
-        f"{args.rounds} runs of {stops.shape[0] - 1} steps; {args.rounds} interleaved rounds"
-    )
+    print(f"# {describe(args.condition, args.busy)}")
     if PERIOD:
         print(f"# paced: one step every {args.period:g} ms")
+    print("| configuration | p50 [ms] | p99 | max | first | > B | > 1.1 B | > 1.5 B | no solve |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, fig in figs.items():
-        print(describe(name, fig, budgets[name]))
+        print(describe_figures(name, fig, budgets[name]))
 
 
 if __name__ == "__main__":

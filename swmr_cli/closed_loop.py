@@ -338,7 +338,7 @@ def _row(
         solver_iterations=0 if res is None else int(res.solver_iterations),
         cost=0.0 if res is None else float(res.cost),
         status=status,
-        over_budget=False if res is None else bool(res.over_budget),
+        over_budget=bool(getattr(res, "over_budget", False)),  # a baseline has no budget
         prediction=None if res is None else np.array(res.nu[1:], dtype=float),
     )
 
