@@ -47,6 +47,7 @@ def test_plan_writes_contract(tmp_path: Path, start: str) -> None:
         "ref_psi",
         "iterations",
         "solve_ms",
+        "over_budget",
         "cost",
         "status",
     ]
