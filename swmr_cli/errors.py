@@ -207,17 +207,20 @@ class Inputs:
         self._shared.append((name, shared, pristine))
 
     def changed(self) -> str | None:
-        """The name of the first input the plugin changed in place, or None."""
+        """The name of the first input the plugin changed in place, or None; every shared
+        matrix it changed is put back (the other callers use it too)."""
+        first = None
         for name, ours, theirs in self._given:
             if theirs.shape != ours.shape or theirs.tobytes() != ours.tobytes():
-                return name
+                first = first or name
+                break
         for name, shared, pristine in self._shared:
             if shared.shape != pristine.shape or shared.tobytes() != pristine.tobytes():
-                shared.flags.writeable = True  # put the shared data back for the other callers
+                shared.flags.writeable = True
                 shared[...] = pristine
                 shared.flags.writeable = False
-                return name
-        return None
+                first = first or name
+        return first
 
 
 def plugin_call(
@@ -242,9 +245,13 @@ def plugin_call(
     try:
         result = call() if WATCHDOG.deadline is None else WATCHDOG.run(call, method)
     except PluginTimeout as late:
+        if inputs is not None:  # shared data it changed before it hung is put back
+            inputs.changed()
         late.plugin = late.plugin or blame(f"ran past the watchdog's deadline in {method}")
         raise
     except BaseException as err:  # a plugin may fail in any way, sys.exit() included
+        if inputs is not None:  # ... also when it then raised: no later caller sees it
+            inputs.changed()
         if isinstance(err, STOPPING):
             raise
         raise blame(f"failed in {method}: {type(err).__name__}: {err}") from None

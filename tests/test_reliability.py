@@ -114,6 +114,22 @@ def test_a_plugin_that_changes_any_input_is_named_and_nothing_is_committed(
     assert "hostile" in message or "Hostile" in message, message
 
 
+@pytest.mark.parametrize("misdeed", ["raise", "exit"])
+def test_a_plugin_that_changes_a_shared_matrix_then_raises_leaves_it_as_it_was(
+    imoro: Model, misdeed: str
+) -> None:
+    """A plugin makes a handle's shared (cached) matrix writable, changes it, then raises: the
+    error names it, and the matrix is put back, so that the next planner in the same process
+    (here the built-in terms alone) is not blamed for what it did."""
+    samples = resample(paper_bezier(), imoro.tau)[:20]
+    model = hostile_model(imoro, method="cones", target="handle", misdeed=misdeed, after=0)
+    with pytest.raises(PluginError) as exc:
+        swmr.simulate(model, samples, "reference")
+    assert "hostile" in exc.value.message or "Hostile" in exc.value.message
+    sim = swmr.simulate(imoro, samples, "reference")  # no PluginError for wheel_speed
+    assert len(sim.status) == samples.shape[0]
+
+
 def test_the_planners_own_arrays_are_untouched_by_a_plugin(imoro: Model) -> None:
     """What a plugin holds never aliases the planner's state: its positions are not the
     model's, the Horizon's nu0 not the planner's, the Trajectory's nu read-only."""
