@@ -254,9 +254,8 @@ class Planner:
         if measured is not None:
             self._measure(measured)
         pose = self._unwrap(pose, reference)
-        watched = (
-            deadline is not None and self._mode is None and self.watchdog and WATCHDOG.usable()
-        )
+        # the layout's budget, not this step's deadline: the warm-up's steps are watched too
+        watched = m.time_budget_ms is not None and self.watchdog and WATCHDOG.usable()
         if watched:
             # plugin code that would take the step past twice its budget is stopped there
             budget = 1e-3 * float(m.time_budget_ms or 0.0)
