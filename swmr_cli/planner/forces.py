@@ -40,13 +40,9 @@ from numpy.typing import NDArray
 from ..errors import ConfigError
 from ..terms import Array
 
-#: optimal_split stops when the duality gap is at most GAP_RTOL times the max force.
+#: The interior point in full stops when its complementarity s'z is at most GAP_RTOL times t
+#: (its gap is then proven by a repaired dual point, see ForceModel._certificate).
 GAP_RTOL = 1e-10
-
-#: ... and its dual residual |E'z - c| at most this (z normalised by sum_i z_i0 = 1; rounding
-#: in the Newton systems grows it as the iterates near the optimum; the gap's error from it is
-#: about as small).
-DUAL_RESIDUAL = 1e-11
 
 #: Interior-point iterations of optimal_split at most (a dozen is typical).
 MAX_ITERATIONS = 50
@@ -60,6 +56,11 @@ CROSSOVER_RTOL = 1e-5
 POLISH_ITERATIONS = 12
 ACTIVE_ROUNDS = 3
 POLISH_RESIDUAL = 1e-13
+
+#: The polish's certificate must show its split within this (relative) of the optimum (a
+#: module at the max with a multiplier near 0, a nearly degenerate optimum, leaves the
+#: multipliers accurate to about 1e-10 only).
+CERTIFY_RTOL = 2e-9
 
 #: The polish changes its active set (a negative multiplier, a module over the max) once its
 #: residual is below this: the signs are clear long before the last digits.
@@ -113,7 +114,7 @@ class _Path:
 @dataclass(frozen=True)
 class _Polish:
     """The active-set Newton's result per row (scaled units): y, t, mu (R, N), the gap of
-    its dual certificate, whether that certifies GAP_RTOL, and iterations."""
+    its dual certificate, whether that certifies CERTIFY_RTOL, and iterations."""
 
     y: Array
     t: Array
@@ -230,10 +231,10 @@ class ForceModel:
     # -- the two routines -----------------------------------------------------------------------
 
     def optimal_split(self, wrench: Array, warm: Array | None = None) -> Split:
-        """The split with the smallest max module force, per step, to GAP_RTOL relative.
+        """The split with the smallest max module force, per step, to CERTIFY_RTOL relative.
 
         Cold: the interior point to CROSSOVER_RTOL, then the active-set Newton polish (the
-        interior point's active modules and multipliers) to GAP_RTOL; warm: the polish from
+        interior point's active modules and multipliers) to CERTIFY_RTOL; warm: the polish from
         the warm split directly. A row the polish does not certify gets the full interior
         point.
 
@@ -243,7 +244,7 @@ class ForceModel:
                 M F = w first), e.g. the last iterate's optimal split.
 
         Returns:
-            The :class:`Split`; its gap is at most GAP_RTOL * max_force where certified (inf
+            The :class:`Split`; its gap is at most CERTIFY_RTOL * max_force where certified (inf
             where not: only if MAX_ITERATIONS interior-point iterations did not do).
         """
         w = _wrenches(wrench)
@@ -412,18 +413,15 @@ class ForceModel:
             res[:, :m] = (gx @ mr[..., None])[..., 0]
             res[:, m] = tr * _rowsum(mr) - 1
             res[:, m + 1 :] = np.where(ar, 0.5 * (n2 - tr[:, None] ** 2), mr)
-            # the certificate of this iterate: z_i = (mu_i T, -mu_i F_i) / (T sum mu), mu
-            # clipped at 0, T the max force: in the cones, sum z_i0 = 1, and E'z = c up to
-            # the stationarity residual
+            # the certificate of this iterate: z_i = (mu_i T, -mu_i F_i), mu clipped at 0
+            # and T = max_i ||F_i|| (see _certificate)
             top = np.sqrt(n2.max(axis=1))
             mc = np.maximum(mr, 0.0)
-            weight = top * _rowsum(mc)
-            lower = _rowsum(mc * (f0[0, rows] * Fr[0] + f0[1, rows] * Fr[1]))
-            lower /= np.where(weight > 0, weight, 1.0)
-            stat = np.abs(gx @ mc[..., None]).max(axis=(1, 2))
-            stat /= np.where(weight > 0, weight, 1.0)
-            ok = (weight > 0) & (stat <= POLISH_RESIDUAL) & (top - lower <= GAP_RTOL * top)
-            gap[rows[ok]] = (top - lower)[ok]
+            bound = self._certificate(
+                f0[:, rows], np.stack([mc * top[:, None], -mc * Fr[0], -mc * Fr[1]]), top
+            )
+            ok = bound <= CERTIFY_RTOL * top
+            gap[rows[ok]] = bound[ok]
             certified[rows[ok]] = True
             # converged on the wrong active set: drop the most negative multiplier, else add
             # the module most over the max
@@ -471,6 +469,21 @@ class ForceModel:
             F[:, rows] = f0[:, rows] + y[rows] @ self._ZcT
         return _Polish(y=y, t=t, mu=mu, gap=gap, certified=certified, iterations=iterations)
 
+    def _certificate(self, f0: Array, z: Array, top: Array) -> Array:
+        """An upper bound on top - value from a dual guess z (3, R, N) (z_i0 >= 0), for a split
+        whose max force is top (R,): z's equality residual (the force parts' E'z, which
+        should be 0) removed by subtracting Z r from the force parts (Z orthonormal), each z_i0
+        raised to keep z_i in its cone, and z scaled to sum_i z_i0 = 1 make a dual feasible
+        point; then the value is at least -h'z = -sum_i F0_i'z_i1 (weak duality). Inf where z
+        is 0."""
+        r = z[1] @ self._Zc[0] + z[2] @ self._Zc[1]  # (R, m)
+        fix = r @ self._ZcT  # (2, R, N)
+        zx, zy = z[1] - fix[0], z[2] - fix[1]
+        z0 = np.maximum(z[0], np.sqrt(zx * zx + zy * zy))
+        total = _rowsum(z0)
+        lower = -_rowsum(f0[0] * zx + f0[1] * zy) / np.where(total > 0, total, 1.0)
+        return np.asarray(np.where(total > 0, top - lower, np.inf))
+
     def _multipliers(self, F: Array, t: Array, active: NDArray[np.bool_]) -> Array:
         """Least-squares multipliers at a split: min ||sum_i mu_i Z_i'F_i||^2 +
         (t sum_i mu_i - 1)^2 over the active mu_i (the others 0)."""
@@ -516,16 +529,15 @@ class ForceModel:
             s[0] = x[:, 0:1]
             z = self._warm_dual(s)
         idx = np.arange(R)  # the rows still iterating
-        xs, zs, gaps = x.copy(), z.copy(), np.full(R, np.inf)
+        xs, zs, f0_all = x.copy(), z.copy(), f0
         count = np.zeros(R, dtype=np.int64)
         for it in range(max_iterations + 1):
             rd = self._dual_map(z)
             rd[:, 0] -= 1.0
             sz = _rowsum(s[0] * z[0] + s[1] * z[1] + s[2] * z[2])
-            done = (sz <= gap_rtol * x[:, 0]) & (np.abs(rd).max(axis=1) <= DUAL_RESIDUAL)
-            gaps[idx[done]] = sz[done]
-            # below this rounding has the last word: stop, the gap not proven
-            stop = done | (sz <= 1e-3 * GAP_RTOL * x[:, 0]) | (it == max_iterations)
+            # converged: s'z small, the dual residual small or not (the certificate below
+            # repairs it, at its cost)
+            stop = (sz <= gap_rtol * x[:, 0]) | (it == max_iterations)
             if np.any(stop):
                 xs[idx[stop]], zs[:, idx[stop]] = x[stop], z[:, stop]
                 keep = ~stop
@@ -558,6 +570,8 @@ class ForceModel:
             z = z + alpha[:, None] * dz
             s = self._slacks(f0, x)
             count[idx] += 1
+        F = f0_all + xs[:, 1:] @ self._ZcT
+        gaps = self._certificate(f0_all, zs, np.sqrt(F[0] ** 2 + F[1] ** 2).max(axis=1))
         return _Path(y=xs[:, 1:], t=xs[:, 0], z=zs, gap=gaps, iterations=count)
 
     def _warm_dual(self, s: Array) -> Array:
@@ -703,7 +717,10 @@ def _cone_step(v: Array, d: Array) -> Array:
     disc = b * b - a * c
     den = -b + np.sqrt(np.maximum(disc, 0.0))
     ok = ((a < 0) | ((b < 0) & (disc >= 0))) & (den > 0)
-    return np.where(ok, c / np.where(ok, den, 1.0), np.inf)
+    step = np.where(ok, c / np.where(ok, den, 1.0), np.inf)
+    # and v0 + alpha d0 >= 0: through the apex the root is double, and rounding may hide it
+    down = d[0] < 0
+    return np.where(down, np.minimum(step, v[0] / np.where(down, -d[0], 1.0)), step)
 
 
 # -- helpers ---------------------------------------------------------------------------------
