@@ -373,9 +373,12 @@ class ForceModel:
         Unknowns y (m), t, mu (N); equations sum_i mu_i Z_i'F_i = 0 (m), t sum_i mu_i = 1, and
         per module (||F_i||^2 - t^2) / 2 = 0 if active, mu_i = 0 if not. A solution with
         mu >= 0 and every ||F_i|| <= t is optimal, and z_i = (mu_i t, -mu_i F_i) is then a
-        dual certificate: the gap max_i ||F_i|| - sum_i mu_i F0_i'F_i. Where a multiplier
-        comes out negative its module is dropped, where an inactive module exceeds t it is
-        added, and Newton goes on (ACTIVE_ROUNDS times at most).
+        dual point (:meth:`_certificate` bounds the gap from it; a row is certified when
+        that bound is at most CERTIFY_RTOL). Where a multiplier comes out negative its
+        module is dropped, where an inactive module exceeds t it is added, and Newton goes on
+        (ACTIVE_ROUNDS times at most). Why: from a start near the optimum (a warm split, or
+        the interior point at CROSSOVER_RTOL) it converges quadratically, in 2-3 iterations,
+        to rounding.
 
         Args:
             f0: The scaled minimum-norm split, (2, R, N).
@@ -413,19 +416,22 @@ class ForceModel:
             res[:, :m] = (gx @ mr[..., None])[..., 0]
             res[:, m] = tr * _rowsum(mr) - 1
             res[:, m + 1 :] = np.where(ar, 0.5 * (n2 - tr[:, None] ** 2), mr)
-            # the certificate of this iterate: z_i = (mu_i T, -mu_i F_i), mu clipped at 0
-            # and T = max_i ||F_i|| (see _certificate)
-            top = np.sqrt(n2.max(axis=1))
-            mc = np.maximum(mr, 0.0)
-            bound = self._certificate(
-                f0[:, rows], np.stack([mc * top[:, None], -mc * Fr[0], -mc * Fr[1]]), top
-            )
-            ok = bound <= CERTIFY_RTOL * top
-            gap[rows[ok]] = bound[ok]
-            certified[rows[ok]] = True
+            # the certificate of this iterate, where it is near a solution: z_i = (mu_i T,
+            # -mu_i F_i), mu clipped at 0 and T = max_i ||F_i|| (see _certificate)
+            resmax = np.abs(res).max(axis=1)
+            ok = np.zeros(Ra, dtype=bool)
+            near = np.flatnonzero(resmax <= ACTIVE_RESIDUAL)
+            if near.size:
+                top = np.sqrt(n2[near].max(axis=1))
+                mc = np.maximum(mr[near], 0.0)
+                Fn = Fr[:, near]
+                z = np.stack([mc * top[:, None], -mc * Fn[0], -mc * Fn[1]])
+                bound = self._certificate(f0[:, rows[near]], z, top)
+                ok[near] = bound <= CERTIFY_RTOL * top
+                gap[rows[near[ok[near]]]] = bound[ok[near]]
+                certified[rows[ok]] = True
             # converged on the wrong active set: drop the most negative multiplier, else add
             # the module most over the max
-            resmax = np.abs(res).max(axis=1)
             small = ~ok & (resmax <= ACTIVE_RESIDUAL)
             negative = ar & (mr < 0)
             over = ~ar & (n2 > tr[:, None] ** 2)
@@ -452,9 +458,8 @@ class ForceModel:
             Fr, tr, mr, ar = F[:, rows], t[rows], mu[rows], active[rows]
             Ra = rows.size
             J = np.zeros((Ra, m + 1 + N, m + 1 + N))
-            J[:, :m, :m] = (ZxT * mr[:, None, :]) @ self._Zc[0] + (ZyT * mr[:, None, :]) @ self._Zc[
-                1
-            ]
+            Zx, Zy = self._Zc[0], self._Zc[1]
+            J[:, :m, :m] = (ZxT * mr[:, None, :]) @ Zx + (ZyT * mr[:, None, :]) @ Zy
             J[:, :m, m + 1 :] = gx
             J[:, m, m] = _rowsum(mr)
             J[:, m, m + 1 :] = tr[:, None]
