@@ -29,17 +29,23 @@ def layout(N: int) -> np.ndarray:
     return np.stack([0.35 * np.cos(th), 0.28 * np.sin(th)], axis=1)
 
 
-def medians(cases: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """Median microseconds per call of each case, the cases interleaved."""
-    times: dict[str, list[float]] = {name: [] for name in cases}
+def medians(cases: dict[str, Callable[[], object]], repeats: int) -> dict[str, tuple[float, float]]:
+    """Median microseconds per call of each case, the cases interleaved: wall clock, and this
+    process's CPU time (less inflated when other processes share the cores)."""
+    wall: dict[str, list[float]] = {name: [] for name in cases}
+    cpu: dict[str, list[float]] = {name: [] for name in cases}
     for f in cases.values():  # warm-up
         f()
     for _ in range(repeats):
         for name, f in cases.items():
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             f()
-            times[name].append(time.perf_counter() - t0)
-    return {name: float(np.median(v)) * 1e6 for name, v in times.items()}
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
+    return {
+        name: (float(np.median(wall[name])) * 1e6, float(np.median(cpu[name])) * 1e6)
+        for name in cases
+    }
 
 
 def planner_cases(
@@ -74,14 +80,17 @@ def main() -> None:
             f"K = {K}, N = {N}: iterations median cold {np.median(cold.iterations):.0f}, "
             f"warm {np.median(warm.iterations):.0f}"
         )
-        for name, us in medians(cases, args.repeats).items():
-            print(f"  {name:40s} {us:9.0f} us")
+        for name, (us, cpu) in medians(cases, args.repeats).items():
+            print(f"  {name:40s} {us:9.0f} us  (CPU {cpu:7.0f} us)")
     for N in (4, 8):
         r = layout(N)
         w = rng.normal(size=(1000, 3)) * [300.0, 300.0, 90.0]
         audit = {"audit": partial(smallest_max_force, r, w)}
-        us = medians(audit, max(args.repeats // 10, 5))
-        print(f"audit smallest_max_force, 1000 rows, N = {N}: {us['audit'] / 1e3:.1f} ms")
+        us, cpu = medians(audit, max(args.repeats // 10, 5))["audit"]
+        print(
+            f"audit smallest_max_force, 1000 rows, N = {N}: {us / 1e3:.1f} ms "
+            f"(CPU {cpu / 1e3:.1f} ms)"
+        )
 
 
 if __name__ == "__main__":
