@@ -220,11 +220,14 @@ class ForceModel:
         return np.asarray(forces.reshape(forces.shape[0], -1) @ self.M.T)
 
     def minimum_norm(self, wrench: Array) -> Array:
-        """The minimum-norm split of wrenches (K, 3), shape (K, N, 2) [N]."""
+        """The minimum-norm split of wrenches (K, 3) [N, N, N m], shape (K, N, 2) [N]: the
+        least-squares forces, which make the wrench exactly but are no optimum (on an FRC
+        rectangle their max is up to about 25 % above it)."""
         return np.asarray(wrench @ self.lstsq.T).reshape(-1, self.N, 2)
 
     def corrected(self, wrench: Array, forces: Array) -> Array:
-        """Forces (K, N, 2) plus the minimum-norm correction onto M F = w."""
+        """Forces (K, N, 2) [N] plus the minimum-norm correction onto M F = w (wrenches (K, 3)
+        [N, N, N m]): the smallest change of the forces that makes them make the wrench."""
         miss = wrench - self.wrench(forces)
         return forces + self.minimum_norm(miss)
 
