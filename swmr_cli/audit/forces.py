@@ -8,8 +8,9 @@ w = (f_x, f_y, tau_z) [N, N, N m] from module forces F_i [N] (chassis frame) by
 written M F = w with M = [I_2 ... I_2; (J r_1)' ... (J r_N)'] and J r = (-y, x). The audit
 decides per plan row whether ``value(w) = min over M F = w of max_i ||F_i||`` is at most the
 module force limit, independently of the planner (``swmr_cli/planner/forces.py`` minimises the
-primal by an interior-point method; this module maximises the dual, so that one cannot share
-the other's mistake).
+primal over the null space of M, by an interior-point method and an active-set Newton polish;
+this module maximises the dual over the rigid motions, so that one cannot share the other's
+mistake).
 
 The method (why: it is exact to rounding and certifies every answer by two bounds):
 
@@ -25,10 +26,16 @@ The method (why: it is exact to rounding and certifies every answer by two bound
   make, since lambda_k'(rest) = 0), and the candidate is optimal exactly when that force is at
   most t.
 * Otherwise every module is active, g is smooth near the optimum, and damped Newton steps on
-  the plane (2 x 2 systems, a backtracking line search) converge quadratically.
+  the plane (2 x 2 systems, a backtracking line search) converge quadratically. They start
+  below every vertex (a step from the best vertex along its steepest descent), so that the
+  monotone steps never meet one; near a vertex the decrease of g drowns in rounding long
+  before the gradient is small, so the line search then goes by the directional derivative.
 * Every dual iterate gives a lower bound lambda'w / g(lambda); the split F_i = t A_i lambda /
-  ||A_i lambda|| corrected onto M F = w by the minimum-norm correction gives an upper bound.
-  A row is *closed* when ``upper - lower <= GAP_RTOL * upper``.
+  ||A_i lambda|| corrected onto M F = w by the minimum-norm correction gives an upper bound,
+  and so does the same split with the slowest module making the rest (near a vertex its
+  direction A_k lambda / ||A_k lambda|| is a ratio of two tiny numbers). A row is *closed*
+  when ``upper - lower <= GAP_RTOL * upper``: relative, not ``GAP_RTOL * max(1, upper)``,
+  so that a wrench of 1e-6 N is decided as exactly as one of 1e6 N.
 
 Positions are centred on their centroid and scaled by their rms radius first (the split is the
 same; then M M' = N I) and each wrench is scaled to unit norm (value is positively
