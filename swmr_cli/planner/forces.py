@@ -22,7 +22,7 @@ basis of M's null space (2N x (2N - 3)), so M F = w holds by construction whatev
   the two cannot share a mistake.
 * :meth:`ForceModel.certified_split` is the cheap certificate: the better, per step, of a
   hint corrected onto M F = w by the minimum-norm correction and the minimum-norm split; only
-  the steps above a threshold get a few interior-point iterations started from it.
+  the steps above a threshold get a few Newton iterations of the polish started from it.
 
 Per step the wrench is scaled so that the minimum-norm split's max force is 1 (the value is
 positively homogeneous), so that the tolerances are relative.
@@ -70,14 +70,11 @@ ACTIVE_RESIDUAL = 1e-9
 #: fraction of the largest.
 ACTIVE_MU = 1e-3
 
-#: Interior-point iterations certified_split spends on a step above its threshold.
-CERTIFY_ITERATIONS = 4
+#: Newton iterations of the polish certified_split spends on a step above its threshold.
+CERTIFY_ITERATIONS = 3
 
 #: Fraction of the step to the cone's boundary an iteration takes.
 STEP_FRACTION = 0.99
-
-#: A warm start's max force is inflated by this (relative) to put it inside the cones.
-WARM_MARGIN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -268,11 +265,7 @@ class ForceModel:
             y, gap, spent = self._cold(f0)
         else:
             Fw = _forces(warm, K, N)[live]
-            nw = np.sqrt(Fw[..., 0] ** 2 + Fw[..., 1] ** 2)
-            # the warm split's modules at its max (all of them where that leaves two or more
-            # below: it was no optimum)
-            active = nw >= (1 - 1e-6) * nw.max(axis=1, keepdims=True)
-            active[active.sum(axis=1) < N - 1] = True
+            active = _at_max(Fw)
             y = self._null_coordinates(w[live], F0[live], Fw) / scale[live, None]
             kkt = self._active_set(f0, y, active=active)
             y, gap, spent = kkt.y, np.where(kkt.certified, kkt.gap, np.inf), kkt.iterations
@@ -291,14 +284,14 @@ class ForceModel:
         """The interior point to CROSSOVER_RTOL, the polish from its iterate (active modules
         and multipliers from its dual), and the full interior point where the polish does not
         certify: (y, gap, iterations) in the scaled units of f0."""
-        ip = self._interior_point(f0, None, MAX_ITERATIONS, CROSSOVER_RTOL)
+        ip = self._interior_point(f0, MAX_ITERATIONS, CROSSOVER_RTOL)
         mu = ip.z[0] / ip.t[:, None]
         kkt = self._active_set(f0, ip.y, ip.t, mu, mu > ACTIVE_MU * mu.max(axis=1, keepdims=True))
         y, gap = kkt.y, np.where(kkt.certified, kkt.gap, np.inf)
         spent = ip.iterations + kkt.iterations
         bad = np.flatnonzero(~kkt.certified)
         if bad.size:
-            full = self._interior_point(f0[:, bad], None, MAX_ITERATIONS, GAP_RTOL)
+            full = self._interior_point(f0[:, bad], MAX_ITERATIONS, GAP_RTOL)
             y[bad], gap[bad] = full.y, full.gap
             spent[bad] += full.iterations
         return y, gap, spent
@@ -314,29 +307,33 @@ class ForceModel:
 
         Per step the better of the hint corrected onto M F = w by the minimum-norm correction
         and the minimum-norm split; the steps whose max force still exceeds ``threshold`` get
-        ``iterations`` interior-point iterations started from it (each iterate is a valid
-        split, and the better one is kept).
+        ``iterations`` Newton iterations of the polish (:meth:`_active_set`) started from it,
+        with the hint's modules at its max taken as active: every iterate is a split (F0 + Z
+        y), the better one is kept, and where the polish converges it is the optimum.
 
         Args:
             wrench: Wrenches, shape (K, 3) [N, N, N m].
             hint: A split to correct, shape (K, N, 2) [N] (e.g. the last optimal split).
-            threshold: Max module force [N] above which a step gets the interior point; None
-                (the default) never.
-            iterations: Interior-point iterations for those steps.
+            threshold: Max module force [N] above which a step gets the polish; None (the
+                default) never.
+            iterations: Newton iterations for those steps.
 
         Returns:
-            The :class:`Split` (gap inf except where the interior point certified it).
+            The :class:`Split` (gap inf except where the polish certified it).
         """
         w = _wrenches(wrench)
-        K = w.shape[0]
+        K, N = w.shape[0], self.N
         best = self.minimum_norm(w)
         top = _max_norm(best)
+        active = np.ones((K, N), dtype=bool)
         if hint is not None:
-            fixed = self.corrected(w, _forces(hint, K, self.N))
+            Fh = _forces(hint, K, N)
+            fixed = self.corrected(w, Fh)
             fixed_top = _max_norm(fixed)
             better = fixed_top < top
             best = np.where(better[:, None, None], fixed, best)
             top = np.where(better, fixed_top, top)
+            active = _at_max(Fh)
         gap = np.full(K, np.inf)
         spent = np.zeros(K, dtype=np.int64)
         if threshold is not None and iterations > 0:
@@ -346,14 +343,14 @@ class ForceModel:
                 scale = _max_norm(F0)[:, None]
                 f0 = (F0 / scale[..., None]).transpose(2, 0, 1)
                 y0 = self._null_coordinates(w[over], F0, best[over]) / scale
-                ip = self._interior_point(f0, y0, iterations, GAP_RTOL)
-                F = (f0 + ip.y @ self._ZcT).transpose(1, 2, 0) * scale[..., None]
+                kkt = self._active_set(f0, y0, active=active[over], max_iterations=iterations)
+                F = (f0 + kkt.y @ self._ZcT).transpose(1, 2, 0) * scale[..., None]
                 Ftop = _max_norm(F)
                 better = Ftop < top[over]
                 best[over[better]] = F[better]
                 top[over[better]] = Ftop[better]
-                gap[over] = np.where(better, ip.gap * scale[:, 0], np.inf)
-                spent[over] = ip.iterations
+                gap[over] = np.where(better & kkt.certified, kkt.gap * scale[:, 0], np.inf)
+                spent[over] = kkt.iterations
         return Split(forces=best, max_force=top, gap=gap, iterations=spent)
 
     def _null_coordinates(self, w: Array, F0: Array, F: Array) -> Array:
@@ -369,6 +366,7 @@ class ForceModel:
         t: Array | None = None,
         mu: Array | None = None,
         active: NDArray[np.bool_] | None = None,
+        max_iterations: int = POLISH_ITERATIONS,
     ) -> _Polish:
         """Newton's method on the optimality conditions of min t s.t. ||F_i(y)|| <= t with a
         guessed set of active modules (those at the max), in the scaled units of f0.
@@ -389,6 +387,7 @@ class ForceModel:
             t: Start max force, (R,), else the start's max force.
             mu: Start multipliers, (R, N), else least squares at the start.
             active: The modules taken to be at the max, (R, N), else all.
+            max_iterations: Newton iterations at most.
         """
         R, N = y.shape[0], self.N
         m = 2 * N - 3
@@ -410,7 +409,7 @@ class ForceModel:
         rounds = np.zeros(R, dtype=np.int64)
         rows = np.arange(R)
         eye = np.arange(N)
-        for it in range(POLISH_ITERATIONS + 1):
+        for it in range(max_iterations + 1):
             Fr, tr, mr, ar = F[:, rows], t[rows], mu[rows], active[rows]
             Ra = rows.size
             gx = ZxT * Fr[0][:, None, :] + ZyT * Fr[1][:, None, :]  # (Ra, m, N): Z_i'F_i
@@ -455,7 +454,7 @@ class ForceModel:
             # stuck: the wrong active set with no changes left, or converged uncertified
             stuck = (wrong & ~change) | (~ok & ~wrong & (resmax <= POLISH_RESIDUAL))
             go = ~ok & ~stuck & np.all(np.isfinite(res), axis=1)
-            if it == POLISH_ITERATIONS or not np.any(go):
+            if it == max_iterations or not np.any(go):
                 break
             rows, gx, res = rows[go], gx[go], res[go]
             Fr, tr, mr, ar = F[:, rows], t[rows], mu[rows], active[rows]
@@ -507,35 +506,28 @@ class ForceModel:
 
     # -- the interior point ---------------------------------------------------------------------
 
-    def _interior_point(
-        self, f0: Array, y0: Array | None, max_iterations: int, gap_rtol: float
-    ) -> _Path:
-        """min t s.t. (t, F0_i + Z_i y) in SOC(3), per row, from y0 (or y = 0), in the scaled
-        units of f0 (2, R, N) (max_i ||F0_i|| = 1).
+    def _interior_point(self, f0: Array, max_iterations: int, gap_rtol: float) -> _Path:
+        """min t s.t. (t, F0_i + Z_i y) in SOC(3), per row, from the minimum-norm split y = 0,
+        in the scaled units of f0 (2, R, N) (max_i ||F0_i|| = 1).
 
         Primal-dual path following in the standard form s = h + E x, x = (t, y), s in K,
         dual z in K with E'z = (1, 0): Nesterov-Todd scaling, Mehrotra's predictor-corrector,
         one step length for s and z, the Newton systems by the normal equations of
         A = W^-1 E (formed from A, so that the scaling's large and small parts do not cancel)
         and an LU solve (backward stable: the dual residual E'z - c stays at rounding). s is
-        kept h + E x exactly; z starts dual feasible: (1/N, 0, 0) cold, or centred on the
-        warm s (see :meth:`_warm_dual`). Cone vectors are held component first, (3, R, N).
-        A row stops when s'z <= gap_rtol * t.
+        kept h + E x exactly and z starts dual feasible, z_i = (1/N, 0, 0), so every iterate
+        is a split and a dual point. Cone vectors are held component first, (3, R, N). A row
+        stops when s'z <= gap_rtol * t. Why: robust from any start on any layout (inactive
+        modules, collinear modules, flat optima) with no case analysis, and its dual tells
+        which modules end at the max; it warm-starts poorly, which the polish does well.
         """
         N, R = self.N, f0.shape[1]
         n = 2 * N - 2
         x = np.zeros((R, n))
-        if y0 is None:
-            x[:, 0] = 1.0 + 1.0 / N
-            s = self._slacks(f0, x)
-            z = np.zeros((3, R, N))
-            z[0] = 1.0 / N
-        else:
-            x[:, 1:] = y0
-            s = self._slacks(f0, x)
-            x[:, 0] = np.sqrt(s[1] ** 2 + s[2] ** 2).max(axis=1) * (1 + WARM_MARGIN) + 1e-6
-            s[0] = x[:, 0:1]
-            z = self._warm_dual(s)
+        x[:, 0] = 1.0 + 1.0 / N  # the minimum-norm split (y = 0) inside every cone
+        s = self._slacks(f0, x)
+        z = np.zeros((3, R, N))
+        z[0] = 1.0 / N
         idx = np.arange(R)  # the rows still iterating
         xs, zs, f0_all = x.copy(), z.copy(), f0
         count = np.zeros(R, dtype=np.int64)
@@ -581,24 +573,6 @@ class ForceModel:
         F = f0_all + xs[:, 1:] @ self._ZcT
         gaps = self._certificate(f0_all, zs, np.sqrt(F[0] ** 2 + F[1] ** 2).max(axis=1))
         return _Path(y=xs[:, 1:], t=xs[:, 0], z=zs, gap=gaps, iterations=count)
-
-    def _warm_dual(self, s: Array) -> Array:
-        """A dual start for a warm primal s (3, R, N): z centred on s (z_i = s_i^-1, the
-        barrier's own dual, which weights the modules near their max), made dual feasible
-        (E'z = (1, 0): sum_i z_i0 = 1, and z's force parts projected onto the range of M',
-        the rigid virtual velocities), then blended with the cold z_i = (1/N, 0, 0) as far as
-        it takes to keep every z_i inside its cone (both are feasible, so the blend is)."""
-        N = self.N
-        z = _jordan_inverse(s)
-        z /= _rowsum(z[0])[None, :, None]
-        zz = z[1:] @ self._Zc
-        z[1:] -= (zz[0] + zz[1]) @ self._ZcT
-        excess = np.sqrt(z[1] ** 2 + z[2] ** 2) - z[0]  # > 0: outside its cone
-        theta = np.min(np.where(excess > -1.0 / N, (1.0 / N) / (1.0 / N + excess), 1.0), axis=1)
-        theta = np.clip(0.9 * theta, 0.0, 1.0)[:, None]
-        z *= theta
-        z[0] += (1 - theta) / N
-        return z
 
     def _scaled(self, w: Array, eta: Array) -> Array:
         """A = W^-1 E stacked component first, shape (R, 3, N, n): W^-1 = J Wbar J / eta
@@ -656,13 +630,6 @@ def _jordan(u: Array, v: Array) -> Array:
     out = u[0] * v + v[0] * u
     out[0] = u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
     return np.asarray(out)
-
-
-def _jordan_inverse(v: Array) -> Array:
-    """v^-1 = J v / (v'J v) for v in the cone's interior."""
-    out = np.asarray(v / -_jnorm2(v))
-    out[0] *= -1
-    return out
 
 
 def _arrow_solve(lam: Array, d: Array) -> Array:
@@ -759,6 +726,16 @@ def _forces(forces: Array, K: int, N: int) -> Array:
     if F.shape != (K, N, 2):
         raise ValueError(f"forces must have shape ({K}, {N}, 2), not {F.shape}")
     return F
+
+
+def _at_max(F: Array) -> NDArray[np.bool_]:
+    """The modules at a split's max (within 1e-6), (K, N): an optimal split's active modules;
+    all of them where that leaves two or more below the max (no optimum: modules not all at
+    one point leave at most one below it)."""
+    n = np.sqrt(F[..., 0] ** 2 + F[..., 1] ** 2)
+    active = n >= (1 - 1e-6) * n.max(axis=1, keepdims=True)
+    active[active.sum(axis=1) < F.shape[1] - 1] = True
+    return np.asarray(active)
 
 
 def _max_norm(F: Array) -> Array:
