@@ -325,7 +325,6 @@ class ForceModel:
         K, N = w.shape[0], self.N
         best = self.minimum_norm(w)
         top = _max_norm(best)
-        active = np.ones((K, N), dtype=bool)
         if hint is not None:
             Fh = _forces(hint, K, N)
             fixed = self.corrected(w, Fh)
@@ -333,12 +332,12 @@ class ForceModel:
             better = fixed_top < top
             best = np.where(better[:, None, None], fixed, best)
             top = np.where(better, fixed_top, top)
-            active = _at_max(Fh)
         gap = np.full(K, np.inf)
         spent = np.zeros(K, dtype=np.int64)
         if threshold is not None and iterations > 0:
             over = np.flatnonzero((top > threshold) & (top > 0))
             if over.size:
+                active = np.ones((K, N), dtype=bool) if hint is None else _at_max(Fh)
                 F0 = self.minimum_norm(w[over])
                 scale = _max_norm(F0)[:, None]
                 f0 = (F0 / scale[..., None]).transpose(2, 0, 1)
