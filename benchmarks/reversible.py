@@ -24,7 +24,7 @@ import numpy as np
 from swmr_cli.closed_loop import Simulation, simulate
 from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import load_config
-from swmr_cli.references.generators import polyline, sweep
+from swmr_cli.references.generators import moving_icr, polyline
 from swmr_cli.references.samples import resample
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,8 +42,8 @@ def back_and_forth(tau: float) -> np.ndarray:
 def scenarios(model: Model) -> dict[str, np.ndarray]:
     """Reference samples on the planner's grid, by name."""
     return {
-        # swmr ref sweep: the ICR crosses the rear-right wheel (-0.3275, -0.1675) along x
-        "sweep (rr)": resample(sweep(), model.tau),
+        # swmr ref moving-icr: the ICR crosses the rear-right wheel (-0.3275, -0.1675) along x
+        "moving-icr (rr)": resample(moving_icr(), model.tau),
         "back-and-forth 0.4 m": back_and_forth(model.tau),
         # swmr ref polyline --waypoints "0,0;0.6,0;0,0.1" --speed 0.5 --heading fixed
         "polyline doubling back": resample(

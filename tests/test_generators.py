@@ -227,8 +227,8 @@ def test_spinning_heading_slope_and_offset() -> None:
     assert default[0, 3] == 0.0
 
 
-# the sweep's heading is its motion (it turns at omega about the ICR): no heading profile
-@pytest.mark.parametrize("name", sorted(set(GENERATORS) - {"sweep"}))
+# moving-icr's heading is its motion (it turns at omega about the ICR): no heading profile
+@pytest.mark.parametrize("name", sorted(set(GENERATORS) - {"moving-icr"}))
 def test_fixed_heading_is_constant(name: str) -> None:
     r = generate(name, heading="fixed", heading_value=-1.2)
     assert np.all(r[:, 3] == -1.2)
@@ -347,3 +347,21 @@ def test_bad_options_name_the_field(name: str, options: dict[str, Any], field: s
 def test_repeated_waypoint_message_says_which() -> None:
     with pytest.raises(SwmrError, match="1 and 2"):
         polyline(waypoints=[(0, 0), (1, 0), (1, 0)])
+
+
+def test_old_sweep_name_still_writes_moving_icr_with_a_note(tmp_path: Path) -> None:
+    """``swmr ref sweep`` (the name before ``swmr sweep`` became the parameter sweep) writes
+    what ``moving-icr`` writes, and says so in one note on stderr only."""
+    from typer.testing import CliRunner
+
+    from swmr_cli.cli import app
+
+    old, new = tmp_path / "old.csv", tmp_path / "new.csv"
+    runner = CliRunner()
+    res_old = runner.invoke(app, ["ref", "sweep", "-o", str(old)])
+    res_new = runner.invoke(app, ["ref", "moving-icr", "-o", str(new)])
+    assert res_old.exit_code == 0 and res_new.exit_code == 0, res_old.output
+    assert old.read_bytes() == new.read_bytes()
+    notes = [ln for ln in res_old.stderr.splitlines() if ln.startswith("note:")]
+    assert len(notes) == 1 and "moving-icr" in notes[0]
+    assert "note:" not in res_new.stderr and "note:" not in res_old.stdout

@@ -28,7 +28,7 @@ from swmr_cli.planner.session import SubproblemSolver
 from swmr_cli.program.iteration import conic_program, decision_vector, iteration_data
 from swmr_cli.program.step import build_step
 from swmr_cli.program.structure import build_structure, horizon_for
-from swmr_cli.references.generators import sweep
+from swmr_cli.references.generators import moving_icr
 from swmr_cli.references.samples import resample
 from swmr_cli.terms import Trajectory
 
@@ -225,10 +225,10 @@ def test_iterates_stay_feasible_and_g_never_increases_across_reversals(
 
 
 def test_sweep_reference_moves_the_icr_through_the_wheel() -> None:
-    """``swmr ref sweep``: the body velocity turns at omega about a point moving along the
+    """``swmr ref moving-icr``: the body velocity turns at omega about a point moving along the
     given chassis line, so the rear-right wheel's velocity points along y and changes sign
     half-way (finite differences of the reference, independent of the generator)."""
-    r = sweep(dt=0.001)
+    r = moving_icr(dt=0.001)
     t, poses = r[:, 0], r[:, 1:]
     mid = 0.5 * (poses[1:] + poses[:-1])
     body = np.array(
@@ -251,7 +251,7 @@ def test_sweep_refuses_bad_options(options: dict[str, object], field: str) -> No
     from swmr_cli.errors import SwmrError
 
     with pytest.raises(SwmrError) as info:
-        sweep(**options)  # type: ignore[arg-type]
+        moving_icr(**options)  # type: ignore[arg-type]
     assert info.value.field == field
 
 
@@ -261,7 +261,7 @@ def test_sweep_reverses_the_swept_wheel_instead_of_steering_it_round() -> None:
     sees the reference end and the robot brakes), its steering travel is well under half of
     what directional cones need (they steer it through pi), and the tracking is no worse."""
     model = build_model(load_config(ROOT / "layouts" / "imoro_reversible.toml"))
-    samples = resample(sweep(), model.tau)
+    samples = resample(moving_icr(), model.tau)
     runs = {f: simulate(replace(model, reversible=bool(f)), samples, "reference") for f in (0, 1)}
     travel = {f: np.abs(np.diff(r.angles[:, 3])).sum() for f, r in runs.items()}
     assert travel[0] > math.pi - 0.5  # steered through pi

@@ -10,7 +10,7 @@ from rich.markup import escape
 
 from ..errors import ConfigError, SwmrError, quoted
 from ..outputs import atomic_write, is_stdout
-from .app import app, fail, out
+from .app import app, fail, notes, out
 from .options import (
     ReplaceReadOnlyOption,
 )
@@ -54,7 +54,9 @@ def _ref_help(text: str, option: str) -> str:
 def ref_cmd(
     name: Annotated[
         str,
-        typer.Argument(help="Generator: paper-bezier, line, circle, lemniscate, polyline, sweep."),
+        typer.Argument(
+            help="Generator: paper-bezier, line, circle, lemniscate, polyline, moving-icr."
+        ),
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="CSV file to write.")],
     duration: Annotated[
@@ -81,7 +83,7 @@ def ref_cmd(
         str | None,
         typer.Option(
             help=_ref_help(
-                'polyline: "x0,y0;x1,y1;..."; sweep: the ICR\'s start and end in the '
+                'polyline: "x0,y0;x1,y1;..."; moving-icr: the ICR\'s start and end in the '
                 "chassis frame \\[m].",
                 "waypoints",
             )
@@ -104,7 +106,7 @@ def ref_cmd(
     ] = None,
     spin_rate: Annotated[
         float | None,
-        typer.Option(help=_ref_help("spinning: rate; sweep: omega \\[rad/s].", "spin_rate")),
+        typer.Option(help=_ref_help("spinning: rate; moving-icr: omega \\[rad/s].", "spin_rate")),
     ] = None,
     replace_read_only: ReplaceReadOnlyOption = False,
 ) -> None:
@@ -114,8 +116,15 @@ def ref_cmd(
     layout to follow from rest within 0.25 m; paper-bezier is the paper's reference, at the
     speed of the paper's robot (layouts/imoro.toml).
     """
-    from ..references.generators import generate, to_csv_text
+    from ..references.generators import ALIASES, generate, to_csv_text
 
+    if name in ALIASES:  # an old name: it works for this release, with a note on stderr
+        notes(
+            [
+                f"swmr ref {name} is now swmr ref {ALIASES[name]}; the old name goes in a later "
+                "release (swmr sweep is the parameter sweep)"
+            ]
+        )
     given = {
         "duration": duration,
         "dt": dt,

@@ -1,4 +1,5 @@
-"""Reference generators of `swmr ref`: line, circle, lemniscate, polyline, sweep, paper-bezier."""
+"""Reference generators of `swmr ref`: line, circle, lemniscate, polyline, moving-icr,
+paper-bezier."""
 
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from .samples import BEZIER_POINTS, bezier
 from .samples import paper_bezier as bezier_samples
 
 __all__ = [
+    "ALIASES",
     "GENERATORS",
     "HEADINGS",
     "MAX_SAMPLES",
@@ -33,9 +35,9 @@ __all__ = [
     "generate",
     "lemniscate",
     "line",
+    "moving_icr",
     "paper_bezier",
     "polyline",
-    "sweep",
     "to_csv_text",
 ]
 
@@ -208,11 +210,11 @@ def polyline(
     return _apply_heading(t, pos, vel, h, heading_value, spin_rate)
 
 
-#: Sub-steps per sample of the sweep's integration (trapezoid rule on the exact heading).
-_SWEEP_SUBSTEPS = 64
+#: Sub-steps per sample of moving-icr's integration (trapezoid rule on the exact heading).
+_ICR_SUBSTEPS = 64
 
 
-def sweep(
+def moving_icr(
     waypoints: Sequence[tuple[float, float]] | Array | str = (
         (-0.6275, -0.1675),
         (-0.0275, -0.1675),
@@ -237,7 +239,7 @@ def sweep(
         waypoints: The ICR's start and end in the chassis frame (x forward, y left) [m]; two
             distinct points, as for ``polyline``.
         spin_rate: omega [rad/s], nonzero.
-        duration: Time for the sweep [s], > 0.
+        duration: Time for the ICR's travel [s], > 0.
         dt: Sample period [s], > 0.
         heading_value: Initial heading [rad]; default 0.
 
@@ -260,7 +262,7 @@ def sweep(
     t = _time_grid(T, _positive("dt", dt, "s"))
     psi0 = 0.0 if heading_value is None else _number("heading_value", heading_value)
     # a fine grid between samples; the heading is exact, the position a trapezoid sum
-    fine = t[:-1, None] + np.diff(t)[:, None] * np.linspace(0.0, 1.0, _SWEEP_SUBSTEPS + 1)[None]
+    fine = t[:-1, None] + np.diff(t)[:, None] * np.linspace(0.0, 1.0, _ICR_SUBSTEPS + 1)[None]
     s = np.concatenate([fine[:, :-1].ravel(), t[-1:]])
     c = P[0] + (s / T)[:, None] * (P[1] - P[0])
     psi = psi0 + omega * s
@@ -269,7 +271,7 @@ def sweep(
         [np.cos(psi) * vx - np.sin(psi) * vy, np.sin(psi) * vx + np.cos(psi) * vy]
     )
     steps = 0.5 * (world[1:] + world[:-1]) * np.diff(s)[:, None]
-    pos = np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)])[::_SWEEP_SUBSTEPS]
+    pos = np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)])[::_ICR_SUBSTEPS]
     return np.column_stack([t, pos, psi0 + omega * t]).astype(float)
 
 
@@ -344,16 +346,21 @@ GENERATORS: dict[str, Callable[..., Array]] = {
     "circle": circle,
     "lemniscate": lemniscate,
     "polyline": polyline,
-    "sweep": sweep,
+    "moving-icr": moving_icr,
 }
 """Generator name (as the CLI spells it) -> function taking keyword options."""
+
+
+#: Old generator names that still work for a release: old name -> current name. ``sweep``
+#: became ``moving-icr`` when ``swmr sweep`` became the parameter sweep.
+ALIASES: dict[str, str] = {"sweep": "moving-icr"}
 
 
 def generate(name: str, **options: object) -> Array:
     """Run the generator ``name`` with keyword ``options``.
 
     Args:
-        name: A key of :data:`GENERATORS`.
+        name: A key of :data:`GENERATORS` (or an old name of :data:`ALIASES`).
         **options: The generator's keyword options (numbers may be numeric strings).
 
     Returns:
@@ -363,7 +370,7 @@ def generate(name: str, **options: object) -> Array:
         SwmrError: ``field="NAME"`` for an unknown generator; ``field=<option>`` for an unknown
             option or an invalid value.
     """
-    fn = GENERATORS.get(name)
+    fn = GENERATORS.get(ALIASES.get(name, name))
     if fn is None:
         raise SwmrError(
             f"unknown generator {name!r}; use one of {', '.join(GENERATORS)}", field="NAME"
