@@ -1,4 +1,4 @@
-"""``swmr plot``: draw a plan or a bench comparison."""
+"""``swmr plot``: draw a plan, a bench comparison or a sweep's results."""
 
 from __future__ import annotations
 
@@ -21,7 +21,10 @@ from .options import (
 def plot_cmd(
     plan_file: Annotated[
         Path,
-        typer.Argument(metavar="PLAN", help="Plan CSV, JSON or Choreo .traj, or a bench JSON."),
+        typer.Argument(
+            metavar="PLAN",
+            help="Plan CSV, JSON or Choreo .traj, a bench JSON, or swmr sweep results.",
+        ),
     ],
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Figure to write (.png, .svg or .pdf).")
@@ -32,7 +35,9 @@ def plot_cmd(
     ] = None,
     replace_read_only: ReplaceReadOnlyOption = False,
 ) -> None:
-    """Draw a plan (path, steering, wheel speeds, tracking error) or a bench comparison.
+    """Draw a plan (path, steering, wheel speeds, tracking error), a bench comparison, or a
+    sweep's results (a heatmap of two swept parameters with the target's boundary, a line per
+    reference for one).
 
     Needs matplotlib: pip install "swmr\\[plot]". Steps that swmr check flags are marked red.
     """

@@ -22,6 +22,10 @@ PLAN_SIZE = (15.0, 9.0)
 BENCH_SIZE = (12.0, 5.0)
 
 
+#: Sweep figure: size [in] (900 x 650 pixels as PNG).
+SWEEP_SIZE = (9.0, 6.5)
+
+
 DPI = 100
 
 

@@ -1,5 +1,5 @@
-"""`swmr plot`: a plan's or a bench run's figure, written atomically (matplotlib, the plot
-extra)."""
+"""`swmr plot`: a plan's, a bench run's or a sweep's figure, written atomically (matplotlib,
+the plot extra)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,11 @@ from ..audit.planfile import load_plan
 from ..errors import ConfigError, OutputError
 from ..model.build import Model
 from ..outputs import replacing
+from ..sweepformat import read_results
 from .bench_figure import bench_figure, read_bench
 from .canvas import DPI, FORMATS, _pyplot
 from .plan_figure import model_from_header, plan_figure
+from .sweep_figure import sweep_figure
 
 if TYPE_CHECKING:  # matplotlib is optional (the ``plot`` extra) and imported on first use
     from matplotlib.figure import Figure
@@ -32,10 +34,11 @@ def _save(fig: Figure, output: Path, replace_read_only: bool = False) -> None:
 
 
 def plot(path: Path, output: Path, layout: Model | None, replace_read_only: bool = False) -> str:
-    """Draw a plan or bench file into ``output`` (.png, .svg or .pdf).
+    """Draw a plan, bench or sweep file into ``output`` (.png, .svg or .pdf).
 
     Args:
-        path: A plan (CSV, JSON or a Choreo ``.traj``) or a ``swmr bench`` JSON file.
+        path: A plan (CSV, JSON or a Choreo ``.traj``), a ``swmr bench`` JSON file or
+            ``swmr sweep`` results (CSV or JSON).
         output: The figure file to write.
         layout: The plan's layout; required for CSV and .traj plans, else taken from a JSON
             plan's header (when given for a JSON plan, it must match the header's wheels).
@@ -64,6 +67,11 @@ def plot(path: Path, output: Path, layout: Model | None, replace_read_only: bool
         n = len(bench["results"])
         _save(bench_figure(bench, f"swmr bench: {path.name}"), output, replace_read_only)
         return f"{n} results, 2 panels"
+    sweep = read_results(path) if path.suffix.lower() in (".csv", ".json") else None
+    if sweep is not None:
+        _save(sweep_figure(sweep, f"swmr sweep: {path.name}"), output, replace_read_only)
+        kind = "a heatmap" if len(sweep.parameters) == 2 else "a line per reference"
+        return f"{len(sweep.rows)} rows, {kind}"
     if path.suffix.lower() == ".traj":  # a Choreo trajectory, sampled as swmr check reads it
         if layout is None:
             raise ConfigError(

@@ -282,19 +282,36 @@ class _Refused:
     message: str
 
 
-def _layout_wheels(config: Config, source: str) -> list[Wheel]:
-    robot = config.robot
-    if robot.wheels is not None:
-        return list(robot.wheels)
-    assert robot.layout is not None
-    spec = robot.layout
+def _layout_plugin(spec: TermSpec, source: str) -> tuple[Any, Any, Callable[[str], PluginError]]:
+    """The ``[robot.layout]`` table's plugin class, its validated options and its blame."""
     try:
         _, cls, blame = _checked_class(
             "swmr.layouts", spec.type, LayoutTerm, source, "robot.layout.type", "robot.layout"
         )
     except PluginError as err:
         raise PluginError(err.message, source=source, field="robot.layout.type") from None
-    options = _options(cls, spec, source, "robot.layout", blame)
+    return cls, _options(cls, spec, source, "robot.layout", blame), blame
+
+
+def layout_options(config: Config, source: str = "<config>") -> dict[str, Any] | None:
+    """The ``[robot.layout]`` table's options as its plugin validates them (defaults filled
+    in), or None for a layout of ``[[robot.wheels]]``.
+
+    Raises:
+        ConfigError, PluginError: as :func:`build_model` for that table.
+    """
+    if config.robot.layout is None:
+        return None
+    options = _layout_plugin(config.robot.layout, source)[1]
+    return dict(options.model_dump())
+
+
+def _layout_wheels(config: Config, source: str) -> list[Wheel]:
+    robot = config.robot
+    if robot.wheels is not None:
+        return list(robot.wheels)
+    assert robot.layout is not None
+    cls, options, blame = _layout_plugin(robot.layout, source)
 
     def wheels() -> list[Wheel] | ValidationError:
         try:

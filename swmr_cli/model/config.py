@@ -228,11 +228,11 @@ def parse_config(data: dict[str, Any], source: str) -> Config:
     return config
 
 
-def load_config(path: str | Path) -> Config:
-    """Read and validate a layout TOML file.
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """A TOML file as a dict (a layout, a sweep file).
 
     Raises:
-        ConfigError: missing file, malformed TOML, or invalid fields.
+        ConfigError: missing or unreadable file, malformed TOML.
     """
     p = Path(path)
     try:
@@ -242,7 +242,15 @@ def load_config(path: str | Path) -> Config:
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(f"cannot read: {err}", source=str(p)) from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"malformed TOML: {err}", source=str(p)) from None
-    return parse_config(data, str(p))
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate a layout TOML file.
+
+    Raises:
+        ConfigError: missing file, malformed TOML, or invalid fields.
+    """
+    return parse_config(read_toml(path), str(Path(path)))

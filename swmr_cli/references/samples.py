@@ -237,19 +237,29 @@ def load_samples(
             from ..interop.choreo.traj import reference_samples
 
             return reference_samples(path, tau)
-        data = read_reference(path, unwrap=False)
-        if unwrap:
-            data, wraps = unwrap_psi(data)
-            if wraps and notes is not None:
-                notes.append(
-                    f"{path}: psi jumps by more than pi between samples at {len(wraps)} line(s) "
-                    f"(first: line {wraps[0] + 2}); read as a wrapped yaw and unwrapped "
-                    "(--no-unwrap keeps it as written)"
-                )
-        return resample(data, tau)
+        return resample(load_rows(path, unwrap, notes), tau)
     except ReferenceFileError as e:
         e.source = e.source or str(path)
         raise
+
+
+def load_rows(path: Path, unwrap: bool = True, notes: list[str] | None = None) -> Array:
+    """A reference CSV's (t, x, y, psi) rows as written, the heading unwrapped unless
+    ``unwrap`` is False (where it wrapped is appended to ``notes``, see :func:`load_samples`).
+
+    Raises:
+        ReferenceFileError: naming the file, the line and the column.
+    """
+    data = read_reference(path, unwrap=False)
+    if unwrap:
+        data, wraps = unwrap_psi(data)
+        if wraps and notes is not None:
+            notes.append(
+                f"{path}: psi jumps by more than pi between samples at {len(wraps)} line(s) "
+                f"(first: line {wraps[0] + 2}); read as a wrapped yaw and unwrapped "
+                "(--no-unwrap keeps it as written)"
+            )
+    return data
 
 
 def heading_in_degrees(samples: Array, spin_ceiling: float) -> str | None:

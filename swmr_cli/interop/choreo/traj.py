@@ -185,6 +185,15 @@ def reference_samples(path: str | Path, tau: float) -> Array:
     Raises:
         ReferenceFileError: see :func:`read_traj`.
     """
-    traj = read_traj(path, ReferenceFileError)
+    return traj_reference(read_traj(path, ReferenceFileError), tau)
+
+
+def traj_reference(traj: ChoreoTrajectory, tau: float) -> Array:
+    """A trajectory already read as a reference: (t, x, y, psi) every tau, as
+    :func:`reference_samples`.
+
+    Raises:
+        ReferenceFileError: more than ``MAX_STEPS`` steps of tau.
+    """
     state = sample_at(traj, grid(traj, tau, ReferenceFileError), own_samples=True)
     return np.asarray(state[:, 0:4], dtype=float)
