@@ -271,7 +271,7 @@ def load_sweep(path: Path) -> Sweep:
         references = [load_reference(r, i, folder, notes) for i, r in enumerate(spec.references)]
         names = [r.name for r in references]
         if len(set(names)) < len(names):
-            twice = next(i for i, n in enumerate(names) if names.count(n) > 1)
+            twice = next(i for i, n in enumerate(names) if n in names[:i])
             raise ConfigError(
                 f'{names[twice]!r} names two references; give one a name = "..."',
                 field=f"references[{twice}]",

@@ -69,10 +69,12 @@ def plan_task(task: Task) -> dict[str, Any]:
         samples = task.reference.samples(model.tau)
         sim = simulate(model, samples, task.start)
     except (ConfigError, ReferenceFileError) as e:
-        if e.field == "--start":  # the start the sweep file asks for, not the command's
-            e.field = "start"
+        if e.field == "--start":  # the sweep file's start, on this reference
+            e.field, e.source = "start", e.source or task.reference.name
+        e.source = e.source or task.source
         return task.row("invalid", e.one_line())
     except SwmrError as e:
+        e.source = e.source or task.source
         return task.row("failed", e.one_line())
     except Exception as e:  # a bug must not stop the sweep: it is the row's error
         return task.row("failed", f"internal error: {type(e).__name__}: {e}")
