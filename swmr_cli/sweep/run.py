@@ -86,6 +86,9 @@ def _distributed() -> Any:
             "to plan in this process)",
             field="swmr sweep",
         ) from None
+    # the scheduler's and workers' own logs are not this command's output: a lost worker is
+    # a row's error, a cluster that cannot start an error of its own
+    logging.getLogger("distributed").setLevel(logging.ERROR)
     return distributed
 
 
@@ -202,7 +205,8 @@ def _local_cluster(dd: Any, dask: Any, workers: int) -> Any:
                 n_workers=workers,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
+                dashboard_address=None,  # no dashboard; its HTTP routes on a free port
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                 worker_dashboard_address=None,
                 silence_logs=logging.ERROR,
             )
