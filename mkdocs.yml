@@ -29,6 +29,7 @@ nav:
       - Layout file: layout.md
       - Plan and reference files: files.md
       - Choreo, WPILib and ROS: interop.md
+      - Sweeps (sizing motors and layouts): sweep.md
   - Embedding the planner:
       - Python API: python.md
       - Serve protocol: serve.md

@@ -308,8 +308,10 @@ def test_target_names_a_column_and_refine_a_parameter(tmp_path: Path) -> None:
         (["--target", "steps >= 1", "--refine", "rho"], "not a swept parameter"),
         (["--target", "steps >= 1", "--along", "max"], "least"),
         (["--refine", "steer_rate"], "needs --target"),
+        (["--scheduler", "tcp://127.0.0.1:9", "--workers", "2"], "--workers"),
     ):
-        code, stdout, stderr = sweep(str(path), "-o", out, "--workers", "0", *args)
+        workers = [] if "--workers" in args else ["--workers", "0"]
+        code, stdout, stderr = sweep(str(path), "-o", out, *workers, *args)
         if field == "least":  # a parameter by the last field of its path
             assert code == 0 and "least constraints[0].max" in stdout, stdout + stderr
             continue

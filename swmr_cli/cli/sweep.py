@@ -43,7 +43,7 @@ def sweep_command(
     ] = None,
     along: Annotated[
         str | None,
-        typer.Option(help="The parameter --target answers for; default the first in [vary]."),
+        typer.Option(help="The parameter --target answers for; default the first in \\[vary]."),
     ] = None,
     refine: Annotated[
         str | None,
@@ -85,12 +85,18 @@ def sweep_command(
         for line in sweep.model.warnings:
             warn(line)
         _check_output(output, sweep, replace_read_only)
+        if scheduler is not None and workers is not None:
+            raise ConfigError(
+                "sets the local cluster's size; an existing cluster (--scheduler) has its own "
+                "workers: drop one of them",
+                field="--workers",
+            )
         goal, axis = _goal(sweep, target, along, refine)
         search = _search(sweep, goal, axis, refine is not None)
         from ..sweep.store import Store
 
         store = Store(output, fresh)
-        notes(list(sweep.notes))
+        notes([*sweep.notes, *_timed(sweep)])
         interrupted = _run(sweep, search, store, workers, scheduler, quiet)
         found = _write(output, sweep, store, goal, axis, replace_read_only, interrupted)
     except SwmrError as e:
@@ -116,6 +122,17 @@ def _check_output(output: Path, sweep: Sweep, replace_read_only: bool) -> None:
     ]
     journal = journal_path(output)
     check_targets([(output, "--output"), (journal, "--output")], inputs, replace_read_only)
+
+
+def _timed(sweep: Sweep) -> list[str]:
+    """A note when rows depend on the machine's speed (a time budget, swept or not)."""
+    swept = any(p.path == ("planner", "time_budget_ms") for p in sweep.parameters)
+    if not swept and sweep.tree["planner"].get("time_budget_ms") is None:
+        return []
+    return [
+        "planner.time_budget_ms is set: rows depend on the speed of the machine that plans "
+        "them (their depends_on_timing column is true)"
+    ]
 
 
 def _goal(
@@ -280,17 +297,22 @@ def _report(
 
 def _answer_table(found: list[Answer], goal: Target, axis: Parameter) -> None:
     """The least value of ``axis`` per combination of the other parameters."""
+    from rich import box
+
     others = list(found[0].combination) if found else []
-    table = Table(title=f"least {axis.name} with {goal.text} on every reference")
+    table = Table(
+        title=f"least {escape(axis.name)} with {escape(goal.text)} on every reference",
+        box=box.SIMPLE_HEAD,
+    )
     for name in others:
         table.add_column(escape(name), justify="right")
-    table.add_column(f"least {escape(axis.name)}", justify="right")
+    table.add_column("least", justify="right")
     table.add_column("planned", justify="right")
     table.add_column("note")
     for a in found:
-        note = "" if a.above is None else f"fails again at {a.above:g} (not monotone)"
+        note = "" if a.above is None else f"fails again at {a.above:g}: not monotone"
         if a.least is None:
-            note = "not met at any planned value"
+            note = "no planned value meets it"
         least = "-" if a.least is None else f"{a.least:g}"
         table.add_row(*(f"{a.combination[n]:g}" for n in others), least, str(a.planned), note)
     out.print(table)

@@ -20,8 +20,10 @@ if TYPE_CHECKING:  # matplotlib is optional (the ``plot`` extra) and imported on
 #: Units of the columns a sweep figure may show.
 UNITS = {"position_error": "m", "heading_error": "rad", "step_ms": "ms"}
 
-#: Cells annotated with their value when the heatmap has at most this many.
+#: Cells annotated with their value when the heatmap has at most this many, in at most this
+#: many columns (the value must fit its cell).
 ANNOTATED = 150
+ANNOTATED_COLUMNS = 12
 
 
 def _unit(metric: str) -> str:
@@ -104,19 +106,27 @@ def _heatmap(
     for (vx, vy), (value, _, _) in cells.items():
         if value is not None:
             grid[ys.index(vy), xs.index(vx)] = value
+    from matplotlib.colors import LogNorm, Normalize
+
+    values = grid[np.isfinite(grid)]
+    wide = values.size and values.min() > 0 and values.max() > 10 * values.min()
+    norm = LogNorm() if wide else Normalize()  # a log scale where the values span decades
     mesh = ax.pcolormesh(
         np.arange(len(xs) + 1) - 0.5,
         np.arange(len(ys) + 1) - 0.5,
         np.ma.masked_invalid(grid),
         cmap="viridis",
+        norm=norm,
         shading="flat",
     )
-    fig.colorbar(mesh, ax=ax, label=f"{metric}{_unit(metric)}, worst over the references")
+    bar = fig.colorbar(mesh, ax=ax, label=f"{metric}{_unit(metric)}, worst over the references")
+    if goal is not None:
+        bar.ax.axhline(goal[2], color="red", lw=2)  # the target's bound on the scale
     for (vx, vy), (value, _, bad) in cells.items():
         i, j = xs.index(vx), ys.index(vy)
         if bad:
             ax.plot(i, j, "x", color="red", ms=8, mew=2)
-        elif value is not None and len(cells) <= ANNOTATED:
+        elif value is not None and len(cells) <= ANNOTATED and len(xs) <= ANNOTATED_COLUMNS:
             light = float(np.asarray(mesh.norm(np.array([value])))[0]) > 0.6  # viridis: bright top
             ax.text(
                 i,

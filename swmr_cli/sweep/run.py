@@ -165,8 +165,11 @@ class DaskPool:
         process's (rows would not be what this swmr plans)."""
         from .task import worker_facts
 
+        facts = self.client.run(worker_facts)
+        if not facts:
+            return ["the scheduler has no workers yet; the sweep starts when some connect"]
         out = []
-        for address, (theirs, their_plugins) in sorted(self.client.run(worker_facts).items()):
+        for address, (theirs, their_plugins) in sorted(facts.items()):
             if theirs != version or their_plugins != plugins:
                 out.append(
                     f"worker {address} runs swmr {theirs} with SWMR_PLUGINS={their_plugins!r}; "
