@@ -126,8 +126,7 @@ def _check_output(output: Path, sweep: Sweep, replace_read_only: bool) -> None:
 
 def _timed(sweep: Sweep) -> list[str]:
     """A note when rows depend on the machine's speed (a time budget, swept or not)."""
-    swept = any(p.path == ("planner", "time_budget_ms") for p in sweep.parameters)
-    if not swept and sweep.tree["planner"].get("time_budget_ms") is None:
+    if not sweep.depends_on_timing:
         return []
     return [
         "planner.time_budget_ms is set: rows depend on the speed of the machine that plans "

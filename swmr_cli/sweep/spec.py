@@ -35,7 +35,7 @@ from .refs import Reference, load_reference
 SCALE = "scale"
 
 #: The most points a sweep may have (a typo such as num = 1e6 is refused, not run).
-MAX_POINTS = 1_000_000
+MAX_POINTS = 100_000
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 
@@ -44,19 +44,27 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
 
-class Range(_Strict):
-    """``{ from, to, num, log }``: ``num`` values from ``from`` to ``to``, evenly spaced (in
-    the logarithm with ``log = true``), both ends included."""
+class _Span(_Strict):
+    """What a range and draws share: the interval and whether it is taken in the logarithm."""
 
     start: Finite = Field(alias="from")
     to: Finite
-    num: Annotated[int, Field(ge=2, le=MAX_POINTS)]
     log: StrictBool = False
 
     @model_validator(mode="after")
-    def _order(self) -> Range:
-        _check_span(self.start, self.to, self.log)
+    def _order(self) -> _Span:
+        if not self.start < self.to:
+            raise ValueError(f"from = {self.start:g} must be below to = {self.to:g}; swap them")
+        if self.log and self.start <= 0:
+            raise ValueError("log = true needs from > 0; raise from or drop log")
         return self
+
+
+class Range(_Span):
+    """``{ from, to, num, log }``: ``num`` values from ``from`` to ``to``, evenly spaced (in
+    the logarithm with ``log = true``), both ends included."""
+
+    num: Annotated[int, Field(ge=2, le=MAX_POINTS)]
 
     def values(self) -> list[float]:
         """The values, ascending."""
@@ -65,20 +73,12 @@ class Range(_Strict):
         return [float(v) for v in np.linspace(self.start, self.to, self.num)]
 
 
-class Draws(_Strict):
+class Draws(_Span):
     """``{ from, to, draws, seed, log }``: ``draws`` values drawn uniformly between ``from``
     and ``to`` (uniform in the logarithm with ``log = true``), the same for the same seed."""
 
-    start: Finite = Field(alias="from")
-    to: Finite
     draws: Annotated[int, Field(ge=1, le=MAX_POINTS)]
     seed: Annotated[int, Field(ge=0)] = 0
-    log: StrictBool = False
-
-    @model_validator(mode="after")
-    def _order(self) -> Draws:
-        _check_span(self.start, self.to, self.log)
-        return self
 
     def values(self) -> list[float]:
         """The draws, in the order drawn."""
@@ -87,13 +87,6 @@ class Draws(_Strict):
             lo, hi = math.log(self.start), math.log(self.to)
             return [float(v) for v in np.exp(rng.uniform(lo, hi, self.draws))]
         return [float(v) for v in rng.uniform(self.start, self.to, self.draws)]
-
-
-def _check_span(start: float, to: float, log: bool) -> None:
-    if not start < to:
-        raise ValueError(f"from = {start:g} must be below to = {to:g}; swap them")
-    if log and start <= 0:
-        raise ValueError("log = true needs from > 0; raise from or drop log")
 
 
 class SweepFile(_Strict):
@@ -153,6 +146,13 @@ class Sweep:
     plant: str
     mode: str
     notes: tuple[str, ...]
+
+    @property
+    def depends_on_timing(self) -> bool:
+        """Some rows plan on a time budget (the base layout's, or a swept one): they depend on
+        the speed of the machine that plans them."""
+        swept = any(p.path == ("planner", "time_budget_ms") for p in self.parameters)
+        return swept or self.tree["planner"].get("time_budget_ms") is not None
 
 
 def _field(name: str) -> str:
