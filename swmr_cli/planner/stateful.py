@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 
@@ -11,7 +10,7 @@ import numpy as np
 from ..backends import Backend, backend_by_name, default_backend
 from ..bounds import MAX_HEADING
 from ..errors import WATCHDOG, PluginTimeout
-from ..kinematics import STOP_SPEED, next_angles, signed_speeds, wrap_half_pi
+from ..kinematics import next_angles, signed_speeds
 from ..model.build import Model
 from ..program.iteration import cost_value, decision_vector
 from ..program.structure import Structure, build_structure, horizon_for
@@ -25,7 +24,7 @@ from .session import SubproblemSolver, running_estimate, subproblem_options
 from .starts import first_iterate
 from .starts.moving import budget_brake
 from .starts.period import Period
-from .states import VELOCITY_BOUNDS, _vector, check_window
+from .states import VELOCITY_BOUNDS, _vector, check_window, continued_yaw
 from .wheel_state import WheelState
 
 
@@ -210,13 +209,9 @@ class Planner:
         s.signs = np.where(s.moving, roll, s.signs)
 
     def _unwrap(self, pose: Array, reference: Array) -> Array:
-        """The pose with its yaw continued from the last pose (odometry wraps it to
-        (-pi, pi]); the first pose is continued from the reference window's first yaw."""
-        last = float(reference[0, 2]) if self._psi is None else self._psi
-        psi = float(pose[2])
-        if abs(psi - last) > math.pi:  # leave the bits alone when there is nothing to unwrap
-            pose = pose.copy()
-            pose[2] = psi + 2.0 * math.pi * round((last - psi) / (2.0 * math.pi))
+        """The pose with its yaw continued from the last pose (see :func:`continued_yaw`);
+        the first pose is continued from the reference window's first yaw."""
+        pose = continued_yaw(pose, float(reference[0, 2]) if self._psi is None else self._psi)
         self._psi = float(pose[2])
         return pose
 
@@ -382,29 +377,8 @@ class Planner:
         s, m = self._state, self.model
         before = s.angles
         nu = np.concatenate([s.nu0[None], plan])
-        z1 = s.wheels(plan[0])
-        moving = np.hypot(z1[:, 0], z1[:, 1]) > STOP_SPEED
-        all_moving = np.count_nonzero(moving) == m.N
-        if angles is None:
-            # as kinematics.next_angles: the heading modulo pi nearest the held angle
-            heading = np.arctan2(z1[:, 1], z1[:, 0])
-            new_angles = before + wrap_half_pi(heading - before)
-            # angle and heading differ by a multiple of pi: an odd one rolls the wheel backward
-            roll = np.copysign(1.0, np.cos(new_angles - heading))
-            if not all_moving:  # a stopped wheel keeps its angle
-                new_angles = np.where(moving, new_angles, before)
-        else:
-            new_angles = angles
-            roll = np.where(signed_speeds(z1, new_angles) < 0.0, -1.0, 1.0)
-        s.signs = roll if all_moving else np.where(moving, roll, s.signs)
-        # the state arrays are replaced, never written in place, so the result may share them
-        new_angles.flags.writeable = False
-        s.angles = new_angles
-        s.nu0 = plan[0]
-        s.previous = plan
+        new_angles = s.commit(plan, angles)
         self._checked_ahead = m.K - 1  # steps of this plan after its first, all checked
-        s.moving = moving
-        s.all_moving = bool(all_moving)
         elapsed = 1e3 * (time.perf_counter() - t0)
         budget = m.time_budget_ms
         over = budget is not None and elapsed > budget

@@ -69,3 +69,14 @@ def _vector(value: object, size: int, name: str, bound: float | Array) -> Array:
     if not (np.abs(arr) <= bounds).all():
         raise StateError(_beyond(name, arr, bounds))
     return arr
+
+
+def continued_yaw(pose: Array, last: float) -> Array:
+    """``pose`` (x [m], y [m], psi [rad]) with its yaw continued from ``last`` [rad]: odometry
+    wraps it to (-pi, pi], the planner needs it continuous. The pose itself is returned, bits
+    untouched, when there is nothing to unwrap (a jump of at most pi)."""
+    psi = float(pose[2])
+    if abs(psi - last) > math.pi:
+        pose = pose.copy()
+        pose[2] = psi + 2.0 * math.pi * round((last - psi) / (2.0 * math.pi))
+    return pose

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..kinematics import STOP_SPEED
+from ..kinematics import STOP_SPEED, signed_speeds, wrap_half_pi
 from ..model.build import Model
 from ..terms import Array
 
@@ -42,6 +42,39 @@ class WheelState:
         z0 = self.wheels(nu0)
         self.moving = np.hypot(z0[:, 0], z0[:, 1]) > STOP_SPEED
         self.all_moving = bool(self.moving.all())
+
+    def commit(self, plan: Array, angles: Array | None = None) -> Array:
+        """Make ``plan`` (nu^1..nu^K) the last plan and its first velocity the current one;
+        the wheel angles follow nu^1 (``angles`` when given); returns the new angles [rad].
+
+        As :func:`~swmr_cli.kinematics.next_angles`: each moving wheel takes the heading of
+        its velocity modulo pi nearest its held angle (an odd multiple of pi rolls it
+        backward); a stopped wheel keeps its angle and roll direction, unless every wheel
+        moves.
+        """
+        before = self.angles
+        z1 = self.wheels(plan[0])
+        moving = np.hypot(z1[:, 0], z1[:, 1]) > STOP_SPEED
+        all_moving = np.count_nonzero(moving) == self.model.N
+        if angles is None:
+            heading = np.arctan2(z1[:, 1], z1[:, 0])
+            new_angles = before + wrap_half_pi(heading - before)
+            # angle and heading differ by a multiple of pi: an odd one rolls the wheel backward
+            roll = np.copysign(1.0, np.cos(new_angles - heading))
+            if not all_moving:  # a stopped wheel keeps its angle
+                new_angles = np.where(moving, new_angles, before)
+        else:
+            new_angles = angles
+            roll = np.where(signed_speeds(z1, new_angles) < 0.0, -1.0, 1.0)
+        self.signs = roll if all_moving else np.where(moving, roll, self.signs)
+        # the state arrays are replaced, never written in place, so a result may share them
+        new_angles.flags.writeable = False
+        self.angles = new_angles
+        self.nu0 = plan[0]
+        self.previous = plan
+        self.moving = moving
+        self.all_moving = bool(all_moving)
+        return new_angles
 
     def wheels(self, nu: Array) -> Array:
         """z_n = H_n nu for one velocity (3,) or a sequence (..., 3), shape (..., N, 2)."""
