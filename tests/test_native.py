@@ -755,3 +755,34 @@ def test_every_iterate_is_feasible_for_pk_with_the_native_backend(seed: int, tig
         for name, nu in (("nu_hat", rec.nu_hat), ("nu_next", rec.nu_next)):
             assert check_pk(nu0, nu, pos, vmax) == [], f"iteration {i} {name}"
         assert rec.cost_next <= rec.cost_hat + 1e-12  # g never increases
+
+
+def test_the_analysis_is_the_native_backends_own_and_imports_run_down() -> None:
+    """native.py -> native_plan.py -> native_pattern.py, never back up; and no module of the
+    package but these imports the analysis (the native backend's private helpers)."""
+    import ast
+
+    from .conftest import ROOT
+
+    package = ROOT / "swmr_cli"
+    never = {  # what each may not import: the modules above it
+        "backends/native_pattern.py": {"native", "native_plan"},
+        "backends/native_plan.py": {"native"},
+    }
+    users = {
+        "native_plan": {"backends/native.py"},
+        "native_pattern": {"backends/native.py", "backends/native_plan.py"},
+    }
+    for path in package.rglob("*.py"):
+        rel = path.relative_to(package).as_posix()
+        imported = set()  # last components of modules and names imported from packages
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                if node.module:
+                    imported.add(node.module.rsplit(".", 1)[-1])
+                imported.update(a.name for a in node.names)
+            elif isinstance(node, ast.Import):
+                imported.update(a.name.rsplit(".", 1)[-1] for a in node.names)
+        assert not imported & never.get(rel, set()), rel
+        for module, allowed in users.items():
+            assert module not in imported or rel in allowed, (rel, module)

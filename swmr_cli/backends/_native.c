@@ -9,10 +9,10 @@
  * predictor-corrector, and normal equations factorised by a symmetric envelope ("skyline")
  * LDL' with static and dynamic regularisation and iterative refinement.
  *
- * Python (swmr_cli/backends/native.py) analyses the program's pattern once (set-up) and
- * hands this module a "core" description made of index arrays; this module never sees scipy
- * or numpy objects, only float64 / int64 buffers (buffer protocol: no numpy C API, so numpy
- * is not a build dependency).
+ * Python (swmr_cli/backends/native_plan.py, for native.py) analyses the program's pattern
+ * once (set-up) and hands this module a "core" description made of index arrays; this module
+ * never sees scipy or numpy objects, only float64 / int64 buffers (buffer protocol: no numpy
+ * C API, so numpy is not a build dependency).
  *
  * The core problem (what the iterations solve) has nr variables, pe equality rows and mc
  * cone rows. It is the program itself (nr = n, pe = p) or, when Python found equality-defined
@@ -1725,7 +1725,7 @@ static int in_range(const idx *v, idx len, idx lo, idx hi, const char *name) {
     return 1;
 }
 
-/* Workspace(dims, opts, arrays): see native.py's _Core for the meaning and order. */
+/* Workspace(dims, opts, arrays): see native_plan.py's _analyse for the meaning and order. */
 static int ws_init(Workspace *w, PyObject *args, PyObject *kwds) {
     (void)kwds;
     PyObject *dims, *opts, *arrays;
