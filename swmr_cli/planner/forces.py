@@ -40,8 +40,10 @@ from numpy.typing import NDArray
 
 from ..errors import ConfigError
 from ..terms import Array
-from .force_ipm import GAP_RTOL, MAX_ITERATIONS, interior_point
+from .force_ipm import GAP_RTOL as GAP_RTOL
+from .force_ipm import MAX_ITERATIONS as MAX_ITERATIONS
 from .force_ipm import STEP_FRACTION as STEP_FRACTION
+from .force_ipm import interior_point
 from .force_polish import ACTIVE_RESIDUAL as ACTIVE_RESIDUAL
 from .force_polish import ACTIVE_ROUNDS as ACTIVE_ROUNDS
 from .force_polish import CERTIFY_RTOL as CERTIFY_RTOL
