@@ -43,6 +43,7 @@ import swmr_cli as swmr
 from swmr_cli.backends import ConeKind, ConicProgram, SolveResult, SolverOptions, primal_violation
 from swmr_cli.backends.clarabel_ import ClarabelBackend
 from swmr_cli.backends.native import NativeBackend, available
+from swmr_cli.planner.session import subproblem_options
 from swmr_cli.references.generators import generate
 from swmr_cli.references.samples import read_reference
 
@@ -278,7 +279,7 @@ def main() -> None:
         cases.append((f"paper imoro K={K} it=3", m, samples))
 
     rows: list[Row] = []
-    options = swmr.solve.subproblem_options()
+    options = subproblem_options()
     print(f"{'case':32s} {'shape':16s} {'progs':>5s} {'sub':>3s} {'clarabel':>9s} "
           f"{'native':>8s} {'ratio':>6s} {'p10':>5s} {'p90':>5s} {'its c/n':>9s} "
           f"{'obj rel n/c':>17s} {'viol n':>8s}")  # fmt: skip
