@@ -20,7 +20,6 @@ from swmr_cli.interop.pathplanner.path import read_path
 from swmr_cli.interop.pathplanner.settings import read_settings
 from swmr_cli.model.build import build_model
 from swmr_cli.model.config import load_config
-from swmr_cli.model.registry import find
 from swmr_cli.references.samples import load_samples
 
 from .conftest import LAYOUT, run_cli
@@ -32,7 +31,6 @@ PICKUP, SCORE = PROJECT / "paths" / "Pickup.path", PROJECT / "paths" / "Score.pa
 INSTALL = "pip install 'swmr[interop]'"
 
 #: Whether this swmr has the force model (issue 20, sections 1-2).
-MODULE_FORCE = any(f.name == "module_force" for f in find("swmr.constraints"))
 
 
 @pytest.fixture
@@ -87,14 +85,13 @@ def init_layout(
 
 def generous(tmp_path: Path, steer_rate: float = 100.0, name: str = "generous") -> Path:
     """The example robot's layout with a steering rate of ``steer_rate`` and a force cap of
-    twice the friction limit (PathPlannerLib corners up to friction; without the force model
-    on this swmr, the layout goes without it)."""
+    twice the friction limit (PathPlannerLib corners up to friction, its "Score" trajectory
+    needs 168 % of the motor force cap)."""
     text = init_layout(tmp_path, steer_rate, name=f"{name}-init").read_text()
     head, _ = text.split('[[constraints]]\ntype = "module_force"')
-    if MODULE_FORCE:
-        robot = read_settings(SETTINGS)
-        head += f'[[constraints]]\ntype = "module_force"\nmass = {robot.mass!r}\n'
-        head += f"moi = {robot.moi!r}\nmax_force = {2 * robot.grip_force!r}\n"
+    robot = read_settings(SETTINGS)
+    head += f'[[constraints]]\ntype = "module_force"\nmass = {robot.mass!r}\n'
+    head += f"moi = {robot.moi!r}\nmax_force = {2 * robot.grip_force!r}\n"
     path = tmp_path / f"{name}.toml"
     path.write_text(head)
     return path
@@ -245,9 +242,6 @@ def test_init_above_the_stall_current_takes_the_stall_torque(lib: Any, tmp_path:
     assert force["motor_torque"] == pytest.approx(DCMotor.NEO(1).stallTorque, rel=1e-12)
 
 
-@pytest.mark.xfail(
-    not MODULE_FORCE, reason="module_force lands with issue 20 sections 1-2", strict=False
-)
 def test_the_written_layout_loads(lib: Any, tmp_path: Path) -> None:
     model = build_model(load_config(init_layout(tmp_path, 25.0)))
     assert model.wheel_names == ("fl", "fr", "bl", "br")

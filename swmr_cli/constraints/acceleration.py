@@ -16,15 +16,18 @@ class AccelerationOptions(TermOptions):
     """Options of ``acceleration``.
 
     Attributes:
-        max: Bound on ||(ax, ay, alpha)|| of the chassis (mixed units, as eq. 10b)
-            [m/s^2, rad/s^2].
+        max: Bound on ||(ax, ay, alpha)|| of the chassis velocity's increments per second
+            (mixed units, as the paper's eq. 10b; the chassis-frame change, without the
+            rotating frame's omega x v: no physics of mass or traction. For a real robot's
+            limit use ``module_force``) [m/s^2, rad/s^2].
     """
 
     max: Annotated[PositiveFloat, Unit("m/s^2|rad/s^2")]
 
 
 class Acceleration(ConstraintTerm):
-    """Bound the chassis acceleration: ||nu^k - nu^(k-1)|| <= max * tau."""
+    """Bound the chassis acceleration: ||nu^k - nu^(k-1)|| <= max * tau (the paper's setting;
+    for traction and motor limits see ``module_force``)."""
 
     Options = AccelerationOptions
     time_varying = True

@@ -114,6 +114,18 @@ class Model:
         return np.ascontiguousarray(self.H.reshape(-1, 3).T)
 
     @property
+    def tail_scale(self) -> float | None:
+        """Under a force limit (``module_force``), the scale 1 - 1/J of the first step of the
+        braking profile it checks ahead of every plan (J steps to rest), the smallest over
+        such terms; else None (see :func:`swmr_cli.planner.starts.moving.warm_brake`)."""
+        steps = [
+            int(t.brake_steps(self.tau))  # type: ignore[attr-defined]
+            for t in self.constraints
+            if callable(getattr(t, "brake_steps", None))
+        ]
+        return 1.0 - 1.0 / min(steps) if steps else None
+
+    @property
     def delta(self) -> float:
         """delta_omega = omega_max * tau of eq. (11) [rad]."""
         return self.steer_rate * self.tau
@@ -372,6 +384,12 @@ def build_model(config: Config, source: str = "<config>") -> Model:
         term(c, "swmr.constraints", ConstraintTerm, f"constraints[{i}]")
         for i, c in enumerate(config.constraints)
     )
+    for i, t in enumerate(constraints):  # a term that reads the robot's table (module_force)
+        uses_robot = getattr(t, "uses_robot", None)
+        problem = uses_robot(config.robot.wheel_radius) if callable(uses_robot) else None
+        if problem:
+            at, _, fix = problem.partition(": ")
+            raise ConfigError(fix, source=source, field=f"constraints[{i}].{at}")
     constraint_refs = tuple(
         (f"constraints[{i}]", origin(c, "swmr.constraints"))
         for i, c in enumerate(config.constraints)
@@ -414,9 +432,11 @@ def build_model(config: Config, source: str = "<config>") -> Model:
 def _warnings(config: Config, source: str) -> tuple[str, ...]:
     """One line each about a layout that loads but may not be what was meant."""
     out = []
-    # a chassis acceleration limit bounds every wheel's too (||H_n u|| <= ||H_n|| ||u||)
+    # a chassis acceleration limit bounds every wheel's too (||H_n u|| <= ||H_n|| ||u||); a
+    # module force limit bounds the wrench, so the chassis' acceleration and every wheel's
     if config.robot.reversible and not any(
-        c.type in ("wheel_acceleration", "acceleration") for c in config.constraints
+        c.type in ("wheel_acceleration", "acceleration", "module_force")
+        for c in config.constraints
     ):
         out.append(
             f"{source}: robot.reversible = true and no wheel_acceleration (or acceleration) "

@@ -10,7 +10,7 @@ from ...errors import ConfigError
 from .files import G
 from .settings import MODULES, DriveMotor, PathPlannerRobot
 
-#: The constraint type of the force model (issue 20, sections 1-2).
+#: The constraint type of the force model.
 MODULE_FORCE = "module_force"
 
 
@@ -101,15 +101,11 @@ def layout_from_settings(
 
 
 def _check_loads(text: str) -> None:
-    """Build the layout, as ``swmr plan`` would (without the force model when this swmr does
-    not have it yet: it lands with issue 20's sections 1-2)."""
+    """Build the layout, as ``swmr plan`` would."""
     from ...model.build import build_model
     from ...model.config import parse_config
-    from ...model.registry import find
 
     doc: dict[str, Any] = tomllib.loads(text)
-    if not any(f.name == MODULE_FORCE for f in find("swmr.constraints")):
-        doc["constraints"] = [c for c in doc["constraints"] if c["type"] != MODULE_FORCE]
     try:
         build_model(parse_config(doc, "<from-pathplanner>"))
     except ConfigError as e:

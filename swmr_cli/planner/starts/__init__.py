@@ -1,5 +1,5 @@
-"""First iterates of a period: the strategy chain (moving: warm, hold, brake, steer; at rest: a
-drive-off or turning in place; else a stop)."""
+"""First iterates of a period: the strategy chain (moving: warm, warm_brake, hold, brake, steer;
+at rest: a drive-off or turning in place; else a stop)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from .rest import from_rest
 def first_iterate(p: Period) -> FirstIterate:
     """The first strategy that has a feasible first iterate, in the documented order.
 
-    Moving: warm, hold, brake, steer; otherwise a stop (``infeasible``). At rest:
-    :func:`from_rest`.
+    Moving: warm, warm_brake (under a force limit), hold, brake, steer; otherwise a stop
+    (``infeasible``). At rest: :func:`from_rest`.
     """
     if not np.count_nonzero(p.state.moving):
         return from_rest(p)

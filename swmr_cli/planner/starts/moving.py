@@ -1,4 +1,4 @@
-"""First iterates while the robot moves: warm, hold, brake, steer."""
+"""First iterates while the robot moves: warm, warm_brake, hold, brake, steer."""
 
 from __future__ import annotations
 
@@ -16,6 +16,28 @@ def warm(p: Period) -> FirstIterate | None:
     if prev is None:
         return None
     return _candidate_start(p, First.WARM, np.concatenate([prev[1:], prev[-1:]]))
+
+
+#: Scales of the previous plan's last velocity tried as the shifted plan's new last step when
+#: repeating it fails (a force limit: holding a turn needs its centripetal force): gentle
+#: decelerations first, a stop last.
+TAIL_SCALES = (0.999, 0.995, 0.99, 0.98, 0.95, 0.9, 0.8, 0.5, 0.0)
+
+
+def warm_brake(p: Period) -> FirstIterate | None:
+    """Under a force limit: the previous plan shifted by one period, its new last step its
+    last velocity scaled down, first by 1 - 1/J (the first step of the braking profile the
+    exact check held ahead of that plan: this candidate passes whenever the plan did and the
+    state is the one it planned from, see docs/theory.md), then by :data:`TAIL_SCALES`."""
+    prev = p.state.previous
+    first = p.model.tail_scale
+    if prev is None or first is None:
+        return None
+    for scale in (first, *TAIL_SCALES):
+        start = _candidate_start(p, First.WARM, np.concatenate([prev[1:], scale * prev[-1:]]))
+        if start is not None:
+            return start
+    return None
 
 
 def hold(p: Period) -> FirstIterate | None:
@@ -56,7 +78,7 @@ def steer(p: Period) -> FirstIterate | None:
 
 
 #: The strategies tried, in order, when the robot moves.
-MOVING: tuple[Strategy, ...] = (warm, hold, brake, steer)
+MOVING: tuple[Strategy, ...] = (warm, warm_brake, hold, brake, steer)
 
 
 def budget_brake(p: Period) -> FirstIterate | None:

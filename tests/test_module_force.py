@@ -1,0 +1,224 @@
+"""``module_force``: options, the discretisation, and the planner's guarantees under it.
+
+The force test every assertion uses is the audit's own (``swmr_cli/audit/forces.py``, a
+different algorithm from the planner's ``planner/forces.py``) on wrenches computed here from the
+documented discretisation: a^k = (v^k - v^(k-1)) / tau + omega-bar J v-bar at the mean of the two
+velocities, alpha^k = (omega^k - omega^(k-1)) / tau.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+import pytest
+
+from swmr_cli.audit.forces import smallest_max_force
+from swmr_cli.closed_loop import simulate
+from swmr_cli.errors import ConfigError
+from swmr_cli.model.build import build_model
+from swmr_cli.model.config import parse_config
+from swmr_cli.planner.stateful import Planner
+from swmr_cli.terms import Trajectory
+
+TAU = 0.01
+STEER_RATE = 15.7
+
+
+def layout(
+    positions: np.ndarray, force: dict[str, Any], radius: float | None = None, **extra: Any
+) -> dict[str, Any]:
+    robot: dict[str, Any] = {
+        "name": "r",
+        "wheels": [
+            {"name": f"w{i}", "position": [float(x), float(y)]}
+            for i, (x, y) in enumerate(positions)
+        ],
+    }
+    if radius is not None:
+        robot["wheel_radius"] = radius
+    return {
+        "robot": robot,
+        "limits": {"steer_rate": STEER_RATE},
+        "planner": {"tau": TAU, "horizon": 6, "max_iterations": 4, **extra},
+        "cost": {"type": "tracking", "q": [30.0, 30.0, 1.0], "r": [0.3, 0.3, 0.3]},
+        "constraints": [
+            {"type": "wheel_speed", "max": 4.0},
+            {"type": "module_force", **force},
+        ],
+    }
+
+
+SQUARE = np.array([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]])
+GOOD = {"mass": 30.0, "moi": 1.5, "max_force": 60.0}
+
+
+def own_wrenches(nu0: np.ndarray, nu: np.ndarray, mass: float, moi: float) -> np.ndarray:
+    """(m a_x, m a_y, I alpha) of every step from nu0 through the rows of nu."""
+    prev = np.vstack([nu0[None], nu[:-1]])
+    bar = 0.5 * (prev + nu)
+    du = (nu - prev) / TAU
+    ax = du[:, 0] - bar[:, 2] * bar[:, 1]
+    ay = du[:, 1] + bar[:, 2] * bar[:, 0]
+    return np.column_stack([mass * ax, mass * ay, moi * du[:, 2]])
+
+
+@pytest.mark.parametrize(
+    ("change", "field", "words"),
+    [
+        ({"mass": -3.0}, "mass", "mass"),
+        ({"moi": 0.0}, "moi", "moment of inertia"),
+        ({"cof": 0.0}, "cof", "no motion"),
+        ({"max_force": 0.0}, "max_force", "no motion"),
+        ({"motor_torque": 1.0, "gearing": 6.0}, "motor_torque", "not both"),
+        ({"max_force": None}, "motor_torque", "give max_force"),
+        ({"gearing": 6.0}, "gearing", "goes with motor_torque"),
+        ({"max_force": None, "motor_torque": 1.0}, "gearing", "needs gearing"),
+        ({"brake_time": 0.0}, "brake_time", "greater than 0"),
+    ],
+)
+def test_bad_options_name_the_field_and_the_fix(change, field, words) -> None:
+    force = {**GOOD, **change}
+    force = {k: v for k, v in force.items() if v is not None}
+    with pytest.raises(ConfigError) as err:
+        build_model(parse_config(layout(SQUARE, force), "t.toml"), "t.toml")
+    assert err.value.field == f"constraints[1].{field}", err.value
+    assert words in str(err.value)
+
+
+def test_motor_torque_needs_the_wheel_radius_and_gives_the_cap() -> None:
+    force = {"mass": 30.0, "moi": 1.5, "motor_torque": 2.0, "gearing": 6.0}
+    with pytest.raises(ConfigError) as err:
+        build_model(parse_config(layout(SQUARE, force), "t.toml"), "t.toml")
+    assert err.value.field == "constraints[1].motor_torque" and "wheel_radius" in str(err.value)
+    term = build_model(parse_config(layout(SQUARE, force, radius=0.05), "t")).constraints[1]
+    assert term.max_force == pytest.approx(2.0 * 6.0 / 0.05)  # type: ignore[attr-defined]
+    capped = build_model(parse_config(layout(SQUARE, {**force, "cof": 0.5}, radius=0.05), "t"))
+    assert capped.constraints[1].max_force == pytest.approx(0.5 * 30.0 * 9.8 / 4)  # type: ignore[attr-defined]
+
+
+def test_the_term_is_the_audits_smallest_max_force_on_the_documented_wrench() -> None:
+    rng = np.random.default_rng(3)
+    model = build_model(parse_config(layout(SQUARE, GOOD), "t"))
+    term = model.constraints[1]
+    nu0 = np.array([1.0, -0.5, 2.0])
+    nu = nu0 + np.cumsum(rng.normal(scale=0.05, size=(8, 3)), axis=0)
+    u = nu - np.vstack([nu0[None], nu[:-1]])
+    traj = Trajectory(nu=nu, u=u, poses=np.zeros_like(nu), positions=SQUARE, tau=TAU)
+    used = np.max([ev.used for ev in term.evaluate(traj)], axis=0)
+    exact = smallest_max_force(SQUARE, own_wrenches(nu0, nu, 30.0, 1.5)).value
+    np.testing.assert_allclose(used, exact, rtol=1e-8)
+    # the rotating frame's term matters: without it the forces differ
+    flat = own_wrenches(nu0, nu, 30.0, 1.5)
+    flat[:, :2] = 30.0 * u[:, :2] / TAU
+    assert np.max(np.abs(smallest_max_force(SQUARE, flat).value - exact)) > 1.0
+
+
+def random_positions(rng: np.random.Generator) -> np.ndarray:
+    N = int(rng.integers(3, 7))
+    ang = np.sort(rng.uniform(0.0, 2 * np.pi, N))
+    r = rng.uniform(0.2, 0.6, N)
+    return np.column_stack([r * np.cos(ang), r * np.sin(ang)])
+
+
+def reference(rng: np.random.Generator, steps: int) -> np.ndarray:
+    """A turning reference: the robot drives an arc while it spins up."""
+    t = np.arange(steps + 1) * TAU
+    speed, yaw = rng.uniform(1.0, 2.0), rng.uniform(2.0, 5.0) * rng.choice([-1.0, 1.0])
+    curve = rng.uniform(1.0, 3.0) * rng.choice([-1.0, 1.0])
+    heading = curve * t
+    x = np.cumsum(speed * np.cos(heading)) * TAU
+    y = np.cumsum(speed * np.sin(heading)) * TAU
+    return np.column_stack([x, y, yaw * t])
+
+
+@functools.cache
+def run(seed: int) -> tuple[Any, ...]:
+    rng = np.random.default_rng(seed)
+    pos = random_positions(rng)
+    mass, moi = rng.uniform(20.0, 60.0), rng.uniform(0.5, 5.0)
+    cap = mass * rng.uniform(1.5, 3.0) / len(pos)  # 1.5..3 m/s^2 of pure translation
+    force = {"mass": mass, "moi": moi, "max_force": cap}
+    model = build_model(
+        parse_config(layout(pos, force, cost_tolerance=0.0, prediction="first_order"), "t")
+    )
+    ref = reference(rng, 60)
+    planner = Planner(model)
+    traces: list[list[Any]] = []
+    results = []
+    for k in range(40):
+        window = ref[k : k + model.K + 1]
+        pose = np.zeros(3) if not results else results[-1][1]
+        trace: list[Any] = []
+        result = planner.step(pose, window, trace=trace)
+        traces.append(trace)
+        prev = pose
+        step_pose = (
+            prev
+            + TAU
+            * np.r_[
+                np.array([[np.cos(prev[2]), -np.sin(prev[2])], [np.sin(prev[2]), np.cos(prev[2])]])
+                @ result.nu[1, :2],
+                result.nu[1, 2],
+            ]
+        )
+        results.append((result, step_pose))
+    return pos, force, model, [r for r, _ in results], traces
+
+
+SEEDS = [0, 1, 2, 3, 4, 5]
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_every_iterate_and_command_meets_the_force_limit(seed: int) -> None:
+    pos, force, _model, results, traces = run(seed)
+    cap = force["max_force"]
+    worst = 0.0
+    for result, trace in zip(results, traces, strict=True):
+        nu0 = result.nu[0]
+        plans = [result.nu[1:]] + [rec.nu_next for rec in trace] + [rec.nu_hat for rec in trace]
+        for nu in plans:
+            value = smallest_max_force(pos, own_wrenches(nu0, nu, force["mass"], force["moi"]))
+            assert np.all(value.value <= cap * (1 + 1e-9)), (result.status, value.value.max())
+            worst = max(worst, float(value.value.max()))
+        assert not result.status.startswith("infeasible"), result.status
+    assert worst > 0.99 * cap  # the limit binds: the test is not vacuous
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_cost_never_rises_within_a_period(seed: int) -> None:
+    _pos, _force, _model, results, traces = run(seed)
+    for result, trace in zip(results, traces, strict=True):
+        h = np.asarray(result.history)
+        assert np.all(np.diff(h) <= 0.0), (result.status, np.diff(h))
+        for rec in trace:
+            assert rec.cost_next <= rec.cost_hat
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_the_plan_brakes_to_rest_within_the_limit_from_its_end(seed: int) -> None:
+    """The braking profile checked ahead: from every plan's last velocity the ramp to rest in
+    brake_time (J steps) meets the limit at every step."""
+    pos, force, model, results, _traces = run(seed)
+    J = int(np.ceil(1.0 / TAU - 1e-9))
+    for result in results[::7]:
+        end = result.nu[-1]
+        ramp = np.array([(1.0 - j / J) * end for j in range(1, J + 1)])
+        value = smallest_max_force(pos, own_wrenches(end, ramp, force["mass"], force["moi"]))
+        assert np.all(value.value <= force["max_force"] * (1 + 1e-9))
+    assert model.tail_scale == pytest.approx(1.0 - 1.0 / J)
+
+
+def test_a_closed_loop_run_passes_check_semantics() -> None:
+    """simulate() along a turning reference: every executed row meets the limit (the audit's
+    own test), and the fallbacks kept every period feasible."""
+    rng = np.random.default_rng(11)
+    model = build_model(parse_config(layout(SQUARE, GOOD), "t"))
+    ref = reference(rng, 120)
+    samples = np.column_stack([np.arange(ref.shape[0]) * TAU, ref])
+    sim = simulate(model, samples)
+    value = smallest_max_force(SQUARE, own_wrenches(sim.nu[0], sim.nu[1:], 30.0, 1.5))
+    assert np.all(value.value <= 60.0 * (1 + 1e-9))
+    assert not any(s.startswith("infeasible") for s in sim.status), sorted(set(sim.status))
+    assert value.value.max() > 0.99 * 60.0
