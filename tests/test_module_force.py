@@ -9,6 +9,7 @@ velocities, alpha^k = (omega^k - omega^(k-1)) / tau.
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,11 +17,16 @@ import pytest
 
 from swmr_cli.audit.forces import smallest_max_force
 from swmr_cli.closed_loop import simulate
+from swmr_cli.constraints.module_force import ModuleForce
 from swmr_cli.errors import ConfigError
 from swmr_cli.model.build import build_model
 from swmr_cli.model.config import parse_config
 from swmr_cli.planner.stateful import Planner
 from swmr_cli.terms import Trajectory
+
+from .conftest import ROOT, run_cli
+
+BEZIER = ROOT / "examples" / "paper_bezier.csv"
 
 TAU = 0.01
 STEER_RATE = 15.7
@@ -222,3 +228,35 @@ def test_a_closed_loop_run_passes_check_semantics() -> None:
     assert np.all(value.value <= 60.0 * (1 + 1e-9))
     assert not any(s.startswith("infeasible") for s in sim.status), sorted(set(sim.status))
     assert value.value.max() > 0.99 * 60.0
+
+
+# ------------------------------------------------------------------------------ swmr check
+
+
+def write_layout(path: Path, max_force: float) -> Path:
+    text = (ROOT / "layouts" / "imoro.toml").read_text()
+    text += '\n[[constraints]]\ntype = "module_force"\nmass = 30.0\nmoi = 1.5\n'
+    text += f"max_force = {max_force}\n"
+    path.write_text(text)
+    return path
+
+
+def test_check_audits_module_force_with_its_own_split(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    layout_path = write_layout(tmp_path / "mf.toml", 60.0)
+    plan = tmp_path / "plan.csv"
+    code, text = run_cli("plan", str(layout_path), "--ref", str(BEZIER), "-o", str(plan), "-q")
+    assert code == 0, text
+
+    def not_the_audits(*_: Any) -> Any:
+        raise AssertionError("the audit used the planner's split")
+
+    monkeypatch.setattr(ModuleForce, "evaluate", not_the_audits)
+    code, text = run_cli("check", str(layout_path), str(plan), "--plain")
+    assert code == 0, text
+    assert "module_force 99.9" in text  # the limit binds and holds
+    # the same plan against a smaller cap: the worst module force in N, the wheel named
+    code, text = run_cli("check", str(write_layout(tmp_path / "small.toml", 50.0)), str(plan))
+    assert code == 1, text
+    assert "module_force worst 60 N (limit 50) at wheel" in text

@@ -12,6 +12,7 @@ from ..planformat import POSE, REQUIRED, WHEEL_PARTS, WHEEL_SUFFIXES, wheel_colu
 from ..terms import Array, Trajectory
 from .formulas import derive_angles, euler_poses, exact_poses, step_misses, wrap
 from .layout_match import _split_name
+from .module_force import force_cap, module_forces, row_wrenches
 from .planfile import PlanData
 from .report import CheckResult, Report, _summarise
 
@@ -210,6 +211,9 @@ def _term_checks(
     T = int(k.size)
     terms: list[CheckResult] = []
     for index in range(len(model.constraints)):
+        if index < len(model.constraint_types) and model.constraint_types[index] == "module_force":
+            terms += _force_checks(model, index, k, nu, u, tau, tolerance)
+            continue
         for ev in model.evaluate(index, traj):
             used = np.asarray(ev.used, dtype=float)
             if used.shape != (T,):
@@ -223,6 +227,23 @@ def _term_checks(
             check, wheel = _split_name(ev.name, names)
             terms.append(_summarise(check, wheel, k, used, limit, bound, ev.unit))
     return terms
+
+
+def _force_checks(
+    model: Model, index: int, k: Array, nu: Array, u: Array, tau: float, tolerance: float
+) -> list[CheckResult]:
+    """``module_force`` by the audit's own test: per row the smallest max module force over
+    all splits of the row's wrench, per wheel that split's force, against F_max."""
+    term = model.constraints[index]
+    o = term.options
+    d = np.asarray(model.positions, dtype=float)
+    cap = force_cap(o, getattr(term, "wheel_radius", None), d.shape[0])
+    sizes = module_forces(d, row_wrenches(nu, u, tau, float(o.mass), float(o.moi)))  # type: ignore[attr-defined]
+    bound = cap + tolerance * cap
+    return [
+        _summarise("module_force", name, k, sizes[:, n], cap, bound, "N")
+        for n, name in enumerate(model.wheel_names)
+    ]
 
 
 def _recognise(
