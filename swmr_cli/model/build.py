@@ -435,8 +435,7 @@ def _warnings(config: Config, source: str) -> tuple[str, ...]:
     # a chassis acceleration limit bounds every wheel's too (||H_n u|| <= ||H_n|| ||u||); a
     # module force limit bounds the wrench, so the chassis' acceleration and every wheel's
     if config.robot.reversible and not any(
-        c.type in ("wheel_acceleration", "acceleration", "module_force")
-        for c in config.constraints
+        c.type in ("wheel_acceleration", "acceleration", "module_force") for c in config.constraints
     ):
         out.append(
             f"{source}: robot.reversible = true and no wheel_acceleration (or acceleration) "
