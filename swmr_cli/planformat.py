@@ -26,6 +26,9 @@ REQUIRED: tuple[str, ...] = (*STEP, *VELOCITY)
 WHEEL_PARTS: tuple[str, ...] = ("angle", "speed", "rate")
 #: The same as column suffixes.
 WHEEL_SUFFIXES: tuple[str, ...] = tuple(f"_{part}" for part in WHEEL_PARTS)
+#: Per wheel, after ``<wheel name>_``, in layouts with ``module_force``: the module's force in
+#: the split the planner found for the step into row k (row 0: u = 0), chassis frame [N].
+FORCE_PARTS: tuple[str, ...] = ("fx", "fy")
 #: The reference pose at t_k [m, m, rad].
 REFERENCE: tuple[str, ...] = ("ref_x", "ref_y", "ref_psi")
 #: What the step that planned nu^k did: subproblems, wall time [ms], whether that time was
@@ -56,10 +59,12 @@ def wheel_column(wheel: str, part: str) -> str:
     return f"{wheel}_{part}"
 
 
-def plan_columns(wheel_names: Sequence[str]) -> list[str]:
-    """Every column of a plan of these wheels, in file order."""
+def plan_columns(wheel_names: Sequence[str], forces: bool = False) -> list[str]:
+    """Every column of a plan of these wheels, in file order (with ``forces``, the module
+    force columns :data:`FORCE_PARTS` of every wheel after the wheel columns)."""
     wheels = [wheel_column(w, part) for w in wheel_names for part in WHEEL_PARTS]
-    return [*STEP, *POSE, *VELOCITY, *wheels, *REFERENCE, *OUTCOME]
+    pushes = [wheel_column(w, part) for w in wheel_names for part in FORCE_PARTS] if forces else []
+    return [*STEP, *POSE, *VELOCITY, *wheels, *pushes, *REFERENCE, *OUTCOME]
 
 
 class PlanFormat(StrEnum):

@@ -420,10 +420,14 @@ def test_init_from_chor_builds_the_robot(tmp_path: Path) -> None:
         "br": [-0.24, -0.26],
     }
     assert doc["robot"]["wheel_radius"] == 0.05 and doc["limits"]["steer_rate"] == 18.0
-    by_type = {c["type"]: c["max"] for c in doc["constraints"]}
-    assert by_type["wheel_speed"] == pytest.approx(600.0 / 6.0 * 0.05)
-    force = min(1.0 * 6.0 / 0.05, 1.2 * 55.0 * 9.80665 / 4)  # motor-limited: 120 N
-    assert by_type["acceleration"] == pytest.approx(4 * force / 55.0)
+    by_type = {c["type"]: c for c in doc["constraints"]}
+    assert by_type["wheel_speed"]["max"] == pytest.approx(600.0 / 6.0 * 0.05)
+    assert "acceleration" not in by_type
+    forces = by_type["module_force"]
+    assert (forces["mass"], forces["motor_torque"], forces["gearing"]) == (55.0, 1.0, 6.0)
+    assert forces["cof"] == 1.2 and forces["moi"] == chor_doc()["config"]["inertia"]["val"]
+    term = build_model(parse_config(doc, str(out))).constraints[1]
+    assert term.max_force == pytest.approx(min(1.0 * 6.0 / 0.05, 1.2 * 55.0 * 9.8 / 4))
     for words in (
         "Choreo frontLeft (28 cm)",
         "frontLeft mirrored",

@@ -260,3 +260,78 @@ def test_check_audits_module_force_with_its_own_split(
     code, text = run_cli("check", str(write_layout(tmp_path / "small.toml", 50.0)), str(plan))
     assert code == 1, text
     assert "module_force worst 60 N (limit 50) at wheel" in text
+
+
+# ------------------------------------------------------------------------------ plan files
+
+
+def test_plans_carry_module_forces_that_make_each_rows_wrench(tmp_path: Path) -> None:
+    import json
+
+    from .conftest import read_plan
+
+    layout_path = write_layout(tmp_path / "mf.toml", 60.0)
+    csv_path, json_path = tmp_path / "p.csv", tmp_path / "p.json"
+    for out in (csv_path, json_path):
+        code, text = run_cli("plan", str(layout_path), "--ref", str(BEZIER), "-o", str(out), "-q")
+        assert code == 0, text
+    plan = read_plan(csv_path)
+    names = ("fl", "rl", "fr", "rr")
+    positions = np.array(
+        [[0.3275, 0.1675], [-0.3275, 0.1675], [0.3275, -0.1675], [-0.3275, -0.1675]]
+    )
+    F = np.stack([np.column_stack([plan[f"{w}_fx"], plan[f"{w}_fy"]]) for w in names], axis=1)
+    nu = np.column_stack([plan["vx"], plan["vy"], plan["omega"]])
+    w = own_wrenches(nu[0], nu, 30.0, 1.5)  # row 0: u = 0
+    torque = np.sum(positions[None, :, 0] * F[..., 1] - positions[None, :, 1] * F[..., 0], axis=1)
+    np.testing.assert_allclose(F.sum(axis=1), w[:, :2], atol=1e-6 * 60.0)
+    np.testing.assert_allclose(torque, w[:, 2], atol=1e-6 * 60.0)
+    size = np.hypot(F[..., 0], F[..., 1])
+    assert size.max() <= 60.0 * (1 + 1e-9) and size.max() > 0.99 * 60.0
+    doc = json.loads(json_path.read_text())
+    cols = doc["columns"]
+    assert [c for c in cols if c.endswith(("_fx", "_fy"))] == [
+        f"{w}_{p}" for w in names for p in ("fx", "fy")
+    ]
+    rows = np.array([r[cols.index("fl_fx")] for r in doc["rows"]])
+    np.testing.assert_allclose(rows, plan["fl_fx"], rtol=1e-12)
+    # a layout without the term has no force columns (its plans are as before)
+    code, text = run_cli(
+        "plan",
+        str(ROOT / "layouts" / "imoro.toml"),
+        "--ref",
+        str(BEZIER),
+        "-o",
+        str(tmp_path / "q.csv"),
+        "-q",
+    )
+    assert code == 0 and "fl_fx" not in (tmp_path / "q.csv").read_text().splitlines()[0]
+
+
+def test_traj_forces_are_field_frame_in_choreos_order_and_balance(tmp_path: Path) -> None:
+    """The .traj's fx/fy in FL, BL, BR, FR order, field frame: with the file's own ax, ay,
+    alpha they make m a and I alpha about the module translations rotated by the heading."""
+    import json
+
+    layout_path = write_layout(tmp_path / "mf.toml", 60.0)
+    out = tmp_path / "p.traj"
+    code, text = run_cli("plan", str(layout_path), "--ref", str(BEZIER), "-o", str(out), "-q")
+    assert code == 0, text
+    tr = json.loads(out.read_text())["trajectory"]
+    assert tr["forcesAvailable"] is True
+    # Choreo's module translations: FL, BL, BR, FR
+    r = np.array([[0.3275, 0.1675], [-0.3275, 0.1675], [-0.3275, -0.1675], [0.3275, -0.1675]])
+    worst_force, worst_torque, biggest = 0.0, 0.0, 0.0
+    for s in tr["samples"]:
+        fx, fy = np.array(s["fx"]), np.array(s["fy"])
+        c, sn = np.cos(s["heading"]), np.sin(s["heading"])
+        rx, ry = c * r[:, 0] - sn * r[:, 1], sn * r[:, 0] + c * r[:, 1]
+        worst_force = max(
+            worst_force, abs(fx.sum() - 30.0 * s["ax"]), abs(fy.sum() - 30.0 * s["ay"])
+        )
+        worst_torque = max(worst_torque, abs(np.sum(rx * fy - ry * fx) - 1.5 * s["alpha"]))
+        biggest = max(biggest, float(np.hypot(fx, fy).max()))
+    assert worst_force < 1e-6 and worst_torque < 1e-6
+    assert 0.99 * 60.0 < biggest <= 60.0 * (1 + 1e-9)
+    code, text = run_cli("check", str(layout_path), str(out))
+    assert code == 0, text

@@ -7,6 +7,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..closed_loop import Simulation
 from ..errors import ConfigError, SwmrError
 from ..model.build import Model
@@ -109,13 +111,20 @@ def interop_text(
         radius = config.robot.wheel_radius
         assert radius is not None  # checked by interop_inputs before planning
         return ros_text(sim.t, sim.poses, sim.angles, sim.speeds, model.wheel_names, radius)
+    from ..interop.choreo.robot import modules_by_position
     from ..interop.choreo.traj_write import config_from_layout, traj_text
+    from .forces import row_forces
 
     if choreo_config is None:
         speed = [c.options.get("max") for c in config.constraints if c.type == "wheel_speed"]
         top = min((float(v) for v in speed if isinstance(v, int | float)), default=None)
         choreo_config = config_from_layout(model.positions, top, config.robot.wheel_radius)
-    return traj_text(output.stem, sim.t, sim.poses, sim.nu, choreo_config)
+    # a sample's forces are those of the step to the next sample; the last has no step after
+    # it (what follows the plan is not planned): zeros, as its accelerations
+    steps = row_forces(model, sim.nu[0], sim.nu)
+    forces = None if steps is None else np.concatenate([steps[1:], np.zeros_like(steps[:1])])
+    modules = modules_by_position(model.positions)
+    return traj_text(output.stem, sim.t, sim.poses, sim.nu, choreo_config, forces, modules)
 
 
 def pathplanner_settings(path: Path, given: Path | None, error: type[SwmrError]) -> Path | None:

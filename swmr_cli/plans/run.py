@@ -20,6 +20,7 @@ from ..model.build import Model
 from ..model.config import Config
 from ..outputs import atomic_write_all
 from ..planformat import PlanFormat
+from .forces import force_columns
 from .formats import interop_text
 from .header import plan_header
 from .writer import PlanWriter, predictions_csv, predictions_path
@@ -120,8 +121,9 @@ def write_plan(
     rows = plan_rows(model, samples, start, names, progress, make_planner, notice)
     if kind in (PlanFormat.csv, PlanFormat.json):
         json_format = kind is PlanFormat.json
+        forces = force_columns(model)
         with PlanWriter(
-            output, model.wheel_names, json_format, predictions, replace_read_only
+            output, model.wheel_names, json_format, predictions, replace_read_only, forces
         ) as w:
             for block in blocks(rows, PLAN_BLOCK, model.K):
                 w.write(block)

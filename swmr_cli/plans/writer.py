@@ -9,7 +9,7 @@ import json
 import shutil
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any, TextIO, cast
@@ -21,21 +21,25 @@ from ..errors import OutputError
 from ..outputs import STDOUT, _rename_all, _Temp, _write_error, atomic_write, is_stdout
 from ..planformat import PLAN_VERSION, PREDICTION_COLUMNS, VERSION_KEY, plan_columns
 
+#: The module forces of a block of rows, shape (n, N, 2) [N] (see :func:`.forces.force_columns`).
+Forces = Callable[[Rows], np.ndarray]
 
-def _numbers(rows: Rows) -> list[list[float]]:
+
+def _numbers(rows: Rows, forces: Forces | None = None) -> list[list[float]]:
     """The float columns t .. ref_psi of every row, as Python floats."""
     wheels = np.stack([rows.angles, rows.speeds, rows.rates], axis=2).reshape(rows.n, -1)
-    out: list[list[float]] = np.column_stack(
-        [rows.t, rows.poses, rows.nu, wheels, rows.reference]
-    ).tolist()
+    parts = [rows.t, rows.poses, rows.nu, wheels]
+    if forces is not None:
+        parts.append(forces(rows).reshape(rows.n, -1))
+    out: list[list[float]] = np.column_stack([*parts, rows.reference]).tolist()
     return out
 
 
-def plan_rows(rows: Rows | Simulation) -> list[list[object]]:
+def plan_rows(rows: Rows | Simulation, forces: Forces | None = None) -> list[list[object]]:
     """Rows of the plan CSV (floats kept at full precision, so an audit sees what was planned)."""
     b = rows.rows() if isinstance(rows, Simulation) else rows
     out: list[list[object]] = []
-    for i, numbers in enumerate(_numbers(b)):
+    for i, numbers in enumerate(_numbers(b, forces)):
         row: list[object] = [b.k0 + i, *map(repr, numbers)]
         row += [int(b.iterations[i]), repr(float(b.solve_ms[i])), int(b.over_budget[i])]
         row.append(repr(float(b.cost[i])))
@@ -44,7 +48,7 @@ def plan_rows(rows: Rows | Simulation) -> list[list[object]]:
     return out
 
 
-def _json_rows(b: Rows) -> list[list[object]]:
+def _json_rows(b: Rows, forces: Forces | None = None) -> list[list[object]]:
     """Rows of the JSON plan (numbers as JSON numbers)."""
     return [
         [
@@ -56,7 +60,7 @@ def _json_rows(b: Rows) -> list[list[object]]:
             float(b.cost[i]),
             b.status[i],
         ]
-        for i, numbers in enumerate(_numbers(b))
+        for i, numbers in enumerate(_numbers(b, forces))
     ]
 
 
@@ -70,16 +74,22 @@ class _PlanStream:
     """
 
     def __init__(
-        self, main: TextIO, side: TextIO | None, json_format: bool, wheel_names: Sequence[str]
+        self,
+        main: TextIO,
+        side: TextIO | None,
+        json_format: bool,
+        wheel_names: Sequence[str],
+        forces: Forces | None = None,
     ):
         self.main = main
+        self.forces = forces
         self.side = side
         self.json = json_format
         self.rows_written = 0
         self.steps_written = 0
         self._t_prev = np.nan  # t of the previous row (predictions are planned at t_(k-1))
         self._dt = np.nan  # t_1 - t_0: the predictions' spacing
-        cols = plan_columns(wheel_names)
+        cols = plan_columns(wheel_names, forces is not None)
         if self.json:
             head = f'{{"{VERSION_KEY}": {PLAN_VERSION},\n "columns": '
             main.write(head + json.dumps(cols) + ',\n "rows": [\n')
@@ -95,11 +105,11 @@ class _PlanStream:
         if b.n == 0:
             return
         if self.json:
-            lines = [json.dumps(r, allow_nan=False) for r in _json_rows(b)]
+            lines = [json.dumps(r, allow_nan=False) for r in _json_rows(b, self.forces)]
             lead = ",\n" if self.rows_written else ""
             self.main.write(lead + ",\n".join(lines))
         else:
-            self._csv.writerows(plan_rows(b))
+            self._csv.writerows(plan_rows(b, self.forces))
         self.rows_written += b.n
         if self.side is not None:
             self._predictions(b)
@@ -158,6 +168,8 @@ class PlanWriter:
         predictions: Also write every step's planned horizon (JSON: in the document; CSV:
             to :func:`predictions_path`).
         replace_read_only: Replace a target whose mode has no write bit (else refused).
+        forces: The module force columns of each block of rows (layouts with
+            ``module_force``, :func:`.forces.force_columns`), or None (no such columns).
     """
 
     def __init__(
@@ -167,8 +179,10 @@ class PlanWriter:
         json_format: bool = False,
         predictions: bool = False,
         replace_read_only: bool = False,
+        forces: Forces | None = None,
     ):
         self.path = Path(path)
+        self.forces = forces
         self.wheel_names = list(wheel_names)
         self.json_format = json_format
         self.predictions = predictions
@@ -191,7 +205,7 @@ class PlanWriter:
                 side = self._spool()
             elif self.predictions:
                 side = self._open(predictions_path(self.path))
-            self._stream = _PlanStream(main, side, self.json_format, self.wheel_names)
+            self._stream = _PlanStream(main, side, self.json_format, self.wheel_names, self.forces)
         except OSError as err:  # writing the header (a full disk); __exit__ would not run
             self.__exit__(None, None, None)
             raise _write_error(err, self.path) from None

@@ -33,8 +33,8 @@ SNAP = 1e-9
 FIELDS: tuple[str, ...] = ("t", "x", "y", "heading", "vx", "vy", "omega", "ax", "ay", "alpha")
 
 
-#: Standard gravity [m/s^2].
-G = 9.80665
+#: Gravity as Choreo's generator takes it (its friction cap cof * mass * g / 4) [m/s^2].
+G = 9.8
 
 
 def _read_json(path: Path, error: type[SwmrError]) -> dict[str, Any]:

@@ -56,17 +56,12 @@ class ChoreoRobot:
         return n["vmax"] / n["gearing"] * n["radius"]
 
     @property
-    def module_force(self) -> tuple[float, float, float]:
+    def force_limits(self) -> tuple[float, float, float]:
         """(force, motor limit tmax*gearing/radius, friction limit cof*mass*g/4) per module [N]."""
         n = self.numbers
         motor = n["tmax"] * n["gearing"] / n["radius"]
         grip = n["cof"] * n["mass"] * G / 4
         return min(motor, grip), motor, grip
-
-    @property
-    def acceleration(self) -> float:
-        """Chassis acceleration of four modules pushing alike, 4 * force / mass [m/s^2]."""
-        return 4 * self.module_force[0] / self.numbers["mass"]
 
     def as_traj_config(self) -> dict[str, Any]:
         """The config as a ``.traj`` file's ``trajectory.config`` holds it (plain numbers)."""
@@ -184,7 +179,7 @@ def layout_from_robot(name: str, robot: ChoreoRobot, steer_rate: float) -> str:
         e = robot.exprs.get(key)
         return f" ({e})" if e else ""
 
-    _, motor, grip = robot.module_force
+    force, motor, grip = robot.force_limits
     wheels = [
         ("fl", fl, "Choreo frontLeft" + said("frontLeft.x")),
         ("fr", (fl[0], -fl[1]), "frontLeft mirrored (y -> -y)"),
@@ -229,14 +224,19 @@ def layout_from_robot(name: str, robot: ChoreoRobot, steer_rate: float) -> str:
         'type = "wheel_speed"',
         f"max = {_toml_number(robot.wheel_speed)}  # m/s",
         "",
-        "# Acceleration (approximation): 4 modules each pushing with min(tmax * gearing / radius,",
-        f"# cof * mass * g / 4) = min({motor:.6g}, {grip:.6g}) N, over mass "
-        f"{n['mass']:.6g} kg{said('mass')}. swmr bounds",
-        "# ||(ax, ay, alpha)|| with it (mixed units): rotation shares the same budget, and the",
-        "# motor's torque falling with speed and the inertia are not modelled.",
+        "# Module force, as Choreo's generator models it: per module at most the motor's",
+        f"# tmax * gearing / radius = {n['tmax']:.6g} N m{said('tmax')} * {n['gearing']:.6g} / "
+        f"{n['radius']:.6g} m = {motor:.6g} N,",
+        f"# capped by friction cof * mass * 9.8 / 4 = {n['cof']:.6g} * {n['mass']:.6g} kg"
+        f"{said('mass')} * 9.8 / 4 = {grip:.6g} N",
+        f"# (so {force:.6g} N), with force and torque balance about the robot's mass and inertia.",
         "[[constraints]]",
-        'type = "acceleration"',
-        f"max = {_toml_number(robot.acceleration)}  # m/s^2",
+        'type = "module_force"',
+        f"mass = {_toml_number(n['mass'])}  # kg: Choreo mass",
+        f"moi = {_toml_number(n['inertia'])}  # kg m^2: Choreo inertia{said('inertia')}",
+        f"motor_torque = {_toml_number(n['tmax'])}  # N m: Choreo tmax",
+        f"gearing = {_toml_number(n['gearing'])}  # -: Choreo gearing",
+        f"cof = {_toml_number(n['cof'])}  # -: Choreo cof",
         "",
     ]
     text = "\n".join(lines)

@@ -39,15 +39,43 @@ def config_from_layout(
     return ChoreoRobot(fl, bl, numbers, {}, "layout").as_traj_config()
 
 
-def traj_text(name: str, t: Array, poses: Array, nu: Array, config: dict[str, Any]) -> str:
+def sample_accelerations(t: Array, nu: Array) -> Array:
+    """The chassis-frame acceleration (a_x, a_y, alpha) from each sample to the next, shape
+    (T+1, 3) [m/s^2, m/s^2, rad/s^2]: (nu^(k+1) - nu^k) / dt plus the rotating frame's
+    omega-bar J v-bar at the mean velocity (the discretisation of ``module_force``); zeros at
+    the last sample (no step follows it)."""
+    out = np.zeros_like(nu)
+    if t.size > 1:
+        h = np.diff(t)[:, None]
+        u = np.diff(nu, axis=0)
+        bar = 0.5 * (nu[1:] + nu[:-1])
+        out[:-1] = u / h
+        out[:-1, 0] -= bar[:, 2] * bar[:, 1]
+        out[:-1, 1] += bar[:, 2] * bar[:, 0]
+    return out
+
+
+def traj_text(
+    name: str,
+    t: Array,
+    poses: Array,
+    nu: Array,
+    config: dict[str, Any],
+    forces: Array | None = None,
+    modules: dict[str, int] | None = None,
+) -> str:
     """A plan as a Choreo ``.traj`` (schema version 3) that ChoreoLib loads and follows.
 
     One sample per plan row, t from 0; (vx, vy) is the chassis velocity nu^k rotated into the
-    field frame by psi_k; the accelerations are chosen so that ChoreoLib's x + v tau + a
-    tau^2 / 2 from each sample reaches the next plan pose (the plan holds nu^k over the period,
-    so they are zero up to rounding); headings are wrapped to (-pi, pi] as Choreo writes them.
-    fx/fy are four zeros (``forcesAvailable`` false: swmr computes no module forces);
-    ``splits`` is [0] and ``events`` is empty.
+    field frame by psi_k; headings are wrapped to (-pi, pi] as Choreo writes them. With
+    ``forces`` and ``modules`` (a layout with ``module_force`` and one module per quadrant,
+    ``forcesAvailable`` true): fx/fy are the module forces of the step to the next sample in
+    the field frame (rotated by psi_k) and Choreo's order FL, BL, BR, FR, and (ax, ay, alpha)
+    the plan's own acceleration over that step (:func:`sample_accelerations`, rotated by
+    psi_k), which those forces make (m a = sum F_i, I alpha = sum r_i x F_i). Without them
+    fx/fy are four zeros and the accelerations are chosen so that ChoreoLib's x + v tau + a
+    tau^2 / 2 from each sample reaches the next plan pose (the plan holds nu^k over the
+    period, so they are zero up to rounding). ``splits`` is [0] and ``events`` is empty.
 
     Args:
         name: Trajectory name.
@@ -55,15 +83,29 @@ def traj_text(name: str, t: Array, poses: Array, nu: Array, config: dict[str, An
         poses: World poses (x, y, psi), shape (T+1, 3) [m, m, rad].
         nu: Chassis velocities, shape (T+1, 3) [m/s, m/s, rad/s].
         config: The ``trajectory.config`` block.
+        forces: Per sample the chassis-frame module forces of its step, shape (T+1, N, 2) [N].
+        modules: Wheel index of each of FL, BL, BR, FR (:func:`.robot.modules_by_position`).
     """
     t = np.asarray(t, dtype=float) - float(t[0])
     p = np.asarray(poses, dtype=float)
     c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
     v = np.column_stack([c * nu[:, 0] - s * nu[:, 1], s * nu[:, 0] + c * nu[:, 1], nu[:, 2]])
-    acc = np.zeros_like(v)
-    if t.size > 1:
-        h = np.diff(t)[:, None]
-        acc[:-1] = 2 * (np.diff(p, axis=0) - v[:-1] * h) / (h * h)
+    have = forces is not None and modules is not None
+    if have:  # the plan's own accelerations, which the forces make
+        a = sample_accelerations(t, np.asarray(nu, dtype=float))
+        acc = np.column_stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1], a[:, 2]])
+    else:  # the position fit: ChoreoLib's x + v tau + a tau^2 / 2 reaches the next pose
+        acc = np.zeros_like(v)
+        if t.size > 1:
+            h = np.diff(t)[:, None]
+            acc[:-1] = 2 * (np.diff(p, axis=0) - v[:-1] * h) / (h * h)
+    fx = np.zeros((t.size, 4))
+    fy = np.zeros((t.size, 4))
+    if forces is not None and modules is not None:
+        order = [modules[m] for m in ("FL", "BL", "BR", "FR")]
+        F = np.asarray(forces, dtype=float)[:, order]
+        fx = c[:, None] * F[..., 0] - s[:, None] * F[..., 1]
+        fy = s[:, None] * F[..., 0] + c[:, None] * F[..., 1]
     heading = np.remainder(p[:, 2] + math.pi, 2 * math.pi) - math.pi
     samples = [
         {
@@ -77,8 +119,8 @@ def traj_text(name: str, t: Array, poses: Array, nu: Array, config: dict[str, An
             "ax": float(acc[k, 0]),
             "ay": float(acc[k, 1]),
             "alpha": float(acc[k, 2]),
-            "fx": [0.0, 0.0, 0.0, 0.0],
-            "fy": [0.0, 0.0, 0.0, 0.0],
+            "fx": [float(f) for f in fx[k]],
+            "fy": [float(f) for f in fy[k]],
         }
         for k in range(t.size)
     ]
@@ -119,7 +161,7 @@ def traj_text(name: str, t: Array, poses: Array, nu: Array, config: dict[str, An
             "waypoints": [float(t[k]) for k in ends],
             "samples": samples,
             "splits": [0],
-            "forcesAvailable": False,
+            "forcesAvailable": bool(have),
         },
         "events": [],
     }
