@@ -212,7 +212,7 @@ def _term_checks(
     terms: list[CheckResult] = []
     for index in range(len(model.constraints)):
         if index < len(model.constraint_types) and model.constraint_types[index] == "module_force":
-            terms += _force_checks(model, index, k, nu, u, tau, tolerance)
+            terms += _force_checks(model, index, (k, nu, u, tau), tolerance, plan, notes)
             continue
         for ev in model.evaluate(index, traj):
             used = np.asarray(ev.used, dtype=float)
@@ -230,20 +230,58 @@ def _term_checks(
 
 
 def _force_checks(
-    model: Model, index: int, k: Array, nu: Array, u: Array, tau: float, tolerance: float
+    model: Model,
+    index: int,
+    rows: tuple[Array, Array, Array, float],
+    tolerance: float,
+    plan: PlanData,
+    notes: list[str],
 ) -> list[CheckResult]:
     """``module_force`` by the audit's own test: per row the smallest max module force over
-    all splits of the row's wrench, per wheel that split's force, against F_max."""
+    all splits of the row's wrench, per wheel that split's force, against F_max. Another
+    tool's samples (``plan.samples``, a Choreo file) are tested at the samples with their own
+    accelerations instead (``k`` is then the sample's index)."""
+    k, nu, u, tau = rows
     term = model.constraints[index]
     o = term.options
+    mass, moi = float(o.mass), float(o.moi)  # type: ignore[attr-defined]
     d = np.asarray(model.positions, dtype=float)
     cap = force_cap(o, getattr(term, "wheel_radius", None), d.shape[0])
-    sizes = module_forces(d, row_wrenches(nu, u, tau, float(o.mass), float(o.moi)))  # type: ignore[attr-defined]
+    own = plan.samples
+    if own is None:
+        k_at, wrench = k, row_wrenches(nu, u, tau, mass, moi)
+    else:
+        k_at = own["k"]
+        wrench = np.column_stack([mass * own["ax"], mass * own["ay"], moi * own["alpha"]])
+        notes.append(
+            f"module_force tested at the file's {k_at.size} samples with its own ax, ay, alpha "
+            "(rotated into the chassis frame; k is the sample's index), where its tool holds "
+            "the forces"
+        )
+        if "fx" in own:
+            notes.append(_ready_proof(d, own, wrench, cap))
+    sizes = module_forces(d, wrench)
     bound = cap + tolerance * cap
     return [
-        _summarise("module_force", name, k, sizes[:, n], cap, bound, "N")
+        _summarise("module_force", name, k_at, sizes[:, n], cap, bound, "N")
         for n, name in enumerate(model.wheel_names)
     ]
+
+
+def _ready_proof(d: Array, own: dict[str, Array], wrench: Array, cap: float) -> str:
+    """What the file's own forces prove: how well they make its wrenches, and their worst
+    module force against the cap."""
+    fx, fy = own["fx"], own["fy"]
+    miss_f = np.hypot(fx.sum(axis=1) - wrench[:, 0], fy.sum(axis=1) - wrench[:, 1])
+    miss_t = np.abs(np.sum(d[:, 0] * fy - d[:, 1] * fx, axis=1) - wrench[:, 2])
+    top = float(np.max(np.hypot(fx, fy)))
+    balanced = float(miss_f.max()) <= 1e-3 * cap and float(miss_t.max()) <= 1e-3 * cap
+    verdict = "a ready proof where within the cap" if balanced else "they do not balance"
+    return (
+        f"the file's own forces make its accelerations to {float(miss_f.max()):.3g} N and "
+        f"{float(miss_t.max()):.3g} N m ({verdict}): worst module force {top:.6g} N, "
+        f"{100.0 * top / cap:.4g} % of {cap:.6g} N"
+    )
 
 
 def _recognise(

@@ -34,6 +34,11 @@ class PlanData:
         notes: Lines a reader of another tool's format adds to the report (e.g. ``.traj``).
         pose_check: False when the poses come from another tool's motion model, so the Euler
             pose check does not apply (the terms still see the poses).
+        samples: Another tool's own samples, for the force test at them (a Choreo ``.traj``):
+            ``k`` (sample index), ``t`` [s], ``ax``, ``ay`` (chassis frame, the field-frame
+            acceleration rotated by the heading) [m/s^2], ``alpha`` [rad/s^2]; with ``fx``,
+            ``fy`` (per wheel in layout order, shape (S, N), chassis frame [N]) when the file
+            has forces. None for swmr's own plans.
     """
 
     path: str
@@ -42,6 +47,7 @@ class PlanData:
     header: dict[str, object] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
     pose_check: bool = True
+    samples: dict[str, Array] | None = None
 
     @property
     def n_rows(self) -> int:

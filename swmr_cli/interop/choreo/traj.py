@@ -26,12 +26,15 @@ class ChoreoTrajectory:
             heading is unwrapped (continuous), t does not decrease.
         config: ``trajectory.config`` as read (numbers), or None.
         source: The file it came from.
+        forces: The samples' module forces fx, fy, shape (S, 4, 2) [N], field frame, Choreo's
+            order FL, BL, BR, FR; None unless every sample has four finite of each.
     """
 
     name: str
     samples: Array
     config: dict[str, Any] | None
     source: str
+    forces: Array | None = None
 
     def column(self, name: str) -> Array:
         """One of :data:`FIELDS` as an array."""
@@ -104,13 +107,31 @@ def read_traj(path: str | Path, error: type[SwmrError] = ReferenceFileError) -> 
             )
     data[:, 3] = np.unwrap(data[:, 3])
     title = doc.get("name")
+    forces = _forces(samples)
     config = traj.get("config")
     return ChoreoTrajectory(
         name=title if isinstance(title, str) else p.stem,
         samples=data,
         config=config if isinstance(config, dict) else None,
         source=src,
+        forces=forces,
     )
+
+
+def _forces(samples: list[Any]) -> Array | None:
+    """fx, fy of every sample, shape (S, 4, 2), or None where one lacks four finite numbers of
+    each (``forcesAvailable`` is no guide: Choreo writes balanced forces without it)."""
+    out = np.empty((len(samples), 4, 2))
+    for i, sample in enumerate(samples):
+        for j, key in enumerate(("fx", "fy")):
+            values = sample.get(key)
+            if not isinstance(values, list) or len(values) != 4:
+                return None
+            numbers = [_finite(v) for v in values]
+            if any(v is None for v in numbers):
+                return None
+            out[i, :, j] = numbers
+    return out
 
 
 def sample_at(traj: ChoreoTrajectory, times: Array, own_samples: bool = False) -> Array:

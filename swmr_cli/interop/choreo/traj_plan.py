@@ -15,6 +15,7 @@ from ...model.build import Model
 from ...planformat import wheel_column
 from ...terms import Array
 from .files import CLOSE, ROUNDING
+from .robot import modules_by_position
 from .traj import ChoreoTrajectory, grid, read_traj, sample_at
 
 
@@ -169,4 +170,32 @@ def load_traj_plan(path: str | Path, model: Model, initial_angles: Array | None 
         header={"choreo": traj.name},
         notes=tuple(notes),
         pose_check=False,
+        samples=_own_samples(traj, model),
     )
+
+
+def _own_samples(traj: ChoreoTrajectory, model: Model) -> dict[str, Array]:
+    """The file's own samples for the force test (see ``PlanData.samples``): accelerations
+    rotated into the chassis frame by each sample's heading, and the forces (field frame, FL,
+    BL, BR, FR) rotated likewise into layout order where the layout has one wheel per
+    quadrant."""
+    psi = traj.column("heading")
+    c, s = np.cos(psi), np.sin(psi)
+    ax, ay = traj.column("ax"), traj.column("ay")
+    out = {
+        "k": np.arange(psi.size, dtype=float),
+        "t": traj.column("t"),
+        "ax": c * ax + s * ay,
+        "ay": -s * ax + c * ay,
+        "alpha": traj.column("alpha"),
+    }
+    modules = modules_by_position(np.asarray(model.positions, dtype=float))
+    if traj.forces is not None and modules is not None:
+        fx = np.zeros((psi.size, model.N))
+        fy = np.zeros((psi.size, model.N))
+        for j, name in enumerate(("FL", "BL", "BR", "FR")):
+            gx, gy = traj.forces[:, j, 0], traj.forces[:, j, 1]
+            fx[:, modules[name]] = c * gx + s * gy
+            fy[:, modules[name]] = -s * gx + c * gy
+        out["fx"], out["fy"] = fx, fy
+    return out
