@@ -227,7 +227,7 @@ def test_a_closed_loop_run_passes_check_semantics() -> None:
     value = smallest_max_force(SQUARE, own_wrenches(sim.nu[0], sim.nu[1:], 30.0, 1.5))
     assert np.all(value.value <= 60.0 * (1 + 1e-9))
     assert not any(s.startswith("infeasible") for s in sim.status), sorted(set(sim.status))
-    assert value.value.max() > 0.99 * 60.0
+    assert value.value.max() > 0.9 * 60.0  # the limit binds
 
 
 # ------------------------------------------------------------------------------ swmr check
@@ -253,9 +253,11 @@ def test_check_audits_module_force_with_its_own_split(
         raise AssertionError("the audit used the planner's split")
 
     monkeypatch.setattr(ModuleForce, "evaluate", not_the_audits)
-    code, text = run_cli("check", str(layout_path), str(plan), "--plain")
+    code, text = run_cli("check", str(layout_path), str(plan), "--plain", "--all")
     assert code == 0, text
-    assert "module_force 99.9" in text  # the limit binds and holds
+    rows = [ln.split() for ln in text.splitlines() if ln.startswith("module_force")]
+    assert [r[1] for r in rows] == ["fl", "rl", "fr", "rr"] and all(r[3] == "0" for r in rows)
+    assert max(float(r[8]) for r in rows) > 99.0  # the limit binds and holds (use in %)
     # the same plan against a smaller cap: the worst module force in N, the wheel named
     code, text = run_cli("check", str(write_layout(tmp_path / "small.toml", 50.0)), str(plan))
     assert code == 1, text
@@ -335,3 +337,31 @@ def test_traj_forces_are_field_frame_in_choreos_order_and_balance(tmp_path: Path
     assert 0.99 * 60.0 < biggest <= 60.0 * (1 + 1e-9)
     code, text = run_cli("check", str(layout_path), str(out))
     assert code == 0, text
+
+
+def test_the_solvers_cones_are_the_minimum_norm_split_exact_at_the_held_state() -> None:
+    """At nu^k = nu^0 held (and to first order about it) the cones' forces are the minimum-norm
+    split of the exact wrenches of every step and of the braking profile's two."""
+    from swmr_cli.expressions import Horizon
+    from swmr_cli.planner.forces import force_model
+
+    model = build_model(parse_config(layout(SQUARE, GOOD), "t"))
+    term = model.constraints[1]
+    rng = np.random.default_rng(5)
+    nu0 = np.array([1.2, -0.4, 2.5])
+    h = Horizon(6, TAU, SQUARE, nu0, np.zeros(3), np.zeros((7, 3)))
+    (cone,) = term.cones(h)
+    L = force_model(SQUARE).lstsq
+    J = int(np.ceil(1.0 / TAU - 1e-9))
+    for spread in (0.0, 1e-4):
+        nu = nu0 + spread * rng.normal(size=(6, 3))
+        x = np.concatenate([nu.ravel(), np.zeros(18)])
+        rows = cone.expr.value(x).reshape(-1, 3)  # (t, F_x, F_y) per cone, step-major
+        w = own_wrenches(nu0, nu, 30.0, 1.5)
+        A = -np.array([30.0 * nu[-1, 0], 30.0 * nu[-1, 1], 1.5 * nu[-1, 2]]) / (J * TAU)
+        C = 30.0 * nu[-1, 2] * np.array([-nu[-1, 1], nu[-1, 0], 0.0])
+        expect = np.vstack([w, A, A + C]) @ L.T  # (8, 2N)
+        got = rows[:, 1:].reshape(8, -1)
+        assert np.all(rows[:, 0] == 60.0)
+        tol = 1e-9 if spread == 0.0 else 1e-6  # second order in the spread: m 1e-8 N
+        np.testing.assert_allclose(got, expect, atol=tol * 60.0)

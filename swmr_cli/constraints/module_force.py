@@ -238,55 +238,81 @@ class ModuleForce(ConstraintTerm):
 
     # -- the solver's set ---------------------------------------------------------------------
     def cones(self, h: Horizon) -> Sequence[Cone]:
-        """||F_i^k|| <= F_max for the minimum-norm split F_i = lstsq_i w^k of the wrench with
-        omega-bar J v-bar linearised about the held velocity nu^0 (first order, exact at nu^0
-        held): one second-order cone per module and step. The matrix is
+        """||F_i|| <= F_max for the minimum-norm split F_i = lstsq_i w of every step's wrench
+        and of the two wrenches of the braking profile from nu^K (the ones :meth:`satisfied`
+        checks), omega x v linearised about the held velocity nu^0 (first order, exact at
+        nu^0 held): one second-order cone per module and wrench. The matrix is
         P0 + omega^0 P1 + v_y^0 P2 + v_x^0 P3 with P built once per horizon length."""
         if h.K not in self._cache:
             self._cache[h.K] = self._pieces(h)
         P0, P1, P2, P3, Q, order = self._cache[h.K]
-        vx0, vy0, w0 = (float(v) for v in h.nu0)
-        inc_c = np.zeros(3 * h.K)
-        inc_c[:3] = -h.nu0  # u^1 = nu^1 - nu^0
-        bar_c = -0.5 * inc_c  # v-bar^k = nu^k - u^k / 2
-        M = P0 + w0 * P1 + vy0 * P2 + vx0 * P3
-        c = Q @ self._wrench_constant(inc_c, bar_c, h.nu0, h.tau)
+        M = P0 + float(h.nu0[2]) * P1 + float(h.nu0[1]) * P2 + float(h.nu0[0]) * P3
+        c = Q @ self._wrench_constant(h.nu0, h.K, h.tau)
         t = np.full(len(order) // 3, self.max_force)
         rows = np.vstack([np.zeros((t.size, M.shape[1])), M])[order]
         expr = Affine(sp.csr_array(rows), np.concatenate([t, c])[order])
         return [Cone("soc", expr, 3)]
 
-    def _wrench_constant(self, inc_c: Array, bar_c: Array, nu0: Array, tau: float) -> Array:
-        """The constant part of the stacked linearised wrench rows (all f_x, f_y, tau_z)."""
+    def _wrench_constant(self, nu0: Array, K: int, tau: float) -> Array:
+        """The constant part of the stacked linearised wrench rows: all f_x, then f_y, then
+        tau_z, of steps 1..K and the braking profile's A and A + C."""
         m, inertia = self.options.mass, self.options.moi
         vx0, vy0, w0 = (float(v) for v in nu0)
-        ux, uy, uw = inc_c[0::3], inc_c[1::3], inc_c[2::3]
-        bx, by, bw = bar_c[0::3], bar_c[1::3], bar_c[2::3]
-        cx = -w0 * by - vy0 * bw + w0 * vy0
-        cy = w0 * bx + vx0 * bw - w0 * vx0
-        return np.concatenate([m * (ux / tau + cx), m * (uy / tau + cy), inertia * uw / tau])
+        fx, fy, tz = np.zeros(K + 2), np.zeros(K + 2), np.zeros(K + 2)
+        # omega-bar J v-bar ~ w0 J v-bar + omega-bar J v0 - w0 J v0: the last term in every
+        # step and in A + C (at nu^K)
+        fx[:K], fy[:K] = m * w0 * vy0, -m * w0 * vx0
+        fx[K + 1], fy[K + 1] = m * w0 * vy0, -m * w0 * vx0
+        # step 1: u^1 = nu^1 - nu^0 and v-bar^1 = (nu^1 + nu^0) / 2 carry nu^0
+        fx[0] += m * (-vx0 / tau - w0 * vy0 / 2 - vy0 * w0 / 2)
+        fy[0] += m * (-vy0 / tau + w0 * vx0 / 2 + vx0 * w0 / 2)
+        tz[0] = -inertia * w0 / tau
+        return np.concatenate([fx, fy, tz])
 
     def _pieces(self, h: Horizon) -> tuple[Any, ...]:
-        """What ``cones`` needs for horizon K: the matrices P0..P3 (dense, (2 N K, n)), the
-        minimum-norm map Q from the stacked wrench rows to every module's force, and the row
-        order of the cones (t, F_x, F_y per module and step)."""
-        K, N = h.K, h.N
+        """What ``cones`` needs for horizon K: the matrices P0..P3 (dense, (2 N (K + 2), n)),
+        the minimum-norm map Q from the stacked wrench rows to every module's force, and the
+        row order of the cones (t, F_x, F_y per module and wrench)."""
+        K, N, S = h.K, h.N, h.K + 2
         m, inertia, tau = self.options.mass, self.options.moi, h.tau
         L = self.forces.lstsq  # (2N, 3)
-        Q = np.zeros((2 * N * K, 3 * K))
-        for k in range(K):
+        Q = np.zeros((2 * N * S, 3 * S))
+        for k in range(S):
             for j in range(3):
-                Q[2 * N * k : 2 * N * (k + 1), j * K + k] = L[:, j]
+                Q[2 * N * k : 2 * N * (k + 1), j * S + k] = L[:, j]
         inc = h.increments().M.toarray()
-        bar = h.nus().M.toarray() - 0.5 * inc
+        nus = h.nus().M.toarray()
+        bar = nus - 0.5 * inc
+        last = nus[3 * (K - 1) : 3 * K]  # nu^K
+        brake = 1.0 / (self.brake_steps(tau) * tau)
+        zero = np.zeros((1, inc.shape[1]))
+
+        def rows(step: Array, a: Array, b: Array) -> Array:
+            """Stacked x-space rows: the K steps' ``step``, then ``a`` (A) and ``b`` (A + C)."""
+            return np.vstack([step, a, b])
+
         sx, sy, sw = inc[0::3], inc[1::3], inc[2::3]
         bx, by, bw = bar[0::3], bar[1::3], bar[2::3]
-        zero = np.zeros_like(bx)
-        P0 = Q @ np.vstack([(m / tau) * sx, (m / tau) * sy, (inertia / tau) * sw])
-        P1 = Q @ np.vstack([-m * by, m * bx, zero])  # times omega^0
-        P2 = Q @ np.vstack([-m * bw, zero, zero])  # times v_y^0
-        P3 = Q @ np.vstack([zero, m * bw, zero])  # times v_x^0
+        lx, ly, lw = last[0:1], last[1:2], last[2:3]
+        zk = np.zeros_like(bx)
+        ax, ay, aw = -m * brake * lx, -m * brake * ly, -inertia * brake * lw
+        P0 = Q @ np.vstack(
+            [
+                rows((m / tau) * sx, ax, ax),
+                rows((m / tau) * sy, ay, ay),
+                rows((inertia / tau) * sw, aw, aw),
+            ]
+        )
+        P1 = Q @ np.vstack(  # times omega^0
+            [rows(-m * by, zero, -m * ly), rows(m * bx, zero, m * lx), rows(zk, zero, zero)]
+        )
+        P2 = Q @ np.vstack(  # times v_y^0
+            [rows(-m * bw, zero, -m * lw), rows(zk, zero, zero), rows(zk, zero, zero)]
+        )
+        P3 = Q @ np.vstack(  # times v_x^0
+            [rows(zk, zero, zero), rows(m * bw, zero, m * lw), rows(zk, zero, zero)]
+        )
         order = []
-        for cone in range(N * K):
-            order += [cone, N * K + 2 * cone, N * K + 2 * cone + 1]
+        for cone in range(N * S):
+            order += [cone, N * S + 2 * cone, N * S + 2 * cone + 1]
         return P0, P1, P2, P3, Q, order
