@@ -365,3 +365,19 @@ def test_the_solvers_cones_are_the_minimum_norm_split_exact_at_the_held_state() 
         assert np.all(rows[:, 0] == 60.0)
         tol = 1e-9 if spread == 0.0 else 1e-6  # second order in the spread: m 1e-8 N
         np.testing.assert_allclose(got, expect, atol=tol * 60.0)
+
+
+def test_a_state_no_command_can_hold_stops_and_names_the_force_limit() -> None:
+    """A measured spin whose centripetal need alone (m |omega| |v|) exceeds N F_max: no
+    command is admissible, the planner stops as an emergency stop would and says why."""
+    model = build_model(parse_config(layout(SQUARE, GOOD), "t"))
+    nu0 = np.array([1.5, 0.0, 6.0])  # 30 kg * 9 m/s^2 = 270 N > 4 * 60 N
+    planner = Planner(model, nu0)
+    ref = np.column_stack([np.arange(7) * TAU * 1.5, np.zeros(7), np.arange(7) * TAU * 6.0])
+    result = planner.step(np.zeros(3), ref)
+    assert result.status == "infeasible:stop:module_force", result.status
+    np.testing.assert_array_equal(result.nu[1], np.zeros(3))
+    # the reversible-wheels warning counts module_force as a limit on reversals
+    assert not model.warnings
+    plain = build_model(parse_config({**layout(SQUARE, GOOD), "constraints": []}, "t"))
+    assert any("reversible" in w for w in plain.warnings)

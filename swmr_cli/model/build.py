@@ -438,8 +438,9 @@ def _warnings(config: Config, source: str) -> tuple[str, ...]:
         c.type in ("wheel_acceleration", "acceleration", "module_force") for c in config.constraints
     ):
         out.append(
-            f"{source}: robot.reversible = true and no wheel_acceleration (or acceleration) "
-            "limit: a wheel could flip from +v to -v in one period; add a [[constraints]] "
+            f"{source}: robot.reversible = true and no wheel_acceleration (or acceleration, "
+            "module_force) limit: a wheel could flip from +v to -v in one period; add a "
+            "[[constraints]] "
             'table with type = "wheel_acceleration" or set reversible = false'
         )
     return tuple(out)
