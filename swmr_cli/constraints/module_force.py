@@ -173,10 +173,11 @@ class ModuleForce(ConstraintTerm):
     def split(self, traj: Trajectory, threshold: float | None = None) -> tuple[Array, Array]:
         """Module forces (T, N, 2) [N] of a split of every row's wrench and its max (T,) [N]:
         the cheap certified split, then the optimal split for the rows still over
-        ``threshold`` (all rows above it when None: then the max is the smallest achievable)."""
+        ``threshold`` (all rows above it when None: then the max is the smallest achievable).
+        A function of ``traj`` alone (no warm start), so that plan files do not depend on
+        what was checked before."""
         w = self.wrenches(traj)
-        hint = self._hint if self._hint is not None and self._hint.shape[0] == len(w) else None
-        cheap = self.forces.certified_split(w, hint, threshold)
+        cheap = self.forces.certified_split(w, None, threshold)
         F, top = cheap.forces.copy(), cheap.max_force.copy()
         over = np.arange(len(w)) if threshold is None else np.flatnonzero(top > threshold)
         if over.size and np.all(np.isfinite(w[over])):
@@ -184,8 +185,6 @@ class ModuleForce(ConstraintTerm):
             better = best.max_force < top[over]
             F[over[better]] = best.forces[better]
             top[over[better]] = best.max_force[better]
-        if np.all(np.isfinite(F)):
-            self._hint = F
         return F, top
 
     def brake_steps(self, tau: float) -> int:
