@@ -14,6 +14,8 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, TypeVar
 
+from . import kernels
+
 if TYPE_CHECKING:  # numpy is not imported by the errors (swmr --help stays light)
     from numpy.typing import NDArray
 
@@ -197,7 +199,7 @@ class Inputs:
         """A read-only copy of ``ours`` for the plugin, remembered under ``name`` (e.g.
         ``traj.nu``) for :meth:`changed`."""
         theirs = ours.copy()
-        theirs.flags.writeable = False
+        theirs.setflags(write=False)
         self._given.append((name, ours, theirs))
         return theirs
 
@@ -210,17 +212,31 @@ class Inputs:
         """The name of the first input the plugin changed in place, or None; every shared
         matrix it changed is put back (the other callers use it too)."""
         first = None
-        for name, ours, theirs in self._given:
-            if theirs.shape != ours.shape or theirs.tobytes() != ours.tobytes():
-                first = first or name
-                break
-        for name, shared, pristine in self._shared:
-            if shared.shape != pristine.shape or shared.tobytes() != pristine.tobytes():
-                shared.flags.writeable = True
-                shared[...] = pristine
-                shared.flags.writeable = False
-                first = first or name
+        at = _first_changed(self._given)
+        if at >= 0:
+            first = self._given[at][0]
+        i = 0
+        while (at := _first_changed(self._shared[i:])) >= 0:
+            name, shared, pristine = self._shared[i + at]
+            shared.flags.writeable = True
+            shared[...] = pristine
+            shared.flags.writeable = False
+            first = first or name
+            i += at + 1
         return first
+
+
+def _first_changed(entries: list[tuple[str, NDArray[Any], NDArray[Any]]]) -> int:
+    """The index of the first (name, x, y) whose x and y differ in shape or in their bytes, or
+    -1 (compiled when :mod:`swmr_cli.kernels` is built: one call for the whole list)."""
+    C = kernels.compiled
+    at = -2 if C is None or not entries else C.first_changed(entries)
+    if at == -2:  # no kernel, or an array it cannot read as one block: compared here
+        for i, (_, x, y) in enumerate(entries):
+            if x.shape != y.shape or x.tobytes() != y.tobytes():
+                return i
+        return -1
+    return int(at)
 
 
 def plugin_call(

@@ -14,6 +14,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .errors import ConfigError
 
 Array = NDArray[np.float64]
@@ -152,9 +153,18 @@ def rollout(pose0: Array, nus: Array, tau: float, plant: str) -> Array:
     with the headings they produce themselves, shape (L, 3) [m, m, rad].
 
     Up to :data:`SMALL` periods the loop runs on Python floats (a planner's horizon: a few
-    microseconds instead of some twenty numpy calls); both paths agree to rounding.
+    microseconds instead of some twenty numpy calls), or its compiled twin
+    (:mod:`swmr_cli.kernels`, the same numbers bit for bit); both paths agree to rounding.
     """
     if nus.shape[0] <= SMALL:
+        C = kernels.compiled
+        if C is not None and plant in PLANTS:  # the same numbers, compiled
+            out = np.empty((nus.shape[0], 3))
+            try:
+                if C.rollout(out, pose0, nus, tau, plant == "exact"):
+                    return out
+            except kernels.REFUSED:  # not float64 or not contiguous: the Python below
+                pass
         try:
             flat = _rollout_small(pose0.tolist(), nus.tolist(), tau, plant)
             return np.array(flat).reshape(-1, 3)

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
+from .. import kernels
 from ..errors import Inputs, plugin_call
 from ..kinematics import STOP_SPEED, stacked_rotations
 from ..model.build import Model
@@ -21,6 +23,13 @@ CHECK_TIGHTEN = 1e-9
 def _check_rotations_stacked(delta: float) -> Array:
     """[R_1' R_2'] of eq. (12) with the check's margin, so that ``a @ RR`` is (R_1 a, R_2 a)."""
     return stacked_rotations(delta * (1.0 - CHECK_TIGHTEN))
+
+
+@lru_cache(maxsize=32)
+def _check_rotations_rows(delta: float) -> Array:
+    """:func:`_check_rotations_stacked` in row-major order (the compiled check reads it so;
+    the numpy path keeps the original's layout, whose matmul rounds as it always did)."""
+    return np.ascontiguousarray(_check_rotations_stacked(delta))
 
 
 def _prediction(model: Model, step: StepData, nu: Array, Z: Array) -> Trajectory:
@@ -72,6 +81,18 @@ def is_feasible(model: Model, step: StepData, directions: Array, nu: Array) -> b
         directions: Step-1 headings of the wheels (unit), shape (N, 2).
         nu: Velocities, shape (K, 3).
     """
+    C = kernels.compiled
+    if C is not None:  # the same test compiled (see swmr_cli.kernels)
+        try:
+            if not C.finite_sum(nu):
+                return False
+            Z = (nu @ model.wheel_map).reshape(nu.shape[0], model.N, 2)
+            RR = _check_rotations_rows(model.delta)
+            ok = C.steer_ok(Z, directions, RR, model.reversible, STOP_SPEED)
+        except kernels.REFUSED:  # not float64 or not contiguous: the Python below
+            pass
+        else:
+            return ok and terms_satisfied(model, step, nu, CHECK_TIGHTEN, Z)
     if not math.isfinite(np.add.reduce(nu, axis=None)):  # finite only if every entry is
         return False
     RR = _check_rotations_stacked(model.delta)

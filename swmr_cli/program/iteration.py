@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import motion
+from .. import kernels, motion
 from ..backends import ConicProgram
 from ..model.build import Model
 from ..terms import Array
@@ -32,6 +32,20 @@ def relinearise(model: Model, s: Structure, step: StepData, nu_hat: Array) -> tu
     if K < 2:
         return A_data, b
     h = step.horizon
+    C = kernels.compiled
+    if C is not None and K - 1 <= motion.SMALL and model.plant in motion.PLANTS:
+        # the same numbers, compiled (the loop of motion._linearised_small and the writes
+        # below); False where that loop would raise and take numpy's path
+        try:
+            if C.relinearise(
+                A_data, b, s.rot_pos, s.dyn_om_pos, s.dyn_psi_pos, h.pose0, h.nu0, nu_hat,
+                h.reference, tau, model.plant == "exact",
+            ):  # fmt: skip
+                return A_data, b
+        except kernels.REFUSED:  # not float64 or not contiguous: the Python below
+            pass
+        A_data = step.A_data.copy()  # it may have written some rows
+        b = step.b.copy()
     moved = nu_hat[:-1]  # nu^1..nu^(K-1), the velocities the subproblem moves
     # psi-hat^1..psi-hat^(K-1) = psi_0 + tau * (omega^0 + ... + omega-hat^(k-1))
     turn = np.empty(K - 1)
@@ -122,6 +136,16 @@ def decision_vector(model: Model, step: StepData, nu: Array) -> Array:
     prediction: eq. (19) (``first_order``), or the plant's integrator along the plan's own
     headings (``exact``; then g of this vector is the cost being minimised)."""
     h = step.horizon
+    if model.prediction == "exact" and nu.shape[0] <= motion.SMALL:
+        C = kernels.compiled
+        if C is not None and model.plant in motion.PLANTS:  # the same numbers, compiled
+            x = np.empty(6 * nu.shape[0])
+            try:
+                exact = model.plant == "exact"
+                if C.decision(x, h.pose0, h.nu0, nu, h.reference, model.tau, exact):
+                    return x
+            except kernels.REFUSED:  # not float64 or not contiguous: the Python below
+                pass
     nus = np.concatenate([h.nu0[None], nu[:-1]])  # nu^0..nu^(K-1)
     if model.prediction == "exact":
         e = motion.rollout(h.pose0, nus, model.tau, model.plant) - h.reference[1:]
