@@ -197,20 +197,10 @@ class Horizon:
 
     def guarded(self, inputs: Inputs) -> Horizon:
         """A copy for one call of plugin code (``cones()``, ``squares()``): its arrays are
-        read-only copies and the matrices of its handles are shared read-only, all recorded
-        in ``inputs`` for the check after the call."""
-        return Horizon(
-            self.K,
-            float(self.tau),
-            inputs.give("h.positions", self.positions),
-            inputs.give("h.nu0", self.nu0),
-            inputs.give("h.pose0", self.pose0),
-            inputs.give("h.reference", self.reference),
-            None if self.turn_rates is None else inputs.give("h.turn_rates", self.turn_rates),
-            self.plant,
-            inputs,
-            self,
-        )
+        read-only copies (made when the plugin or a handle first reads each) and the
+        matrices of its handles are shared read-only, all recorded in ``inputs`` for the
+        check after the call."""
+        return _GuardedHorizon(self, inputs)
 
     def _shared(self, name: str, entry: tuple[sp.csr_array, tuple[Array, ...]]) -> sp.csr_array:
         """A cached read-only matrix, recorded in the guarded copy's inputs."""
@@ -344,6 +334,74 @@ class Horizon:
     def _check(self, k: int, lo: int) -> None:
         if not lo <= k <= self.K:
             raise IndexError(f"step {k} outside {lo}..{self.K}")
+
+
+class _GuardedHorizon(Horizon):
+    """:meth:`Horizon.guarded`'s copy: each array is given (a read-only copy recorded in the
+    call's :class:`~swmr_cli.errors.Inputs`) on its first read, and the same copy on every
+    later one; the handles' cached matrices are the source's, shared read-only. Assigning
+    an array attribute rebinds it on this copy only."""
+
+    def __init__(self, source: Horizon, inputs: Inputs):  # not the dataclass's: no copies yet
+        self.K = source.K
+        self.tau = float(source.tau)
+        self.plant = source.plant
+        self._inputs = inputs
+        self._source = source
+        self._given: dict[str, Array | None] = {}
+
+    def _get(self, name: str) -> Array | None:
+        given = self._given
+        if name not in given:
+            ours = getattr(self._source, name)
+            assert self._inputs is not None
+            given[name] = None if ours is None else self._inputs.give("h." + name, ours)
+        return given[name]
+
+    def _required(self, name: str) -> Array:
+        out = self._get(name)
+        assert out is not None
+        return out
+
+    @property
+    def positions(self) -> Array:
+        return self._required("positions")
+
+    @positions.setter
+    def positions(self, value: Array) -> None:
+        self._given["positions"] = value
+
+    @property
+    def nu0(self) -> Array:
+        return self._required("nu0")
+
+    @nu0.setter
+    def nu0(self, value: Array) -> None:
+        self._given["nu0"] = value
+
+    @property
+    def pose0(self) -> Array:
+        return self._required("pose0")
+
+    @pose0.setter
+    def pose0(self, value: Array) -> None:
+        self._given["pose0"] = value
+
+    @property
+    def reference(self) -> Array:
+        return self._required("reference")
+
+    @reference.setter
+    def reference(self, value: Array) -> None:
+        self._given["reference"] = value
+
+    @property
+    def turn_rates(self) -> Array | None:
+        return self._get("turn_rates")
+
+    @turn_rates.setter
+    def turn_rates(self, value: Array | None) -> None:
+        self._given["turn_rates"] = value
 
 
 def _read_only(M: sp.csr_array) -> tuple[sp.csr_array, tuple[Array, ...]]:

@@ -36,7 +36,8 @@ class Trajectory:
     """A velocity sequence with its poses, as terms evaluate it.
 
     A plugin receives a guarded copy (:meth:`guarded`): its arrays are read-only copies of
-    the planner's or the audit's own, compared with them byte for byte after the call.
+    the planner's or the audit's own (made when it first reads each), compared with them
+    byte for byte after the call.
 
     Used both on a predicted horizon (by the planner's feasibility check) and on a finished plan
     (by ``swmr check``).
@@ -89,17 +90,9 @@ class Trajectory:
 
     def guarded(self, inputs: Inputs) -> Trajectory:
         """A copy for one call of plugin code: every array a read-only copy recorded in
-        ``inputs`` (``u`` and ``poses`` are computed here once, on first use, and copied)."""
-        z = None if self.z is None else inputs.give("traj.z", self.z)
-        return Trajectory(
-            nu=inputs.give("traj.nu", self.nu),
-            u=lambda: inputs.give("traj.u", self.u),
-            poses=lambda: inputs.give("traj.poses", self.poses),
-            positions=inputs.give("traj.positions", self.positions),
-            tau=float(self.tau),
-            z=z,
-            fixed_rows=int(self.fixed_rows),
-        )
+        ``inputs``, made when the plugin first reads it (``u`` and ``poses`` are computed
+        here once, on first use, and copied); what it never reads costs nothing."""
+        return _GuardedTrajectory(self, inputs)
 
     def wheels(self) -> Array:
         """Wheel velocities z_n = H_n nu at every row, shape (T, N, 2) [m/s]."""
@@ -110,6 +103,66 @@ class Trajectory:
         return np.stack(
             [nu[:, 0:1] - nu[:, 2:3] * d[:, 1], nu[:, 1:2] + nu[:, 2:3] * d[:, 0]], axis=-1
         )
+
+
+class _GuardedTrajectory(Trajectory):
+    """:meth:`Trajectory.guarded`'s copy: each array is given (a read-only copy recorded in
+    the call's :class:`~swmr_cli.errors.Inputs`) on its first read, and the same copy on
+    every later one. Assigning an attribute rebinds it on this copy only."""
+
+    def __init__(self, source: Trajectory, inputs: Inputs):  # no super(): nothing copied yet
+        self._source = source
+        self._inputs = inputs
+        self._given: dict[str, Array | None] = {}
+        self.tau = float(source.tau)
+        self.fixed_rows = int(source.fixed_rows)
+
+    def _get(self, name: str) -> Array | None:
+        given = self._given
+        if name not in given:
+            ours = getattr(self._source, name)
+            given[name] = None if ours is None else self._inputs.give("traj." + name, ours)
+        return given[name]
+
+    @property
+    def nu(self) -> Array:
+        out = self._get("nu")
+        assert out is not None
+        return out
+
+    @nu.setter
+    def nu(self, value: Array) -> None:
+        self._given["nu"] = value
+
+    @property
+    def positions(self) -> Array:
+        out = self._get("positions")
+        assert out is not None
+        return out
+
+    @positions.setter
+    def positions(self, value: Array) -> None:
+        self._given["positions"] = value
+
+    @property
+    def z(self) -> Array | None:
+        return self._get("z")
+
+    @z.setter
+    def z(self, value: Array | None) -> None:
+        self._given["z"] = value
+
+    @property
+    def u(self) -> Array:
+        out = self._get("u")
+        assert out is not None
+        return out
+
+    @property
+    def poses(self) -> Array:
+        out = self._get("poses")
+        assert out is not None
+        return out
 
 
 @dataclass(frozen=True)

@@ -171,6 +171,22 @@ class Model:
         """:meth:`blame` for one term, as :func:`~swmr_cli.errors.plugin_call` takes it."""
         return lambda problem: self.blame(kind, index, problem)
 
+    @cached_property
+    def satisfied_calls(
+        self,
+    ) -> tuple[tuple[ConstraintTerm, Callable[[str], PluginError], str], ...]:
+        """Per constraint term: the term, its :meth:`_blamer` and the name of the method
+        its ``satisfied`` runs (``evaluate()`` when it keeps the base class's), made once
+        for the exact check's every call."""
+        return tuple(
+            (
+                term,
+                self._blamer("constraint", t),
+                "evaluate()" if type(term).satisfied is ConstraintTerm.satisfied else "satisfied()",
+            )
+            for t, term in enumerate(self.constraints)
+        )
+
     def spin_ceiling(self) -> float:
         """The fastest turn in place [rad/s], either way round, every constraint term allows
         (held over a period, bisected on the terms' own evaluations); inf when no term

@@ -35,13 +35,13 @@ def _check_rotations_rows(delta: float) -> Array:
 def _prediction(model: Model, step: StepData, nu: Array, Z: Array) -> Trajectory:
     """The predicted horizon as terms evaluate it (row k: nu^k, u^k, xi^k)."""
     return Trajectory(
-        nu=nu,
-        u=lambda: nu - np.concatenate([step.horizon.nu0[None], nu[:-1]]),
-        poses=lambda: predicted_poses(step, nu),
-        positions=model.positions,
-        tau=model.tau,
-        z=Z,
-        fixed_rows=1,
+        nu,
+        lambda: nu - np.concatenate([step.horizon.nu0[None], nu[:-1]]),
+        lambda: predicted_poses(step, nu),
+        model.positions,
+        model.tau,
+        Z,
+        1,
     )
 
 
@@ -143,16 +143,15 @@ def terms_satisfied(
     if Z is None:
         Z = (nu @ model.wheel_map).reshape(nu.shape[0], model.N, 2)
     traj = _prediction(model, step, nu, Z)
-    for t, term in enumerate(model.constraints):
+    for term, blame, method in model.satisfied_calls:
         # the term sees read-only copies, checked after the call: what passes here is the
         # candidate the caller holds, whatever the plugin did to its own
         inputs = Inputs()
         mine = traj.guarded(inputs)
-        method = "evaluate()" if type(term).satisfied is ConstraintTerm.satisfied else "satisfied()"
 
         def run(term: ConstraintTerm = term, mine: Trajectory = mine) -> bool:
             return bool(term.satisfied(mine, margin))
 
-        if not plugin_call(run, model._blamer("constraint", t), method, inputs):
+        if not plugin_call(run, blame, method, inputs):
             return False
     return True
