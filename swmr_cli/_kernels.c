@@ -11,6 +11,8 @@
  *   finite_sum   is_feasible's first test: numpy's sum of the plan is finite;
  *   steer_ok     planner.feasibility.is_feasible's steering cones (eq. 12) from the wheel
  *                velocities Z, with the stopped-wheel rule of _only_stopped_fail;
+ *   max_hypot    the largest wheel speed (constraints/wheel_speed.py's satisfied);
+ *   within       planner.states.check_window's physical bounds;
  *   first_changed errors.Inputs.changed: which guarded input a plugin changed in place.
  *
  * Same numbers as the Python: every formula is evaluated in the order the Python writes it
@@ -413,6 +415,61 @@ static PyObject *k_steer_ok(PyObject *self, PyObject *args) {
     return PyBool_FromLong(!negative || (!nonfinite && !unforgiven));
 }
 
+/* -- small reductions --------------------------------------------------------------------- */
+
+/* max_hypot(z) -> float: the largest hypot(x, y) over the rows (x, y) of z (..., 2), as
+ * np.maximum.reduce(np.hypot(z[..., 0], z[..., 1]), axis=None) gives it: NaN when any is NaN,
+ * ValueError for no rows (numpy's reduction has no identity there: the caller's numpy
+ * path then raises its own error). */
+static PyObject *k_max_hypot(PyObject *self, PyObject *arg) {
+    Py_buffer v;
+    idx n;
+    if (!get_buffer(arg, &v, -1, 1, 0, "z", &n)) return NULL;
+    if (n % 2 || n == 0) {
+        PyBuffer_Release(&v);
+        PyErr_SetString(PyExc_ValueError, "z: expected one or more rows of 2");
+        return NULL;
+    }
+    const double *z = v.buf;
+    double best = -INFINITY;
+    for (idx i = 0; i < n; i += 2) {
+        double h = hypot(z[i], z[i + 1]);
+        if (isnan(h)) {
+            best = h;
+            break;
+        }
+        if (h > best) best = h;
+    }
+    PyBuffer_Release(&v);
+    return PyFloat_FromDouble(best);
+}
+
+/* within(values, bounds) -> bool: |v| <= bound for every entry of values (..., B), bound by
+ * the entry's last index (bounds has B entries); False for NaN, as (np.abs(v) <= bounds).all(). */
+static PyObject *k_within(PyObject *self, PyObject *args) {
+    PyObject *pv, *pb;
+    if (!PyArg_ParseTuple(args, "OO", &pv, &pb)) return NULL;
+    Py_buffer vv, vb;
+    idx n, nb;
+    if (!get_buffer(pb, &vb, -1, 1, 0, "bounds", &nb)) return NULL;
+    if (!get_buffer(pv, &vv, -1, 1, 0, "values", &n)) {
+        PyBuffer_Release(&vb);
+        return NULL;
+    }
+    if (nb == 0 || n % nb || (vv.ndim > 0 && vv.shape[vv.ndim - 1] != nb)) {
+        PyBuffer_Release(&vv);
+        PyBuffer_Release(&vb);
+        PyErr_SetString(PyExc_ValueError, "values: the last axis must match bounds");
+        return NULL;
+    }
+    const double *v = vv.buf, *b = vb.buf;
+    int ok = 1;
+    for (idx i = 0; ok && i < n; i++) ok = fabs(v[i]) <= b[i % nb];
+    PyBuffer_Release(&vv);
+    PyBuffer_Release(&vb);
+    return PyBool_FromLong(ok);
+}
+
 /* -- the plugin guard (errors.py) --------------------------------------------------------- */
 
 /* Shape and bytes of two C-contiguous buffers are the same: 1, differ: 0, cannot tell (a
@@ -473,6 +530,10 @@ static PyMethodDef methods[] = {
      "finite_sum(v) -> bool: numpy's sum of v (pairwise) is finite."},
     {"steer_ok", k_steer_ok, METH_VARARGS,
      "steer_ok(Z, directions, RR, reversible, stop_speed) -> bool: the steering cones hold."},
+    {"max_hypot", k_max_hypot, METH_O,
+     "max_hypot(z) -> float: the largest hypot of the rows of z (..., 2); NaN if any is."},
+    {"within", k_within, METH_VARARGS,
+     "within(values, bounds) -> bool: |v| <= bound for every entry, bound by its last index."},
     {"first_changed", k_first_changed, METH_O,
      "first_changed(entries) -> int: first (name, x, y) whose x and y differ; -1 none, -2 "
      "cannot tell."},

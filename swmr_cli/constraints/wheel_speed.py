@@ -8,8 +8,9 @@ from typing import Annotated
 import numpy as np
 from pydantic import PositiveFloat
 
+from .. import kernels
 from ..expressions import Affine, Cone, Horizon, soc, soc_batch
-from ..terms import ConstraintTerm, Evaluation, TermOptions, Trajectory, Unit
+from ..terms import Array, ConstraintTerm, Evaluation, TermOptions, Trajectory, Unit
 
 
 class WheelSpeedOptions(TermOptions):
@@ -41,9 +42,9 @@ class WheelSpeed(ConstraintTerm):
         return WheelSpeed(options, self.positions, self.wheel_names)
 
     def satisfied(self, traj: Trajectory, margin: float) -> bool:
-        """All wheels at once, on the same numbers as :meth:`evaluate`."""
-        z = traj.wheels()
-        fastest = np.maximum.reduce(np.hypot(z[..., 0], z[..., 1]), axis=None)
+        """All wheels at once, on the same numbers as :meth:`evaluate` (np.hypot is the C
+        library's hypot, which the compiled kernel calls too)."""
+        fastest = _fastest(traj.wheels())
         limit = self.options.max
         return bool(fastest <= limit - margin * limit)
 
@@ -54,3 +55,14 @@ class WheelSpeed(ConstraintTerm):
             Evaluation(f"wheel_speed[{name}]", speed[:, n], self.options.max, "m/s", name)
             for n, name in enumerate(self.wheel_names)
         ]
+
+
+def _fastest(z: Array) -> float:
+    """The largest wheel speed hypot(z_x, z_y) over z (..., 2) [m/s]; NaN if any is."""
+    C = kernels.compiled
+    if C is not None:
+        try:
+            return float(C.max_hypot(z))
+        except kernels.REFUSED:  # not float64, not contiguous or empty: numpy below
+            pass
+    return float(np.maximum.reduce(np.hypot(z[..., 0], z[..., 1]), axis=None))

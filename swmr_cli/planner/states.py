@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from .. import kernels
 from ..bounds import MAX_COORDINATE, MAX_HEADING, MAX_SPEED
 from ..errors import StateError
 from ..terms import Array
@@ -36,11 +37,22 @@ def check_window(pose: object, reference: object, K: int) -> tuple[Array, Array]
             f"and {r.shape}; pass x, y, psi and the horizon's K+1 reference poses"
         )
     # written so that NaN fails too
-    if not (np.abs(p) <= POSE_BOUNDS).all():
+    if not _within(p, POSE_BOUNDS):
         raise StateError(_beyond("pose", p, POSE_BOUNDS))
-    if not (np.abs(r) <= POSE_BOUNDS).all():
+    if not _within(r, POSE_BOUNDS):
         raise StateError(_beyond("reference", r, POSE_BOUNDS))
     return p, r
+
+
+def _within(values: Array, bounds: Array) -> bool:
+    """|v| <= bound for every entry of ``values`` (bounds per last axis); NaN fails."""
+    C = kernels.compiled
+    if C is not None:
+        try:
+            return bool(C.within(values, bounds))
+        except kernels.REFUSED:  # not float64 or not contiguous: numpy below
+            pass
+    return bool((np.abs(values) <= bounds).all())
 
 
 def _beyond(name: str, values: Array, bounds: Array) -> str:
