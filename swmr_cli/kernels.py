@@ -29,16 +29,15 @@ without a compiler does (for comparisons).
 
 from __future__ import annotations
 
+import importlib
 import os
 from types import ModuleType
 
 #: The compiled module, or None (not built, or disabled): callers read it at every call, so
 #: that setting it to None (the tests do) switches every kernel to its Python twin.
 compiled: ModuleType | None
-try:
-    from . import _kernels
-
-    compiled = _kernels
+try:  # by name: a missing module then says so (not "partially initialized module")
+    compiled = importlib.import_module(f"{__package__}._kernels")
     BUILD_ERROR: str | None = None
 except ImportError as _err:  # no compiler at install time (setup.py builds it optionally)
     compiled = None

@@ -273,7 +273,7 @@ import importlib.abc, sys
 class Block(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path, target=None):
         if name == "swmr_cli._kernels":
-            raise ImportError("no compiler at install time")
+            raise ModuleNotFoundError(f"No module named {name!r}")
 sys.meta_path.insert(0, Block())
 """
 
@@ -288,6 +288,6 @@ def test_disabled_and_missing_extension_plan_alike():
         assert r.returncode == 0, r.stderr
     assert built.stdout.splitlines()[0] == "True None"
     assert disabled.stdout.splitlines()[0] == "False disabled by SWMR_KERNELS=0"
-    assert missing.stdout.splitlines()[0].startswith("False ImportError")
+    assert missing.stdout.splitlines()[0].startswith("False ModuleNotFoundError")
     plans = {r.stdout.splitlines()[1] for r in (built, disabled, missing)}
     assert len(plans) == 1
