@@ -13,15 +13,18 @@ kernel                  Python twin (used when the kernel is missing or refuses 
 ``relinearise``         :func:`swmr_cli.program.iteration.relinearise`
 ``finite_sum``,         :func:`swmr_cli.planner.feasibility.is_feasible`'s finiteness test and
 ``steer_ok``            steering cones (eq. 12)
+``max_hypot``           the wheel-speed term's check (``constraints/wheel_speed.py``)
+``within``              :func:`swmr_cli.planner.states.check_window`'s physical bounds
 ``first_changed``       :meth:`swmr_cli.errors.Inputs.changed` (the plugin guard's comparison)
 ======================  =================================================================
 
 The kernels evaluate every formula in the Python's order with IEEE double operations and the
 same libm, compiled without fused multiply-adds (``-ffp-contract=off``): ``rollout``,
-``decision``, ``relinearise`` and ``finite_sum`` give the Python's numbers bit for bit (so
-plans do not change with the build). ``steer_ok`` forms the cone products with one rounding
-per operation where numpy's matmul (BLAS) may fuse a multiply-add: the products agree to
-about 1e-16 relative, and a verdict can differ only for a product within rounding of zero.
+``decision``, ``relinearise``, ``finite_sum``, ``max_hypot`` and ``within`` give the Python's
+results bit for bit (so plans do not change with the build). ``steer_ok`` forms the cone
+products with one rounding per operation where numpy's matmul (BLAS) may fuse a multiply-add:
+the products agree to about 1e-16 relative, and a verdict can differ only for a product within
+rounding of zero (of the cone tightened by ``CHECK_TIGHTEN``, which the true cone contains).
 
 ``SWMR_KERNELS=0`` in the environment (read at import) runs the Python twins, as a build
 without a compiler does (for comparisons).
