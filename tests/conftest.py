@@ -166,12 +166,16 @@ def plans(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 class FakeClock:
     """A fake ``time`` module: the planner's clock advances only when something advances it
-    (a fake backend's solve, a test), so budget behaviour does not depend on the machine."""
+    (a fake backend's solve, a test), so budget behaviour does not depend on the machine.
+    With ``tick`` > 0 every reading also advances it by ``tick`` [s]: code that reads the clock
+    takes time, the same on every machine."""
 
-    def __init__(self) -> None:
+    def __init__(self, tick: float = 0.0) -> None:
         self.now = 100.0
+        self.tick = tick
 
     def perf_counter(self) -> float:
+        self.now += self.tick
         return self.now
 
 

@@ -135,13 +135,18 @@ def test_time_budget_is_anytime(imoro: Model, monkeypatch: pytest.MonkeyPatch) -
     assert np.mean(err) < 0.05
 
 
-def test_a_budget_below_the_floor_warns_brakes_and_waits(imoro: Model) -> None:
+def test_a_budget_below_the_floor_warns_brakes_and_waits(
+    imoro: Model, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """1 us is below any machine's floor (the step without a solve): the warm-up warns once,
     the robot (started moving) keeps a feasible command without a solve for 0.1 s, then
     brakes without the solver (``brake:budget_brake``) down to rest, and waits there
-    (``rest:time_budget:floor``) instead of coasting on a stale command or driving off."""
+    (``rest:time_budget:floor``) instead of coasting on a stale command or driving off.
+    On a fake clock that advances 0.1 ms at each reading (and so without the watchdog, which
+    would stop a plugin call on a loaded machine's real clock)."""
     from swmr_cli.planner.budget import BudgetWarning, brake_after
 
+    fake_clock(monkeypatch).tick = 1e-4
     tiny = imoro.with_settings(max_iterations=5, time_budget_ms=0.001)
     with pytest.warns(BudgetWarning, match="below this machine's floor"):
         sim = simulate(tiny, resample(paper_bezier(), tiny.tau), "reference")
