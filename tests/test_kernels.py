@@ -291,3 +291,14 @@ def test_disabled_and_missing_extension_plan_alike():
     assert missing.stdout.splitlines()[0].startswith("False ModuleNotFoundError")
     plans = {r.stdout.splitlines()[1] for r in (built, disabled, missing)}
     assert len(plans) == 1
+
+
+def test_version_says_whether_the_kernels_are_in_use():
+    """``swmr version`` names the kernels in use: compiled, or Python with the reason."""
+    cmd = [sys.executable, "-m", "swmr_cli", "version"]
+    built = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    disabled = subprocess.run(
+        cmd, capture_output=True, text=True, check=True, env={**os.environ, "SWMR_KERNELS": "0"}
+    )
+    assert "kernels: compiled" in built.stdout
+    assert "kernels: Python (disabled by SWMR_KERNELS=0)" in disabled.stdout
