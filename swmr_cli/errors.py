@@ -162,14 +162,23 @@ class Watchdog:
         assert self.deadline is not None
         left = max(self.deadline - time.perf_counter(), self.budget, self.MIN_CALL)
 
+        running = [True]
+
         def fire(signum: int, frame: object) -> None:
-            raise PluginTimeout(method)
+            if running[0]:  # never once the call is over: the clean-up below must run whole
+                raise PluginTimeout(method)
 
         previous = signal.signal(signal.SIGALRM, fire)
-        signal.setitimer(signal.ITIMER_REAL, left, self.REPEAT)
         try:
-            return call()
+            signal.setitimer(signal.ITIMER_REAL, left, self.REPEAT)
+            try:
+                return call()
+            finally:
+                # the handler may still raise before this store (the call ran late: a timeout)
+                running[0] = False
         finally:
+            # reached whatever happened above, and nothing raises in here any more: the timer
+            # is cleared and the handler put back even when the timer fired during the return
             signal.setitimer(signal.ITIMER_REAL, 0.0)
             signal.signal(signal.SIGALRM, previous)
 

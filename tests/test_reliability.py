@@ -543,3 +543,33 @@ def test_the_fault_table_names_a_test_for_every_item() -> None:
         every |= set(re.findall(r"^def (test_\w+)", f.read_text(), flags=re.M))
     assert len(names) >= 12 and names <= every, names - every
     assert here & names
+
+
+def test_the_watchdog_cleans_up_when_its_timer_fires_as_the_call_returns(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A timer that fires while the plugin call is returning (a loaded machine: seen under a
+    CPU quota) must still leave the timer cleared and the previous SIGALRM handler in place:
+    a handler left behind raised PluginTimeout outside any plugin, and a timer left running
+    killed the process. Here the timer "fires" exactly as the watchdog starts to clear it."""
+    import signal
+
+    from swmr_cli.errors import Watchdog
+
+    real_setitimer = signal.setitimer
+    fired = []
+
+    def setitimer(which: int, seconds: float, interval: float = 0.0) -> object:
+        if seconds == 0.0 and not fired:  # the clean-up: the signal lands right now
+            fired.append(True)
+            signal.raise_signal(signal.SIGALRM)
+        return real_setitimer(which, seconds, interval)
+
+    monkeypatch.setattr(signal, "setitimer", setitimer)
+    before = signal.getsignal(signal.SIGALRM)
+    dog = Watchdog()
+    dog.arm(10.0, 1.0)
+    assert dog.run(lambda: 42, "evaluate()") == 42  # the call was in time: its answer
+    assert fired
+    assert signal.getsignal(signal.SIGALRM) is before
+    assert real_setitimer(signal.ITIMER_REAL, 0.0) == (0.0, 0.0)  # no timer left running
