@@ -41,9 +41,15 @@ def session(requests: int, period_s: float) -> dict[str, float]:
     )  # fmt: skip
     assert proc.stdin is not None and proc.stdout is not None and proc.stderr is not None
     line = proc.stderr.readline()
+    warned = []
+    while line.startswith("warning:"):  # the warm-up's warning comes before the ready line
+        warned.append(line.strip())
+        line = proc.stderr.readline()
     ready = time.perf_counter()
     if "ready" not in line:
         raise SystemExit(f"no ready line: {line!r}")
+    for text in warned:
+        print(f"# {text}")
     tau = 0.01
     pose = np.zeros(3)
     rtt: list[float] = []

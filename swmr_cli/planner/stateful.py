@@ -100,9 +100,11 @@ class Planner:
         try:
             self._mode = "free"
             moving = self._made_up_run(4)[1:]
-            self._mode = "none_left"  # the floor, at rest and moving: medians of 3 and 4
+            # the floor, at rest and moving: the least of 3 and of 4 samples (a busy machine
+            # only ever adds time, and one preempted sample must not read as the floor)
+            self._mode = "none_left"
             at_rest = [self._made_up_run(1)[0] for _ in range(3)]
-            floors = [float(np.median(at_rest)), float(np.median(self._made_up_run(5)[1:]))]
+            floors = [min(at_rest), min(self._made_up_run(5)[1:])]
         finally:
             self._mode = None
             self._restart(*self._start, new_session=False)
