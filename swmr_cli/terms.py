@@ -213,6 +213,17 @@ class ConstraintTerm(ABC):
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         """Evaluate the constraint on every row of ``traj``."""
 
+    def about(self, h: Horizon, nu_hat: Array) -> Sequence[Cone] | None:
+        """Optional: the cones of Algorithm 1's subproblem about its iterate ``nu_hat``
+        (nu^1..nu^K, shape (K, 3), a plan that passed the exact check), for a term whose set
+        is not convex: a convex inner set about the iterate, as the core's steering cones
+        are (every point in it meets the term, the iterate is in it). Called every iteration
+        of a time-varying term that overrides it; the blocks must have the kinds and fit the
+        pattern of :meth:`cones` (whose blocks stay the period's, e.g. for the small problems).
+        The default, None, keeps :meth:`cones`' blocks in every iteration.
+        """
+        return None
+
     def relaxed(self, factor: float) -> ConstraintTerm | None:
         """A copy of this term with its limits ``factor`` times as loose (``factor`` > 1), or
         None when it has no limit to scale (the default: ``swmr plan --explain`` then reports

@@ -193,6 +193,48 @@ def test_every_iterate_and_command_meets_the_force_limit(seed: int) -> None:
 
 
 @pytest.mark.parametrize("seed", SEEDS)
+def test_every_solver_answer_and_its_segment_from_the_iterate_meet_the_limit(seed: int) -> None:
+    """Algorithm 1 solves the inner set about each iterate: the solver's own answer (not only
+    the point the back-off accepts) and every point between it and the iterate meet the limit
+    (the audit's test), so no iteration ends kept for a force (docs/theory.md)."""
+    pos, force, _model, results, traces = run(seed)
+    cap = force["max_force"]
+    answers = 0
+    for result, trace in zip(results, traces, strict=True):
+        nu0 = result.nu[0]
+        for rec in trace:
+            if rec.nu_solver is None:
+                continue
+            answers += 1
+            for s in (1.0, 0.5, 0.1):
+                nu = rec.nu_hat + s * (rec.nu_solver - rec.nu_hat)
+                value = smallest_max_force(pos, own_wrenches(nu0, nu, force["mass"], force["moi"]))
+                assert np.all(value.value <= cap * (1 + 1e-9)), (result.status, s)
+        assert "kept:infeasible" not in result.status, result.status
+    assert answers > len(results)
+
+
+def test_no_period_on_the_papers_curve_at_60_n_ends_kept_for_a_force() -> None:
+    """benchmarks/imoro_module_force.toml on the paper's curve (docs/theory.md's figure: 18 of
+    100 periods ended kept with the linearised set, 4 of them kept:infeasible): every solver
+    answer is in an inner set, so none is rejected as infeasible."""
+    import swmr_cli as swmr
+
+    model = swmr.load_layout(ROOT / "benchmarks" / "imoro_module_force.toml")
+    model = model.with_settings(time_budget_ms=None)
+    samples = swmr.resample(swmr.read_reference(BEZIER), model.tau)
+    sim = simulate(model, samples, start="reference")
+    assert not [s for s in sim.status if "kept:infeasible" in s or s.startswith("infeasible")]
+    cap = 60.0
+    value = smallest_max_force(
+        np.array([[0.3275, 0.1675], [-0.3275, 0.1675], [0.3275, -0.1675], [-0.3275, -0.1675]]),
+        own_wrenches(sim.nu[0], sim.nu[1:], 30.0, 1.5),
+    )
+    assert np.all(value.value <= cap * (1 + 1e-9))
+    assert value.value.max() > 0.99 * cap  # the limit binds
+
+
+@pytest.mark.parametrize("seed", SEEDS)
 def test_cost_never_rises_within_a_period(seed: int) -> None:
     _pos, _force, _model, results, traces = run(seed)
     for result, trace in zip(results, traces, strict=True):
@@ -339,9 +381,10 @@ def test_traj_forces_are_field_frame_in_choreos_order_and_balance(tmp_path: Path
     assert code == 0, text
 
 
-def test_the_solvers_cones_are_the_minimum_norm_split_exact_at_the_held_state() -> None:
-    """At nu^k = nu^0 held (and to first order about it) the cones' forces are the minimum-norm
-    split of the exact wrenches of every step and of the braking profile's two."""
+def test_the_periods_cones_are_the_minimum_norm_split_exact_at_the_held_state() -> None:
+    """At nu^k = nu^0 held (and to first order about it) the period's cones' forces are the
+    minimum-norm split of the exact wrenches of every step and of the braking profile's two;
+    their trust regions do not bind."""
     from swmr_cli.expressions import Horizon
     from swmr_cli.planner.forces import force_model
 
@@ -350,7 +393,7 @@ def test_the_solvers_cones_are_the_minimum_norm_split_exact_at_the_held_state() 
     rng = np.random.default_rng(5)
     nu0 = np.array([1.2, -0.4, 2.5])
     h = Horizon(6, TAU, SQUARE, nu0, np.zeros(3), np.zeros((7, 3)))
-    (cone,) = term.cones(h)
+    cone, trust = term.cones(h)
     L = force_model(SQUARE).lstsq
     J = int(np.ceil(1.0 / TAU - 1e-9))
     for spread in (0.0, 1e-4):
@@ -363,6 +406,8 @@ def test_the_solvers_cones_are_the_minimum_norm_split_exact_at_the_held_state() 
         expect = np.vstack([w, A, A + C]) @ L.T  # (8, 2N)
         got = rows[:, 1:].reshape(8, -1)
         assert np.all(rows[:, 0] == 60.0)
+        region = trust.expr.value(x).reshape(-1, 4)
+        assert np.all(np.linalg.norm(region[:, 1:], axis=1) < 1e-3 * region[:, 0])
         tol = 1e-9 if spread == 0.0 else 1e-6  # second order in the spread: m 1e-8 N
         np.testing.assert_allclose(got, expect, atol=tol * 60.0)
 

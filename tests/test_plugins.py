@@ -149,6 +149,27 @@ class Explodes(ConstraintTerm):
         raise ZeroDivisionError("fake evaluate divided by zero")
 
 
+class BadAbout(ConstraintTerm):
+    """Valid period cones on nu^1; about() (the set about the iterate) writes on nu^2."""
+
+    def cones(self, h):
+        return [soc(Affine.constant(np.array([100.0]), h.n), h.nu(1))]
+
+    def about(self, h, nu_hat):
+        return [soc(Affine.constant(np.array([100.0]), h.n), h.nu(2))]
+
+    def evaluate(self, traj):
+        return []
+
+
+class WritesItsIterate(BadAbout):
+    """about() writes into the iterate it was given (a read-only copy)."""
+
+    def about(self, h, nu_hat):
+        nu_hat[0, 0] = 1e9
+        return self.cones(h)
+
+
 class ExplodesLater(Explodes):
     """evaluate() passes the one-row start check and raises on a planned horizon."""
 
@@ -197,6 +218,8 @@ FAKE_DISTS: dict[str, tuple[str, str, str]] = {
         liar = fake_contract_mod:Liar
         explodes = fake_contract_mod:Explodes
         explodes_later = fake_contract_mod:ExplodesLater
+        bad_about = fake_contract_mod:BadAbout
+        writes_its_iterate = fake_contract_mod:WritesItsIterate
         """,
     ),
 }
@@ -375,6 +398,9 @@ def test_broken_import_rejected_by_build_model(fakes: Path, tmp_path: Path) -> N
         # raised by the start check, then by the planner's exact check of a horizon
         ("explodes", "Explodes", "failed in evaluate(): ZeroDivisionError"),
         ("explodes_later", "ExplodesLater", "failed in evaluate(): ZeroDivisionError"),
+        # the set about the iterate is held to the period's pattern, and to its inputs
+        ("bad_about", "BadAbout", "changed its sparsity"),
+        ("writes_its_iterate", "WritesItsIterate", "failed in about(): ValueError: assignment"),
     ],
 )
 def test_contract_breach_rejected_when_planning(

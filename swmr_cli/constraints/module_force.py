@@ -13,26 +13,36 @@ wheel_radius``, capped by friction ``cof * mass * g / N`` (g = 9.8 m/s^2, Choreo
 
 The exact test is the smallest max module force over all splits of the wrench (a second-order
 cone program per step, :mod:`swmr_cli.planner.forces`): :meth:`ModuleForce.satisfied` is what
-every command the planner executes passes. The solver's convex set (:meth:`ModuleForce.cones`)
-is a linearisation about the held state, see docs/theory.md ("Module forces").
+every command the planner executes passes. The solver's convex set in Algorithm 1
+(:meth:`ModuleForce.about`) is an inner set about the iterate, the period's cones
+(:meth:`ModuleForce.cones`) a linearisation about the held state; see docs/theory.md ("Module
+forces").
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Annotated, Any
+from typing import Annotated
 
 import numpy as np
-import scipy.sparse as sp
 from pydantic import Field, ValidationInfo, field_validator
 
-from ..expressions import Affine, Cone, Horizon
+from ..expressions import Cone, Horizon
 from ..planner.forces import ForceModel, force_model
 from ..terms import Array, ConstraintTerm, Evaluation, TermOptions, Trajectory, Unit
+from .force_set import ForceSet
 
 #: Standard gravity as Choreo's generator takes it [m/s^2] (the friction cap cof m g / N).
 G = 9.8
+
+#: Relative tightening of F_max in the inner set (above the check's 1e-9), so that an
+#: interior-point answer on its boundary still passes the exact check.
+SET_TIGHTEN = 1e-6
+
+#: The anchor's certified split polishes (a few Newton iterations toward the optimal split) the
+#: wrenches above this fraction of the limit: their slack is what the inner set has to move in.
+ANCHOR_POLISH = 0.9
 
 
 class ModuleForceOptions(TermOptions):
@@ -121,7 +131,7 @@ class ModuleForce(ConstraintTerm):
         self.forces: ForceModel = force_model(np.array(positions, dtype=float))
         self.wheel_radius: float | None = None
         self._hint: Array | None = None  # the last split found, a warm start for the next
-        self._cache: dict[int, tuple[Any, ...]] = {}
+        self._cache: dict[int, ForceSet] = {}
 
     # -- the limit ----------------------------------------------------------------------------
     def uses_robot(self, wheel_radius: float | None) -> str | None:
@@ -235,83 +245,45 @@ class ModuleForce(ConstraintTerm):
             for n, name in enumerate(self.wheel_names)
         ]
 
-    # -- the solver's set ---------------------------------------------------------------------
-    def cones(self, h: Horizon) -> Sequence[Cone]:
-        """||F_i|| <= F_max for the minimum-norm split F_i = lstsq_i w of every step's wrench
-        and of the two wrenches of the braking profile from nu^K (the ones :meth:`satisfied`
-        checks), omega x v linearised about the held velocity nu^0 (first order, exact at
-        nu^0 held): one second-order cone per module and wrench. The matrix is
-        P0 + omega^0 P1 + v_y^0 P2 + v_x^0 P3 with P built once per horizon length."""
+    # -- the solver's sets (docs/theory.md, "Module forces"; swmr_cli/constraints/force_set.py)
+    def _set(self, h: Horizon) -> ForceSet:
+        """The fixed pieces of horizon length ``h.K`` (built once per length)."""
         if h.K not in self._cache:
-            self._cache[h.K] = self._pieces(h)
-        P0, P1, P2, P3, Q, order = self._cache[h.K]
-        M = P0 + float(h.nu0[2]) * P1 + float(h.nu0[1]) * P2 + float(h.nu0[0]) * P3
-        c = Q @ self._wrench_constant(h.nu0, h.K, h.tau)
-        t = np.full(len(order) // 3, self.max_force)
-        rows = np.vstack([np.zeros((t.size, M.shape[1])), M])[order]
-        expr = Affine(sp.csr_array(rows), np.concatenate([t, c])[order])
-        return [Cone("soc", expr, 3)]
+            L = self.forces.lstsq
+            self._cache[h.K] = ForceSet(
+                h, self.options.mass, self.options.moi, L, self.brake_steps(h.tau)
+            )
+        return self._cache[h.K]
 
-    def _wrench_constant(self, nu0: Array, K: int, tau: float) -> Array:
-        """The constant part of the stacked linearised wrench rows: all f_x, then f_y, then
-        tau_z, of steps 1..K and the braking profile's A and A + C."""
-        m, inertia = self.options.mass, self.options.moi
-        vx0, vy0, w0 = (float(v) for v in nu0)
-        fx, fy, tz = np.zeros(K + 2), np.zeros(K + 2), np.zeros(K + 2)
-        # omega-bar J v-bar ~ w0 J v-bar + omega-bar J v0 - w0 J v0: the last term in every
-        # step and in A + C (at nu^K)
-        fx[:K], fy[:K] = m * w0 * vy0, -m * w0 * vx0
-        fx[K + 1], fy[K + 1] = m * w0 * vy0, -m * w0 * vx0
-        # step 1: u^1 = nu^1 - nu^0 and v-bar^1 = (nu^1 + nu^0) / 2 carry nu^0
-        fx[0] += m * (-vx0 / tau - w0 * vy0 / 2 - vy0 * w0 / 2)
-        fy[0] += m * (-vy0 / tau + w0 * vx0 / 2 + vx0 * w0 / 2)
-        tz[0] = -inertia * w0 / tau
-        return np.concatenate([fx, fy, tz])
+    def cones(self, h: Horizon) -> Sequence[Cone]:
+        """The period's cones (the small problems' set): ||F_i|| <= F_max for the
+        minimum-norm split of every step's wrench and of the braking profile's two (the ones
+        :meth:`satisfied` checks), omega x v linearised about the held velocity nu^0 (exact
+        at nu^0 held), one second-order cone per module and wrench; the trust regions of
+        :meth:`about`'s set, inactive. Not an inner set: Algorithm 1 solves :meth:`about`'s."""
+        return self._set(h).held(np.asarray(h.nu0, dtype=float), self.max_force)
 
-    def _pieces(self, h: Horizon) -> tuple[Any, ...]:
-        """What ``cones`` needs for horizon K: the matrices P0..P3 (dense, (2 N (K + 2), n)),
-        the minimum-norm map Q from the stacked wrench rows to every module's force, and the
-        row order of the cones (t, F_x, F_y per module and wrench)."""
-        K, N, S = h.K, h.N, h.K + 2
-        m, inertia, tau = self.options.mass, self.options.moi, h.tau
-        L = self.forces.lstsq  # (2N, 3)
-        Q = np.zeros((2 * N * S, 3 * S))
-        for k in range(S):
-            for j in range(3):
-                Q[2 * N * k : 2 * N * (k + 1), j * S + k] = L[:, j]
-        inc = h.increments().M.toarray()
-        nus = h.nus().M.toarray()
-        bar = nus - 0.5 * inc
-        last = nus[3 * (K - 1) : 3 * K]  # nu^K
-        brake = 1.0 / (self.brake_steps(tau) * tau)
-        zero = np.zeros((1, inc.shape[1]))
-
-        def rows(step: Array, a: Array, b: Array) -> Array:
-            """Stacked x-space rows: the K steps' ``step``, then ``a`` (A) and ``b`` (A + C)."""
-            return np.vstack([step, a, b])
-
-        sx, sy, sw = inc[0::3], inc[1::3], inc[2::3]
-        bx, by, bw = bar[0::3], bar[1::3], bar[2::3]
-        lx, ly, lw = last[0:1], last[1:2], last[2:3]
-        zk = np.zeros_like(bx)
-        ax, ay, aw = -m * brake * lx, -m * brake * ly, -inertia * brake * lw
-        P0 = Q @ np.vstack(
-            [
-                rows((m / tau) * sx, ax, ax),
-                rows((m / tau) * sy, ay, ay),
-                rows((inertia / tau) * sw, aw, aw),
-            ]
-        )
-        P1 = Q @ np.vstack(  # times omega^0
-            [rows(-m * by, zero, -m * ly), rows(m * bx, zero, m * lx), rows(zk, zero, zero)]
-        )
-        P2 = Q @ np.vstack(  # times v_y^0
-            [rows(-m * bw, zero, -m * lw), rows(zk, zero, zero), rows(zk, zero, zero)]
-        )
-        P3 = Q @ np.vstack(  # times v_x^0
-            [rows(zk, zero, zero), rows(m * bw, zero, m * lw), rows(zk, zero, zero)]
-        )
-        order = []
-        for cone in range(N * S):
-            order += [cone, N * S + 2 * cone, N * S + 2 * cone + 1]
-        return P0, P1, P2, P3, Q, order
+    def about(self, h: Horizon, nu_hat: Array) -> Sequence[Cone] | None:
+        """The inner set about a feasible iterate ``nu_hat`` (K, 3), in the pattern of
+        :meth:`cones`: every point has a split within F_max (1 - SET_TIGHTEN) (where the
+        iterate's own is within it) and the iterate is in it (docs/theory.md). Its split
+        F-hat: the certified split of the iterate's wrenches from the last one found, the
+        optimal split where that is over the limit."""
+        nu0 = np.asarray(h.nu0, dtype=float)
+        nu_hat = np.asarray(nu_hat, dtype=float)
+        limit = self.max_force * (1.0 - SET_TIGHTEN)
+        prev = np.vstack([nu0[None], nu_hat[:-1]])
+        traj = Trajectory(nu_hat, nu_hat - prev, np.zeros_like(nu_hat), self.positions, h.tau)
+        w = np.vstack([self.wrenches(traj), self.terminal_wrenches(nu_hat[-1], h.tau)])
+        hint = self._hint if self._hint is not None and self._hint.shape[0] == len(w) else None
+        split = self.forces.certified_split(w, hint, ANCHOR_POLISH * limit)
+        F, top = split.forces, split.max_force
+        over = np.flatnonzero(top > limit)
+        if over.size and np.all(np.isfinite(w[over])):
+            best = self.forces.optimal_split(w[over], F[over])
+            better = best.max_force < top[over]
+            F = F.copy()
+            F[over[better]] = best.forces[better]
+        if not np.all(np.isfinite(F)):
+            return None  # no split to anchor on: the period's cones stand
+        return self._set(h).inner(nu0, nu_hat, F, limit)

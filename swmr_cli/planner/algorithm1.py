@@ -19,7 +19,13 @@ from ..program.iteration import (
     iteration_matrix,
     relinearise,
 )
-from ..program.step import StepData, step_directions_rows, with_headings
+from ..program.step import (
+    StepData,
+    about_iterate,
+    iterate_hooks,
+    step_directions_rows,
+    with_headings,
+)
 from ..program.structure import Structure
 from ..status import NO_SOLVE, Outcome
 from ..terms import Array
@@ -251,6 +257,8 @@ class _Subproblems:
         self.model, self.structure, self.step, self.directions = model, structure, step, directions
         self.pending: Array | None = step.A_data  # A's values the backend does not have yet
         self.first_signs = np.ones(model.N)
+        self.hooks = iterate_hooks(model, structure)  # terms with a set about the iterate
+        self.held = step.A_data  # the values the backend has (with hooks: their base)
 
     def about(self, nu_hat: Array) -> tuple[Array | None, Array, Array]:
         """(A's values if they changed, else None; b; q) of the subproblem about ``nu_hat``."""
@@ -280,10 +288,17 @@ class _Subproblems:
             A_iter[s.step1_pos] = -step_directions_rows(model, s, heads)
         if A_iter is not None:
             self.pending = A_iter
+        if self.hooks:  # their cones about this iterate, on what the backend would have
+            A_now = (self.held if self.pending is None else self.pending).copy()
+            b = b.copy()
+            about_iterate(model, s, step, self.hooks, nu_hat, A_now, b)
+            self.pending = A_now
         return self.pending, b, q
 
     def sent(self) -> None:
         """The backend has A's values now."""
+        if self.pending is not None:
+            self.held = self.pending
         self.pending = None
 
 

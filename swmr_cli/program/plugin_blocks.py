@@ -180,19 +180,26 @@ def _check_invariance(model: Model, other: Horizon, blocks: list[list[Block]]) -
             )
 
 
-def term_blocks(model: Model, t: int, h: Horizon) -> list[Block]:
-    """Constraint term ``t``'s cones at ``h`` as COO blocks, checked (see :func:`_blocks`)."""
+def term_blocks(model: Model, t: int, h: Horizon, nu_hat: Array | None = None) -> list[Block]:
+    """Constraint term ``t``'s cones at ``h`` as COO blocks, checked (see :func:`_blocks`);
+    with ``nu_hat`` its :meth:`~swmr_cli.terms.ConstraintTerm.about` blocks (empty when it
+    returns None: its period's blocks stand)."""
     term = model.constraints[t]
     inputs = Inputs()
     mine = h.guarded(inputs)
+    mine_nu = None if nu_hat is None else inputs.give("nu_hat", nu_hat)
 
     def cones() -> list[Block] | str:
         try:
-            return _blocks(list(term.cones(mine)), h.n)
+            if mine_nu is None:
+                return _blocks(list(term.cones(mine)), h.n)
+            got = term.about(mine, mine_nu)
+            return [] if got is None else _blocks(list(got), h.n)
         except PluginError as err:  # what _blocks found wrong with the cones returned
             return err.message
 
-    blocks = plugin_call(cones, model._blamer("constraint", t), "cones()", inputs)
+    method = "cones()" if nu_hat is None else "about()"
+    blocks = plugin_call(cones, model._blamer("constraint", t), method, inputs)
     if isinstance(blocks, str):
         raise model.blame("constraint", t, blocks)
     for b in blocks:

@@ -11,8 +11,8 @@ from .. import motion
 from ..errors import PluginError
 from ..expressions import Horizon
 from ..model.build import Model
-from ..terms import Array
-from .plugin_blocks import cost_squares, term_blocks
+from ..terms import Array, ConstraintTerm
+from .plugin_blocks import Block, VaryingBlock, cost_squares, term_blocks
 from .structure import Matrix, Structure
 
 
@@ -62,6 +62,56 @@ def with_headings(model: Model, s: Structure, step: StepData, directions: Array)
     return replace(step, A_data=A_data)
 
 
+def _write(
+    model: Model,
+    s: Structure,
+    t: int,
+    metas: tuple[VaryingBlock, ...],
+    blocks: list[Block],
+    A_data: Array,
+    b: Array,
+) -> None:
+    """Term ``t``'s blocks written into A's values and b (in place), in its compiled pattern."""
+    if len(blocks) != len(metas):
+        raise model.blame("constraint", t, "changed its number of cone blocks")
+    for meta in metas:
+        blk = blocks[meta.index]
+        new = (meta.row0 + blk.rows) * s.n + blk.cols
+        at = np.minimum(np.searchsorted(meta.keys, new), meta.keys.size - 1)
+        if blk.b.size != meta.b_size or np.any(meta.keys[at] != new):
+            raise model.blame("constraint", t, "changed its sparsity between steps")
+        A_data[meta.positions] = 0.0  # entries this state leaves out are zeros
+        A_data[meta.positions[at]] = blk.vals
+        b[meta.row0 : meta.row0 + meta.b_size] = blk.b
+
+
+def iterate_hooks(model: Model, s: Structure) -> tuple[tuple[int, tuple[VaryingBlock, ...]], ...]:
+    """The time-varying constraint terms with an ``about`` hook (a set about the iterate) and
+    where their blocks live; empty for a model without one."""
+    return tuple(
+        (t, metas)
+        for t, metas in s.varying
+        if type(model.constraints[t]).about is not ConstraintTerm.about
+    )
+
+
+def about_iterate(
+    model: Model,
+    s: Structure,
+    step: StepData,
+    hooks: tuple[tuple[int, tuple[VaryingBlock, ...]], ...],
+    nu_hat: Array,
+    A_data: Array,
+    b: Array,
+) -> None:
+    """The ``hooks`` terms' blocks about the iterate ``nu_hat`` written into A's values and b
+    (in place); a term whose hook returns None keeps what is there (its period's blocks)."""
+    for t, metas in hooks:
+        blocks = term_blocks(model, t, step.horizon, nu_hat)
+        if blocks:
+            _write(model, s, t, metas, blocks, A_data, b)
+
+
 def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> StepData:
     """Numbers of one control period.
 
@@ -88,18 +138,7 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
     b[:3] = h.pose0 - ref[1]
     b[:3] += first
     for t, metas in s.varying:
-        blocks = term_blocks(model, t, h)
-        if len(blocks) != len(metas):
-            raise model.blame("constraint", t, "changed its number of cone blocks")
-        for meta in metas:
-            blk = blocks[meta.index]
-            new = (meta.row0 + blk.rows) * s.n + blk.cols
-            at = np.minimum(np.searchsorted(meta.keys, new), meta.keys.size - 1)
-            if blk.b.size != meta.b_size or np.any(meta.keys[at] != new):
-                raise model.blame("constraint", t, "changed its sparsity between steps")
-            A_data[meta.positions] = 0.0  # entries this state leaves out are zeros
-            A_data[meta.positions[at]] = blk.vals
-            b[meta.row0 : meta.row0 + meta.b_size] = blk.b
+        _write(model, s, t, metas, term_blocks(model, t, h), A_data, b)
     squares = cost_squares(model, h)
     if len(squares) != len(s.cost_matrices):
         raise PluginError("a cost term changed its number of squares between steps")
