@@ -31,9 +31,7 @@ def main() -> None:
     if args.iterations is not None:
         settings["max_iterations"] = args.iterations
     model = model.with_settings(**settings)
-    samples = swmr.resample(
-        swmr.read_reference(ROOT / "examples" / "paper_bezier.csv"), model.tau
-    )
+    samples = swmr.resample(swmr.read_reference(ROOT / "examples" / "paper_bezier.csv"), model.tau)
     sim = simulate(model, samples, start="reference")
     outcomes = collections.Counter(sim.status[1:])
     q, r = np.array([30.0, 30.0, 1.0]), np.array([0.3, 0.3, 0.3])
