@@ -479,3 +479,21 @@ def test_warm_start_from_a_previous_iterate() -> None:
             check_split(r, w, warm.forces, warm.max_force)
             assert np.median(warm.iterations) < np.median(cold.iterations)
             opt = warm
+
+
+def test_the_planners_lower_bound_is_below_the_smallest_max_force_and_tight_when_even() -> None:
+    """ForceModel.lower_bound (the dual point of the minimum-norm split, with which the
+    planner's check rejects a candidate before any Newton iteration) never exceeds the audit's
+    smallest max force, and equals it where the minimum-norm split loads every module alike."""
+    rng = np.random.default_rng(23)
+    for kind, r in random_layouts(rng, 12):
+        w = random_wrenches(rng, r, 40)
+        value = smallest_max_force(r, w).value
+        bound = ForceModel(r).lower_bound(w)
+        assert np.all(bound <= value * (1 + 1e-12)), kind
+        assert np.all(bound >= 0.0)
+    square = np.array([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]])
+    w = np.array([[120.0, -40.0, 0.0], [0.0, 0.0, 30.0]])  # pure force, pure torque
+    np.testing.assert_allclose(
+        ForceModel(square).lower_bound(w), smallest_max_force(square, w).value, rtol=1e-9
+    )

@@ -105,6 +105,15 @@ class ForceSet:
         scale = np.array([1.0 / self.c, 1.0 / self.c, self.c])
         self.trust = pts[:, [2, 0, 1]] * scale[[2, 0, 1], None]  # (K + 1, 3, n + 4)
         self.trust_scale = scale[[2, 0, 1]]
+        # the matrices' patterns, fixed (so each call fills values only): the trust regions'
+        # matrix is constant; the force rows' entries are those of any linearisation point
+        M = np.concatenate([np.zeros((K + 1, 1, n)), self.trust[:, :, :n]], axis=1)
+        self.trust_matrix = sp.csr_array(M.reshape(-1, n))
+        some = np.abs(self.R0) + np.abs(self.R1) + np.abs(self.R2) + np.abs(self.R3)
+        mask = np.vstack([np.zeros((N * S, n)), np.abs(Q) @ some[:, :n]])[self.order] > 0.0
+        pattern = sp.csr_array(mask.astype(float))
+        self.force_pattern = (pattern.indices.copy(), pattern.indptr.copy(), mask.shape)
+        self.force_at = np.flatnonzero(mask.ravel())
 
     def forces(self, points: Array) -> Array:
         """Every module force of every wrench as a map of e = (x, nu^0, 1), linearised about
@@ -127,13 +136,14 @@ class ForceSet:
         n, e = self.n, np.r_[nu0, 1.0]
         c = F[:, n:] @ e + offset
         rows = np.vstack([np.zeros((t.size, n)), F[:, :n]])[self.order]
-        force = Affine(sp.csr_array(rows), np.concatenate([t, c])[self.order])
+        indices, indptr, shape = self.force_pattern
+        values = rows.ravel()[self.force_at]
+        matrix = sp.csr_array((values, indices, indptr), shape=shape)
+        force = Affine(matrix, np.concatenate([t, c])[self.order])
         centre = np.concatenate([points[: self.K], points[-1:]])[:, [2, 0, 1]]
-        T = self.trust
-        tc = T[:, :, n:] @ e - centre * self.trust_scale  # (K + 1, 3)
-        M = np.concatenate([np.zeros((self.K + 1, 1, n)), T[:, :, :n]], axis=1)
+        tc = self.trust[:, :, n:] @ e - centre * self.trust_scale  # (K + 1, 3)
         b = np.concatenate([radii[:, None], tc], axis=1)
-        trust = Affine(sp.csr_array(M.reshape(-1, n)), b.ravel())
+        trust = Affine(self.trust_matrix, b.ravel())
         return [Cone("soc", force, 3), Cone("soc", trust, 4)]
 
     def held(self, nu0: Array, limit: float) -> list[Cone]:

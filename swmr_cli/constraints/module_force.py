@@ -131,6 +131,7 @@ class ModuleForce(ConstraintTerm):
         self.forces: ForceModel = force_model(np.array(positions, dtype=float))
         self.wheel_radius: float | None = None
         self._hint: Array | None = None  # the last split found, a warm start for the next
+        self._anchor: Array | None = None  # the split of the last inner set's iterate
         self._cache: dict[int, ForceSet] = {}
 
     # -- the limit ----------------------------------------------------------------------------
@@ -220,7 +221,9 @@ class ModuleForce(ConstraintTerm):
             return False
         limit = self.max_force * (1.0 - margin)
         w = np.vstack([self.wrenches(traj), self.terminal_wrenches(traj.nu[-1], traj.tau)])
-        hint = self._hint if self._hint is not None and self._hint.shape[0] == len(w) else None
+        if bool(np.any(self.forces.lower_bound(w) > limit)):
+            return False  # proven by a dual point: no split of that row is within the limit
+        hint = self._start(w)
         cheap = self.forces.certified_split(w, hint, limit)
         over = cheap.max_force > limit
         if not over.any():
@@ -236,6 +239,30 @@ class ModuleForce(ConstraintTerm):
         F[rows] = best.forces
         self._hint = F
         return True
+
+    def _start(self, w: Array) -> Array | None:
+        """The split to correct onto the wrenches ``w`` (K steps, then the braking profile's
+        two): per row the best of the last split the check found, the same shifted by one step
+        (the next period's warm start is the last plan shifted: its steps are that plan's
+        next ones), and the inner set's anchor split (whose correction is the inner set's own
+        split, within the limit at every point of the set: docs/theory.md)."""
+        S = len(w)
+        last = self._hint if self._hint is not None and self._hint.shape[0] == S else None
+        hints = [F for F in (last, self._anchor) if F is not None and F.shape[0] == S]
+        if last is not None and S > 3:
+            shifted = last.copy()
+            shifted[: S - 3] = last[1 : S - 2]
+            hints.append(shifted)
+        if len(hints) < 2:
+            return hints[0] if hints else None
+        best = self.forces.corrected(w, hints[0])
+        top = np.max(np.hypot(best[..., 0], best[..., 1]), axis=1)
+        for F in hints[1:]:
+            fixed = self.forces.corrected(w, F)
+            size = np.max(np.hypot(fixed[..., 0], fixed[..., 1]), axis=1)
+            better = size < top
+            best[better], top[better] = fixed[better], size[better]
+        return best
 
     def evaluate(self, traj: Trajectory) -> Sequence[Evaluation]:
         F, _ = self.split(traj)
@@ -275,8 +302,7 @@ class ModuleForce(ConstraintTerm):
         prev = np.vstack([nu0[None], nu_hat[:-1]])
         traj = Trajectory(nu_hat, nu_hat - prev, np.zeros_like(nu_hat), self.positions, h.tau)
         w = np.vstack([self.wrenches(traj), self.terminal_wrenches(nu_hat[-1], h.tau)])
-        hint = self._hint if self._hint is not None and self._hint.shape[0] == len(w) else None
-        split = self.forces.certified_split(w, hint, ANCHOR_POLISH * limit)
+        split = self.forces.certified_split(w, self._start(w), ANCHOR_POLISH * limit)
         F, top = split.forces, split.max_force
         over = np.flatnonzero(top > limit)
         if over.size and np.all(np.isfinite(w[over])):
@@ -286,4 +312,5 @@ class ModuleForce(ConstraintTerm):
             F[over[better]] = best.forces[better]
         if not np.all(np.isfinite(F)):
             return None  # no split to anchor on: the period's cones stand
+        self._anchor = F
         return self._set(h).inner(nu0, nu_hat, F, limit)

@@ -158,6 +158,19 @@ class ForceModel:
         rectangle their max is up to about 25 % above it)."""
         return np.asarray(wrench @ self.lstsq.T).reshape(-1, self.N, 2)
 
+    def lower_bound(self, wrench: Array) -> Array:
+        """A lower bound on the smallest max module force of wrenches (K, 3), shape (K,) [N]:
+        the dual point z = (M M')^-1 w of the minimum-norm split F0 = M' z (weak duality:
+        z'w = sum_i (M_i' z)'F_i <= max_i ||F_i|| sum_i ||M_i' z|| for every split F), so
+        sum_i ||F0_i||^2 / sum_i ||F0_i||; exact where the minimum-norm split loads every
+        module alike. Rounded down by 1e-12 relative, so that it never rejects a wrench that
+        rounding alone puts over a limit."""
+        F0 = self.minimum_norm(_wrenches(wrench))
+        size = np.hypot(F0[..., 0], F0[..., 1])
+        total = size.sum(axis=1)
+        bound = (size * size).sum(axis=1) / np.where(total > 0.0, total, 1.0)
+        return np.asarray(bound * (1.0 - 1e-12))
+
     def corrected(self, wrench: Array, forces: Array) -> Array:
         """Forces (K, N, 2) [N] plus the minimum-norm correction onto M F = w (wrenches (K, 3)
         [N, N, N m]): the smallest change of the forces that makes them make the wrench."""
