@@ -230,6 +230,7 @@ FAKE_MODULES = {
 }
 FAKE_CONSTRAINTS = [
     "aaa_first",
+    "bad_about",
     "bad_cones",
     "broken_import",
     "explodes",
@@ -237,6 +238,7 @@ FAKE_CONSTRAINTS = [
     "fake_speed",
     "liar",
     "not_a_term",
+    "writes_its_iterate",
 ]
 
 

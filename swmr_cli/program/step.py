@@ -105,11 +105,16 @@ def about_iterate(
     b: Array,
 ) -> None:
     """The ``hooks`` terms' blocks about the iterate ``nu_hat`` written into A's values and b
-    (in place); a term whose hook returns None keeps what is there (its period's blocks)."""
+    (in place); a term whose hook returns None gets its period's blocks (``step``'s)."""
     for t, metas in hooks:
         blocks = term_blocks(model, t, step.horizon, nu_hat)
         if blocks:
             _write(model, s, t, metas, blocks, A_data, b)
+            continue
+        for meta in metas:  # A_data may hold an earlier iteration's blocks
+            A_data[meta.positions] = step.A_data[meta.positions]
+            rows = slice(meta.row0, meta.row0 + meta.b_size)
+            b[rows] = step.b[rows]
 
 
 def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> StepData:
