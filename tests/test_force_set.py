@@ -10,6 +10,7 @@ The wrenches are computed here from the documented discretisation (tests/test_mo
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -128,3 +129,55 @@ def test_the_proofs_split_makes_the_wrench_within_the_limit(seed: int) -> None:
         size = np.hypot(F.reshape(-1, 2)[:, 0], F.reshape(-1, 2)[:, 1])
         assert size.max() <= limit * (1 + 1e-12), (size.max(), limit)
         assert math.isfinite(size.max())
+
+
+def test_a_hook_that_returns_none_gets_its_periods_blocks_back(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Algorithm 1 writes the hook's blocks over the period's every iteration; in an iteration
+    whose hook returns None the subproblem has the period's blocks (cones(h)), not the last
+    iteration's set."""
+    from swmr_cli.model.build import build_model
+    from swmr_cli.model.config import parse_config
+    from swmr_cli.planner import algorithm1
+    from swmr_cli.planner.stateful import Planner
+
+    from .test_module_force import GOOD, SQUARE, layout, reference
+
+    inner = ModuleForce.about
+    said: list[bool] = []
+
+    def sometimes(self: ModuleForce, h: Horizon, nu_hat: np.ndarray) -> list[Cone] | None:
+        said.append(len(said) % 2 == 1)  # every second call: None
+        return None if said[-1] else list(inner(self, h, nu_hat) or [])
+
+    seen: list[tuple[bool, bool]] = []
+    about = algorithm1._Subproblems.about
+
+    def recorded(self: algorithm1._Subproblems, nu_hat: np.ndarray) -> Any:
+        out = about(self, nu_hat)
+        A_data, b, _q = out
+        ((_t, metas),) = self.hooks
+        same = all(
+            np.array_equal(A_data[m.positions], self.step.A_data[m.positions])
+            and np.array_equal(
+                b[m.row0 : m.row0 + m.b_size], self.step.b[m.row0 : m.row0 + m.b_size]
+            )
+            for m in metas
+        )
+        seen.append((said[-1], same))
+        return out
+
+    monkeypatch.setattr(ModuleForce, "about", sometimes)
+    monkeypatch.setattr(algorithm1._Subproblems, "about", recorded)
+    # first_order: A is sent once per period (an exact prediction rebuilds it every iteration)
+    config = layout(SQUARE, GOOD, max_iterations=4, prediction="first_order")
+    model = build_model(parse_config(config, "t"))
+    planner = Planner(model)
+    ref = reference(np.random.default_rng(3), 30)
+    pose = np.zeros(3)
+    for k in range(12):
+        planner.step(pose, ref[k : k + model.K + 1])
+    assert any(none for none, _ in seen) and any(not none for none, _ in seen)
+    assert all(same for none, same in seen if none)
+    assert not any(same for none, same in seen if not none)
