@@ -294,8 +294,8 @@ class ModuleForce(ConstraintTerm):
         """The inner set about a feasible iterate ``nu_hat`` (K, 3), in the pattern of
         :meth:`cones`: every point has a split within F_max (1 - SET_TIGHTEN) (where the
         iterate's own is within it) and the iterate is in it (docs/theory.md). Its split
-        F-hat: the certified split of the iterate's wrenches from the last one found, the
-        optimal split where that is over the limit."""
+        F-hat: the certified split of the iterate's wrenches from :meth:`_start`'s, polished
+        above ANCHOR_POLISH of the limit, the optimal split where that is over the limit."""
         nu0 = np.asarray(h.nu0, dtype=float)
         nu_hat = np.asarray(nu_hat, dtype=float)
         limit = self.max_force * (1.0 - SET_TIGHTEN)
