@@ -12,8 +12,9 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from ..model.build import Model, layout_options
+from ..model.build import Model
 from ..model.config import Config
+from ..model.loading import layout_options
 
 #: One step of a path: a table key or a list index.
 Segment = str | int
