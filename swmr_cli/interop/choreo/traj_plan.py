@@ -129,32 +129,8 @@ def load_traj_plan(path: str | Path, model: Model, initial_angles: Array | None 
     """
     traj = read_traj(path, PlanError)
     state = sample_at(traj, grid(traj, model.tau, PlanError), own_samples=True)
-    t, psi = state[:, 0], state[:, 3]
-    c, s = np.cos(psi), np.sin(psi)
-    vx = c * state[:, 4] + s * state[:, 5]
-    vy = -s * state[:, 4] + c * state[:, 5]
-    om = state[:, 6]
-    d = np.asarray(model.positions, dtype=float)
-    zx = vx[:, None] - om[:, None] * d[None, :, 1]
-    zy = vy[:, None] + om[:, None] * d[None, :, 0]
-    angles = _angles(np.stack([zx, zy], axis=2), initial_angles)
-    cols: dict[str, Array] = {
-        "k": np.arange(t.size, dtype=float),
-        "t": t,
-        "x": state[:, 1],
-        "y": state[:, 2],
-        "psi": psi,
-        "vx": vx,
-        "vy": vy,
-        "omega": om,
-    }
-    for n, name in enumerate(model.wheel_names):
-        cols[wheel_column(name, "angle")] = angles[:, n]
-    start = (
-        "from --initial-angles"
-        if initial_angles is not None
-        else "at t = 0 from each wheel's first moving sample"
-    )
+    cols, angles, start = plan_columns(state, model, initial_angles)
+    t = cols["t"]
     notes = [
         f"{Path(path).name}: {traj.samples.shape[0]} Choreo samples read every tau = "
         f"{model.tau:g} s as ChoreoLib's sample_at interpolates them, a sample itself at its "
@@ -199,3 +175,41 @@ def _own_samples(traj: ChoreoTrajectory, model: Model) -> dict[str, Array]:
             fy[:, modules[name]] = -s * gx + c * gy
         out["fx"], out["fy"] = fx, fy
     return out
+
+
+def plan_columns(
+    state: Array, model: Model, initial_angles: Array | None
+) -> tuple[dict[str, Array], Array, str]:
+    """A sampled trajectory's plan columns, as ``swmr check`` reads a plan: ``state`` rows are
+    (t [s], x, y [m], psi [rad], vx, vy [m/s] in the field frame, omega [rad/s]); the velocity
+    is rotated into the chassis frame by the sampled heading, and the wheel angles follow the
+    audit's rule from ``initial_angles`` or each wheel's first moving sample. Also returns
+    the angles [rad] (rows, wheels) and where they start, for the notes (Choreo's and
+    PathPlanner's plans alike)."""
+    t, psi = state[:, 0], state[:, 3]
+    c, s = np.cos(psi), np.sin(psi)
+    vx = c * state[:, 4] + s * state[:, 5]
+    vy = -s * state[:, 4] + c * state[:, 5]
+    om = state[:, 6]
+    d = np.asarray(model.positions, dtype=float)
+    zx = vx[:, None] - om[:, None] * d[None, :, 1]
+    zy = vy[:, None] + om[:, None] * d[None, :, 0]
+    angles = _angles(np.stack([zx, zy], axis=2), initial_angles)
+    cols: dict[str, Array] = {
+        "k": np.arange(t.size, dtype=float),
+        "t": t,
+        "x": state[:, 1],
+        "y": state[:, 2],
+        "psi": psi,
+        "vx": vx,
+        "vy": vy,
+        "omega": om,
+    }
+    for n, name in enumerate(model.wheel_names):
+        cols[wheel_column(name, "angle")] = angles[:, n]
+    start = (
+        "from --initial-angles"
+        if initial_angles is not None
+        else "at t = 0 from each wheel's first moving sample"
+    )
+    return cols, angles, start

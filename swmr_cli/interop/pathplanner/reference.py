@@ -11,9 +11,8 @@ import numpy as np
 from ...audit.planfile import PlanData
 from ...errors import PlanError, ReferenceFileError
 from ...model.build import Model
-from ...planformat import wheel_column
 from ...terms import Array
-from ..choreo.traj_plan import _angles, _steering_notes
+from ..choreo.traj_plan import _steering_notes, plan_columns
 from .trajectory import IdealTrajectory, ideal_trajectory
 
 
@@ -75,32 +74,8 @@ def load_path_plan(
     """
     ideal = ideal_trajectory(path, settings, model.tau, PlanError)
     state = ideal.samples
-    t, psi = state[:, 0], state[:, 3]
-    c, s = np.cos(psi), np.sin(psi)
-    vx = c * state[:, 4] + s * state[:, 5]
-    vy = -s * state[:, 4] + c * state[:, 5]
-    om = state[:, 6]
-    d = np.asarray(model.positions, dtype=float)
-    zx = vx[:, None] - om[:, None] * d[None, :, 1]
-    zy = vy[:, None] + om[:, None] * d[None, :, 0]
-    angles = _angles(np.stack([zx, zy], axis=2), initial_angles)
-    cols: dict[str, Array] = {
-        "k": np.arange(t.size, dtype=float),
-        "t": t,
-        "x": state[:, 1],
-        "y": state[:, 2],
-        "psi": psi,
-        "vx": vx,
-        "vy": vy,
-        "omega": om,
-    }
-    for n, name in enumerate(model.wheel_names):
-        cols[wheel_column(name, "angle")] = angles[:, n]
-    start = (
-        "from --initial-angles"
-        if initial_angles is not None
-        else "at t = 0 from each wheel's first moving sample"
-    )
+    cols, angles, start = plan_columns(state, model, initial_angles)
+    t = cols["t"]
     notes = [
         f"{Path(path).name}: PathPlannerLib's ideal trajectory for the robot of "
         f"{settings} ({ideal.states} states, {ideal.duration:.6g} s) read every tau = "
