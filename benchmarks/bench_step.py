@@ -1,4 +1,4 @@
-"""Time the planner step on the paper scenario: medians, share outside Clarabel, growth in K, N.
+"""Time the planner step on the paper scenario: medians, share outside the solver, growth in K, N.
 
 Run: python benchmarks/bench_step.py [--repeats 5]
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import swmr_cli.planner.stateful as planner_mod
-from swmr_cli.backends import Backend, SolverOptions
+from swmr_cli.backends import Backend, SolverOptions, default_backend
 from swmr_cli.closed_loop import Simulation, simulate
 from swmr_cli.model.build import Model, build_model
 from swmr_cli.model.config import load_config, parse_config
@@ -76,7 +76,7 @@ class Figures:
 
     @property
     def outside(self) -> float:
-        """Median over steps of the share of the step spent outside Clarabel."""
+        """Median over steps of the share of the step spent outside the solver."""
         a, b = np.concatenate(self.step), np.concatenate(self.solver)
         return float(np.median((a - b) / a))
 
@@ -102,7 +102,7 @@ def measure(runs: dict[str, Callable[[], Simulation]], rounds: int) -> dict[str,
 
 
 def rebuilt(model: Model, samples: np.ndarray) -> Simulation:
-    """Baseline: the same subproblems with Clarabel set up again for every solve."""
+    """Baseline: the same subproblems with the solver set up again for every solve."""
     original = planner_mod.SubproblemSolver
 
     def fresh(s: Structure, backend: Backend, options: SolverOptions) -> SubproblemSolver:
@@ -113,6 +113,10 @@ def rebuilt(model: Model, samples: np.ndarray) -> Simulation:
         return simulate(model, samples, "reference")
     finally:
         setattr(planner_mod, "SubproblemSolver", original)  # noqa: B010
+
+
+#: The solver the planner uses by default here (the compiled one when it was built).
+SOLVER = default_backend().name
 
 
 def main() -> None:
@@ -147,12 +151,12 @@ def main() -> None:
     ):
         f = paper[name]
         print(
-            f"{label}, 1 iteration: median step {f.median_step:.3f} ms, Clarabel "
-            f"{f.median_solver:.3f} ms, outside Clarabel {100 * f.outside:.1f}%"
+            f"{label}, 1 iteration: median step {f.median_step:.3f} ms, {SOLVER} "
+            f"{f.median_solver:.3f} ms, outside {SOLVER} {100 * f.outside:.1f}%"
         )
     print(
         f"paper scenario, 1 iteration: median step {f1.median_step:.3f} ms, "
-        f"Clarabel {f1.median_solver:.3f} ms, outside Clarabel {100 * f1.outside:.1f}% "
+        f"{SOLVER} {f1.median_solver:.3f} ms, outside {SOLVER} {100 * f1.outside:.1f}% "
         f"(median per step), {f1.mean_ipm:.2f} interior-point iterations per step"
     )
     print(
@@ -161,7 +165,7 @@ def main() -> None:
     )
     print(
         f"paper scenario, 3 iterations: median step {f3.median_step:.3f} ms, "
-        f"Clarabel {f3.median_solver:.3f} ms"
+        f"{SOLVER} {f3.median_solver:.3f} ms"
     )
 
     horizons = (6, 12, 25, 50)
@@ -171,16 +175,16 @@ def main() -> None:
         max(1, args.repeats // 2),
     )
     print("\ngrowth in K (N = 4, 1 iteration)")
-    print("  the last ratio divides out Clarabel's interior-point iteration count")
+    print("  the last ratio divides out the solver's interior-point iteration count")
     g6 = growth["6"]
     for K in horizons:
         g = growth[str(K)]
         per_step = (g.median_step / K) / (g6.median_step / 6)
         per_ipm = (g.median_solver / K / g.mean_ipm) / (g6.median_solver / 6 / g6.mean_ipm)
         print(
-            f"  K = {K:3d}: step {g.median_step:7.3f} ms  Clarabel {g.median_solver:7.3f} ms  "
+            f"  K = {K:3d}: step {g.median_step:7.3f} ms  {SOLVER} {g.median_solver:7.3f} ms  "
             f"IPM iterations {g.mean_ipm:5.2f}  step/K vs K=6: {per_step:.2f}  "
-            f"Clarabel/K per IPM iteration vs K=6: {per_ipm:.2f}"
+            f"{SOLVER}/K per IPM iteration vs K=6: {per_ipm:.2f}"
         )
 
     counts = (3, 4, 6, 8)
@@ -194,7 +198,7 @@ def main() -> None:
     for N in counts:
         g = growth[str(N)]
         print(
-            f"  N = {N}: step {g.median_step:7.3f} ms  Clarabel {g.median_solver:7.3f} ms  "
+            f"  N = {N}: step {g.median_step:7.3f} ms  {SOLVER} {g.median_solver:7.3f} ms  "
             f"step/N vs N=3: {(g.median_step / N) / (g3.median_step / 3):.2f}"
         )
 
