@@ -178,6 +178,9 @@ class FakeClock:
         self.now += self.tick
         return self.now
 
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+
 
 class SlowBackend:
     """A backend whose every solve takes ``cost`` seconds of the fake clock, cut at its time

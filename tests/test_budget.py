@@ -159,7 +159,9 @@ def test_a_small_problem_cut_by_the_budget_is_a_budget_cut(
 ) -> None:
     """At rest the drive-off's small problem is cut by a 1 ms budget (each solve needs 5 ms)
     and answers garbage or nothing: the period is ``rest:time_budget:no_solve``, unsolved,
-    never ``solver_failed:bad_answer``; the robot stays at rest (feasibly)."""
+    never ``solver_failed:bad_answer``. The solver-free stand-in drives off: the best held
+    motion scaled down into the wheel-speed cap, which the command meets. The next start
+    from rest does not even start the small problem (it would not end in time)."""
     clock = fake_clock(monkeypatch)
     backend = _GarbageWhenCut(clock, cost=5e-3, point=point)
     # a reference ten times as fast as the wheel-speed cap: the best held motion breaks it,
@@ -169,10 +171,21 @@ def test_a_small_problem_cut_by_the_budget_is_a_budget_cut(
     planner = swmr.Planner(model, backend=backend)  # type: ignore[arg-type]
     res = planner.step(ref[0, 1:4], swmr.window(ref, 0, model.K))
     status = Status.parse(res.status)
-    assert backend.cuts >= 1
+    assert backend.cuts == 1
     assert str(status) == "rest:time_budget:no_solve", res.status
     assert status.unsolved and not status.failed and status.failure is None
-    assert np.all(res.command == 0.0)
+    v = res.command
+    assert v[0] > 0.0 and v[1] == 0.0 and v[2] == 0.0  # along the reference
+    assert max(abs(mod.speed) for mod in res.modules) <= 1.0  # within the cap
+    import swmr_cli.planner.starts.held as held
+
+    built: list[int] = []
+    real = held.small_program_data
+    monkeypatch.setattr(held, "small_program_data", lambda *a: built.append(1) or real(*a))
+    planner.reset()
+    res = planner.step(ref[0, 1:4], swmr.window(ref, 0, model.K))
+    assert built == []  # what one cost (the whole budget) does not fit: none is built
+    assert Status.parse(res.status).first.value == "rest" and res.command[0] > 0.0
 
 
 def test_a_solve_cut_before_its_first_point_is_no_solve(
@@ -246,8 +259,8 @@ def _with_wheel_speed(model: Model, cap: float) -> Model:
 
 def test_warm_up_measures_the_floor_and_keeps_the_session(imoro: Model) -> None:
     """warm_up() measures the step with its solves and without one (positive, finite), sets
-    the planner's floor, warns only when the budget is below it, and leaves the solver
-    session set up, so the first real step sets nothing up."""
+    the planner's floor and what a small problem costs, warns only when the budget is below
+    the floor, and leaves the solver session set up, so the first real step sets nothing up."""
     setups = {"n": 0}
     from swmr_cli.backends import default_backend
 
@@ -263,7 +276,11 @@ def test_warm_up_measures_the_floor_and_keeps_the_session(imoro: Model) -> None:
     planner = swmr.Planner(imoro.with_settings(time_budget_ms=1e6), backend=Counting())  # type: ignore[arg-type]
     warmed = planner.warm_up()
     assert 0.0 < warmed.floor_ms < 1e6 and warmed.step_ms > 0.0 and warmed.warning is None
-    assert planner._budget.floor_s == pytest.approx(1e-3 * warmed.floor_ms)
+    # the floor reported is the largest of driving off, turning and moving; the planner keeps
+    # the moving one (whether a robot at rest may drive off), and what a small problem costs
+    floor_s, small_s = planner._budget.floor_s, planner._budget.small_s
+    assert floor_s is not None and 0.0 < 1e3 * floor_s <= warmed.floor_ms
+    assert small_s is not None and small_s > 0.0
     before = setups["n"]
     assert before >= 1
     ref = resample(paper_bezier(), imoro.tau)

@@ -9,13 +9,18 @@ checks; what it cuts is the solving. Two things must then not go unnoticed:
   (``brake:budget_brake``);
 - a budget below the step's floor (the step without a solve): no period can solve, so a
   robot at rest does not drive off (``rest:time_budget:floor``), and the warm-up says so.
+
+The first-iterate strategies' small problems are not started when what they cost of late
+(:attr:`BudgetState.small_s`) would take the step past its deadline: the solver-free
+candidates stand in (see :func:`.starts.held.held_motion`), so a budget below one solve
+still gives a command within the budget plus the floor.
 """
 
 from __future__ import annotations
 
 import math
 
-from .session import running_estimate
+from .session import running_estimate, too_late
 
 #: Time without a solve after which a moving robot brakes [s] (converted to periods with each
 #: layout's tau, at least one period).
@@ -44,9 +49,20 @@ class BudgetState:
         self.limit = brake_after(tau)
         #: Consecutive periods without a solve.
         self.unsolved = 0
-        #: The step without a solve, as measured at warm-up and updated by each period that
-        #: had none (:func:`~.session.running_estimate`) [s]; None until measured.
+        #: The moving periods' step without a solve, as measured at warm-up and updated by
+        #: each moving period (:func:`~.session.running_estimate`) [s]; None until measured.
+        #: It decides whether a robot at rest may drive off (the start from rest costs more,
+        #: but only once).
         self.floor_s: float | None = None
+        #: What one small problem of the first-iterate strategies costs (building it and
+        #: solving it), a running estimate [s]; None until one was solved.
+        self.small_s: float | None = None
+        #: The robot braked for want of a solve and has not solved since: a start from rest
+        #: does not drive off on a solver-free stand-in (it would only brake again).
+        self.stalled = False
+        #: What the budget brake (its checked ramps) cost of late [s]: kept free of
+        #: Algorithm 1 in a period that may end with it.
+        self.brake_s = 0.0
 
     def floor_over(self, budget_ms: float | None) -> bool:
         """The known floor exceeds ``budget_ms`` [ms] (False without a budget or a floor)."""
@@ -57,12 +73,31 @@ class BudgetState:
         to brake (see :data:`BRAKE_AFTER_S`)."""
         return self.unsolved >= self.limit
 
+    def reserve(self) -> float:
+        """Time to keep after Algorithm 1 for the brake [s]: its recent cost when this period,
+        left without a solve, would end a run long enough to brake; else 0."""
+        return self.brake_s if self.unsolved + 1 >= self.limit else 0.0
+
+    def sample_brake(self, elapsed_s: float) -> None:
+        """The budget brake took ``elapsed_s`` [s]."""
+        self.brake_s = running_estimate(self.brake_s, elapsed_s) if self.brake_s else elapsed_s
+
     def count(self, unsolved: bool) -> None:
-        """Count a period: one without a solve lengthens the run, one with a solve ends it."""
+        """Count a period: a moving one without a solve lengthens the run, any other ends it."""
         self.unsolved = self.unsolved + 1 if unsolved else 0
 
+    def small_fits(self, deadline: float | None) -> bool:
+        """A small problem started now would end before ``deadline`` (a ``perf_counter``
+        value), going by what one cost of late (always without a deadline or an estimate)."""
+        return not too_late(deadline, self.small_s or 0.0)
+
+    def sample_small(self, elapsed_s: float) -> None:
+        """A small problem took ``elapsed_s`` [s] to build and solve."""
+        cost = self.small_s
+        self.small_s = elapsed_s if cost is None else running_estimate(cost, elapsed_s)
+
     def sample_floor(self, elapsed_s: float) -> None:
-        """A period without a solve took ``elapsed_s`` [s]: it is a sample of the floor."""
+        """A moving period took ``elapsed_s`` [s] besides its solves: a sample of the floor."""
         floor = self.floor_s
         self.floor_s = elapsed_s if floor is None else running_estimate(floor, elapsed_s)
 
@@ -79,10 +114,12 @@ def budget_warning(budget_ms: float | None, floor_ms: float, step_ms: float) -> 
         return None
     return (
         f"the time budget of {budget_ms:g} ms is below this machine's floor of "
-        f"{floor_ms:.3g} ms (the step without a solve, measured at warm-up): no period can "
-        "solve, a moving robot brakes and one at rest does not drive off; raise the budget "
-        f"([planner] time_budget_ms, swmr serve --budget-ms) above {floor_ms:.3g} ms (a step "
-        f"with its solves took {step_ms:.3g} ms here), or plan on a faster or less busy computer"
+        f"{floor_ms:.3g} ms (the step without a solve, measured at warm-up): periods that "
+        "reach it cannot solve and take up to the budget plus the floor, a moving robot "
+        "brakes and one at rest does not drive off while moving periods cannot solve; raise "
+        f"the budget ([planner] time_budget_ms, swmr serve --budget-ms) above "
+        f"{floor_ms:.3g} ms (a step with its solves took {step_ms:.3g} ms here), or plan on a "
+        "faster or less busy computer"
     )
 
 

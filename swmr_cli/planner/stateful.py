@@ -14,7 +14,7 @@ from ..kinematics import next_angles, signed_speeds
 from ..model.build import Model
 from ..program.iteration import cost_value, decision_vector
 from ..program.structure import Structure, build_structure, horizon_for
-from ..status import NO_SOLVE, First, Outcome, Status, status
+from ..status import FLOOR, NO_SOLVE, First, Outcome, Status, status
 from ..terms import Array
 from .algorithm1 import IterationRecord, Solution, algorithm1
 from .budget import BudgetState, BudgetWarning, budget_warning
@@ -24,8 +24,12 @@ from .session import SubproblemSolver, running_estimate, subproblem_options
 from .starts import first_iterate
 from .starts.moving import budget_brake
 from .starts.period import Period
+from .starts.rest import warm_small
 from .states import VELOCITY_BOUNDS, _vector, check_window, continued_yaw
 from .wheel_state import WheelState
+
+#: The pause before each of :meth:`Planner.warm_up`'s made-up runs [s] (half of a 100 Hz period).
+WARM_UP_PAUSE_S = 0.005
 
 
 class Planner:
@@ -81,10 +85,12 @@ class Planner:
 
         A real-time program calls it after construction, before its loop, so that the first
         real step costs about what later ones do (Python and numpy fill their caches on first
-        use, the solver sets up its session). It measures the step with its solves and the
-        step without one (the floor: no time left for any subproblem, from rest and moving);
+        use, the solver sets up its session, a small problem of the start from rest is
+        solved once). It measures the step with its solves and the step without one (the
+        floor: no time left for any subproblem, driving off, turning in place and moving);
         when the layout's ``time_budget_ms`` is below the floor it warns once
-        (:class:`BudgetWarning`) and the planner keeps a robot at rest from driving off.
+        (:class:`BudgetWarning`). While the moving periods' floor is over the budget the
+        planner keeps a robot at rest from driving off.
 
         The solver session is kept: with the compiled backend its answers depend only on the
         numbers sent, so the plans are those of a planner that never warmed up; Clarabel's
@@ -100,28 +106,51 @@ class Planner:
         try:
             self._mode = "free"
             moving = self._made_up_run(4)[1:]
-            # the floor, at rest and moving: the least of 3 and of 4 samples (a busy machine
-            # only ever adds time, and one preempted sample must not read as the floor)
+            self._warm_small()
+            # the floor, driving off, turning in place (toward a motion sideways) and moving:
+            # the least of 3, 3 and 4 samples (a busy machine only ever adds time, and one
+            # preempted sample must not read as the floor)
             self._mode = "none_left"
             at_rest = [self._made_up_run(1)[0] for _ in range(3)]
-            floors = [min(at_rest), min(self._made_up_run(5)[1:])]
+            turning = [self._made_up_run(1, sideways=True)[0] for _ in range(3)]
+            floors = [min(at_rest), min(turning), min(self._made_up_run(5)[1:])]
         finally:
             self._mode = None
             self._restart(*self._start, new_session=False)
         floor = max(floors)
-        self._budget.floor_s = 1e-3 * floor
+        # whether a robot at rest may drive off is the moving periods' floor (see _period)
+        self._budget.floor_s = 1e-3 * floors[-1]
         step_ms = float(np.median(moving))
         warning = budget_warning(m.time_budget_ms, floor, step_ms)
         if warning is not None:
             warnings.warn(warning, BudgetWarning, stacklevel=2)
         return WarmUp(floor, step_ms, warning)
 
-    def _made_up_run(self, steps: int) -> list[float]:
-        """``steps`` steps from rest along a made-up motion (0.5 m/s forward): their times [ms]."""
+    def _made_up_ahead(self, sideways: bool = False) -> Array:
+        """A made-up reference window from the origin: 0.5 m/s forward (or to the left)."""
         m = self.model
         ahead = np.zeros((m.K + 1, 3))
-        ahead[:, 0] = np.linspace(0.0, 0.5 * m.K * m.tau, m.K + 1)
+        ahead[:, 1 if sideways else 0] = np.linspace(0.0, 0.5 * m.K * m.tau, m.K + 1)
+        return ahead
+
+    def _warm_small(self) -> None:
+        """Solve a small problem of the start from rest once (the made-up motion's), so that
+        its code paths are warm and the budget knows what one costs here."""
+        m = self.model
         self._restart(np.zeros(3), np.zeros(m.N), new_session=False)
+        warm_small(self._period(np.zeros(3), self._made_up_ahead(), None))
+
+    def _made_up_run(self, steps: int, sideways: bool = False) -> list[float]:
+        """``steps`` steps from rest along a made-up motion (0.5 m/s forward, or to the left,
+        where the wheels turn first): their times [ms].
+
+        Each run starts after a pause of :data:`WARM_UP_PAUSE_S`, as a paced control loop's
+        steps do: a step after a pause costs more than one straight after another (the
+        caches went cold; 20-30 % more here), and the floor is what the loop will see."""
+        m = self.model
+        ahead = self._made_up_ahead(sideways)
+        self._restart(np.zeros(3), np.zeros(m.N), new_session=False)
+        time.sleep(WARM_UP_PAUSE_S)
         pose = np.zeros(3)
         times = []
         for _ in range(steps):
@@ -157,6 +186,7 @@ class Planner:
         self._tail_s = 0.0  # recent time from Algorithm 1's end to the step's [s]
         self._checked_ahead = 0  # checked steps of the last plan after its command
         self._budget.unsolved = 0
+        self._budget.stalled = False
         if new_session and hasattr(self, "_structure"):  # a reset replays a fresh start
             self._solver = self._new_solver()
 
@@ -275,22 +305,22 @@ class Planner:
     ) -> StepResult:
         """The step once its inputs are checked: first iterate, Algorithm 1, pricing, commit."""
         m = self.model
-        s = self._state
-        h = horizon_for(m, s.nu0, pose, reference, s.turn_rates())
-        floor_over = self._mode is None and self._budget.floor_over(m.time_budget_ms)
-        p = Period(m, self._structure, h, s, pose, reference, deadline, self.backend, floor_over)
+        p = self._period(pose, reference, deadline)
+        s_moving = bool(self._state.moving.any())
         start = first_iterate(p)
         if start.final is not None:
             text = status(start.first, start.final, start.detail)
             result = self._finish(start.plan, None, text, t0, start.angles)
             self._budget.count(False)  # at rest, or stopped: nothing coasts
-            if deadline is not None and self._mode is None:  # the floor: all but the solves
+            # kept at rest by the floor: its step (the stop's check) samples the floor, so
+            # that the estimate falls again when the machine recovers
+            if deadline is not None and self._mode is None and start.detail == FLOOR:
                 self._budget.sample_floor(1e-3 * result.solve_ms - p.solver_s)
             return result
         assert start.step is not None and start.directions is not None
         before = time.perf_counter()
         # what follows Algorithm 1 (the reversal and stop pricing, the commit) counts too
-        until = None if deadline is None else deadline - 1.5 * self._tail_s
+        until = None if deadline is None else deadline - 1.5 * self._tail_s - self._budget.reserve()
         solution = algorithm1(
             m,
             self._structure,
@@ -311,18 +341,37 @@ class Planner:
         unsolved = solution.outcome is Outcome.TIME_BUDGET and solution.detail == NO_SOLVE
         first = start.first
         if deadline is not None:
-            self._budget.count(unsolved)
-            if self._budget.must_brake():  # no solve for BRAKE_AFTER_S: no coasting on
+            # a start from rest is a fresh plan, not a stale one: unsolved, it does not
+            # lengthen the run (nor does a brake from rest mean anything)
+            self._budget.count(unsolved and s_moving)
+            if not unsolved:
+                self._budget.stalled = False
+            if s_moving and self._budget.must_brake():  # no solve for BRAKE_AFTER_S: no coasting
+                braking = time.perf_counter()
                 braked = self._braked(p, solution)
+                self._budget.sample_brake(time.perf_counter() - braking)
                 if braked is not None:
                     first, solution = First.BRAKE, braked
+                    self._budget.stalled = True
         text = status(first, solution.outcome, solution.detail)
         result = self._finish(solution.nu, solution, text, t0)
         tail = time.perf_counter() - ended
         self._tail_s = running_estimate(self._tail_s, tail)
-        if deadline is not None and self._mode is None:  # the floor: the step but Algorithm 1
+        # the moving floor: the step but Algorithm 1 (from rest the first iterate costs
+        # more, and a robot kept at rest by the floor does none of it: no samples of it)
+        if deadline is not None and self._mode is None and s_moving:
             self._budget.sample_floor(before - t0 - p.solver_s + tail)
         return result
+
+    def _period(self, pose: Array, reference: Array, deadline: float | None) -> Period:
+        """What the first-iterate strategies see of this period."""
+        m, s = self.model, self._state
+        h = horizon_for(m, s.nu0, pose, reference, s.turn_rates())
+        floor_over = self._mode is None and self._budget.floor_over(m.time_budget_ms)
+        return Period(
+            m, self._structure, h, s, pose, reference, deadline, self.backend, floor_over,
+            self._budget,
+        )  # fmt: skip
 
     def _braked(self, p: Period, solution: Solution) -> Solution | None:
         """The budget brake's plan in place of ``solution`` (see

@@ -175,8 +175,13 @@ def held_motion(
     Args:
         qp: The period's held-velocity QP (:func:`held_qp`).
 
+    When the budget cuts the small problem (it would not end in time, or ended without an
+    answer) the solver-free :func:`stand_in` answers instead, unless the robot braked for
+    want of a solve since its last one (:meth:`.period.Period.solver_free_start`).
+
     Returns:
-        (the velocity, None), or (None, why it was not solved).
+        (the velocity, None), (the stand-in, :data:`~swmr_cli.status.BUDGET_CUT`), or
+        (None, why it was not solved).
     """
     m = p.model
     P, q = qp.P, qp.q
@@ -190,7 +195,29 @@ def held_motion(
     if best is not None and terms_satisfied(m, step, np.repeat(best[None], m.K, 0), FREE_MARGIN):
         return best, None
     extra = [] if wedge_rows is None else [(-wedge_rows, np.zeros(wedge_rows.shape[0]))]
-    return small_program(p, step, qp.x0, qp.T, P, q, extra, p.deadline)
+    nu, why = small_program(p, step, qp.x0, qp.T, P, q, extra, p.deadline)
+    if nu is None and why == BUDGET_CUT and best is not None and p.solver_free_start():
+        return stand_in(p, step, best), BUDGET_CUT
+    return nu, why
+
+
+#: Scales of :func:`stand_in`, largest first.
+STAND_IN_SCALES = (0.75, 0.5, 0.25, 0.1)
+
+
+def stand_in(p: Period, step: StepData, best: Array) -> Array | None:
+    """The solver-free stand-in for a held motion whose small problem the budget cut: the
+    largest of :data:`STAND_IN_SCALES` times ``best`` (the best motion without the terms, or
+    within the wedge, which breaks a term) whose hold meets every term by
+    :data:`FREE_MARGIN`, or None. Each scale keeps ``best``'s direction (and so its wheel
+    headings and the wedge); the terms are convex and hold at rest, so scaling down reaches
+    them unless rest itself breaks one."""
+    m = p.model
+    for scale in STAND_IN_SCALES:
+        nu = scale * best
+        if terms_satisfied(m, step, np.repeat(nu[None], m.K, 0), FREE_MARGIN):
+            return nu
+    return None
 
 
 def nearest_hold(p: Period, step: StepData, directions: Array) -> Array | None:
@@ -242,27 +269,32 @@ def small_program(
     constraint term strictly (inequalities and cone radii tightened by a small margin, so
     the exact check passes), and the extra rows ``G theta <= h`` given as (G, h).
 
-    An answer cut short by the deadline is returned too: callers check what they use. With
-    the deadline passed no solve starts; a cut-short answer that is not yet a point of the
-    problem is a budget cut too (:data:`~swmr_cli.status.BUDGET_CUT`), not a solver failure.
+    An answer cut short by the deadline is returned too: callers check what they use. No
+    problem is built or solved when what one cost of late would take the step past the
+    deadline (:meth:`.period.Period.small_fits`); that, and a cut-short answer that is not
+    yet a point of the problem, is a budget cut (:data:`~swmr_cli.status.BUDGET_CUT`), not a
+    solver failure.
 
     Returns:
         (theta, None), or (None, why not: the solver's status, ``raised``, ``bad_answer``
         or :data:`~swmr_cli.status.BUDGET_CUT`).
     """
-    if deadline is not None and time.perf_counter() >= deadline:  # the solver-free ones go on
-        p.failures.append(BUDGET_CUT)
+    if deadline is not None and (time.perf_counter() >= deadline or not p.small_fits()):
+        p.failures.append(BUDGET_CUT)  # the solver-free candidates go on
         return None, BUDGET_CUT
+    started = time.perf_counter()  # what the problem costs: building it and solving it
     program = small_program_data(p.structure, step, x0, T, P, q, extra, SMALL_MARGIN)
     limit = None if deadline is None else max(deadline - time.perf_counter(), 1e-4)
-    started = time.perf_counter()
     try:
         result = solve_once(p.backend, program, SolverOptions(), limit)
     except Exception:  # SolverError, or whatever a third-party backend raises
         p.failures.append("raised")
         return None, "raised"
     finally:
-        p.solver_s += time.perf_counter() - started
+        spent = time.perf_counter() - started
+        p.solver_s += spent
+        if p.budget is not None:
+            p.budget.sample_small(spent)
     cut = result.status is SolveStatus.MAX_TIME
     if result.status not in _ANSWERED or result.x is None:
         why = BUDGET_CUT if cut else unusable_reason(result)

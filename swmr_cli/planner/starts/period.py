@@ -15,6 +15,7 @@ from ...program.step import StepData, build_step, with_headings
 from ...program.structure import Structure
 from ...status import First, Outcome
 from ...terms import Array
+from ..budget import BudgetState
 from ..feasibility import broken_limits, is_feasible
 from ..wheel_state import WheelState
 
@@ -34,6 +35,8 @@ class Period:
         backend: The solver backend (for the small problems).
         floor_over_budget: The step without a solve (its floor) takes longer than the
             budget: a robot at rest stays at rest (see :func:`.rest.from_rest`).
+        budget: The planner's budget memory (what a small problem costs of late, whether
+            the robot braked for want of a solve), or None (no small problem is refused).
     """
 
     model: Model
@@ -45,7 +48,8 @@ class Period:
     deadline: float | None
     backend: Backend
     floor_over_budget: bool = False
-    solver_s: float = 0.0  # time in the small problems' solves [s]
+    budget: BudgetState | None = None
+    solver_s: float = 0.0  # time in the small problems (building and solving them) [s]
     _step: StepData | None = None
     _dirs: Array | None = None
     failures: list[str] = field(default_factory=list)  # why small problems went unsolved
@@ -62,6 +66,16 @@ class Period:
     def remaining(self) -> float | None:
         """Seconds left before the deadline (None without one)."""
         return None if self.deadline is None else self.deadline - time.perf_counter()
+
+    def small_fits(self) -> bool:
+        """A small problem started now would end before the deadline, going by what one
+        cost of late (see :meth:`.budget.BudgetState.small_fits`)."""
+        return self.budget is None or self.budget.small_fits(self.deadline)
+
+    def solver_free_start(self) -> bool:
+        """A start from rest may drive off on a solver-free stand-in for a small problem the
+        budget cut: not after a brake for want of a solve, until a period solves again."""
+        return self.budget is None or not self.budget.stalled
 
     def expired(self) -> bool:
         """The deadline has passed."""

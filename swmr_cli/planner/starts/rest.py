@@ -9,7 +9,14 @@ from ...program.step import StepData
 from ...status import BUDGET_CUT, FLOOR, NO_SOLVE, First, Outcome
 from ...terms import Array
 from ..feasibility import CHECK_TIGHTEN, is_feasible
-from .held import _normal_equations, held_motion, held_qp, plan_map, scaled_hold
+from .held import (
+    _normal_equations,
+    held_motion,
+    held_qp,
+    plan_map,
+    scaled_hold,
+    small_program,
+)
 from .period import FirstIterate, Period, _broken, infeasible_detail
 from .wedge import wedge
 
@@ -90,6 +97,17 @@ def from_rest(p: Period) -> FirstIterate:
         failed = why is not None and why not in ("primal_infeasible", "dual_infeasible")
         return turn_in_place(p, z_t, why if failed else None)
     return FirstIterate(First.REST, init, step, directions)
+
+
+def warm_small(p: Period) -> None:
+    """Build and solve the target's small problem of a period at rest once (as when the best
+    held motion breaks a term), whatever it answers: the backend's code paths for small
+    problems are then warm, and the budget knows what one costs here."""
+    step = p.step_for(p.state.directions(None))
+    f = step.cost_map @ step.x_stop + step.cost_c
+    g_rest = float(step.cost_w @ (f * f))
+    qp = held_qp(p.structure, step, g_rest if g_rest > 0.0 else 1.0, f)
+    small_program(p, step, qp.x0, qp.T, qp.P, qp.q, [], None)
 
 
 def turn_in_place(p: Period, z_target: Array, detail: str | None = None) -> FirstIterate:
