@@ -11,8 +11,9 @@ Scenarios:
 Configurations: no budget at 1 and 3 iterations, and 3 iterations with ``time_budget_ms`` of
 each ``--budgets`` value ("default" is ``swmr serve``'s: half of tau). Each configuration runs
 once untimed first; rounds are interleaved in a shuffled order. Per configuration: p50 / p99 /
-max of ``solve_ms``, the share of steps over B, over 1.1 B and over 1.5 B, and the periods the
-budget kept from a solve (``Status.unsolved``).
+max of ``solve_ms``, the share of steps over B, over 1.1 B and over 1.5 B, the floor the
+warm-up measured (median over the runs), the steps over B plus their run's floor, and the
+periods the budget kept from a solve (``Status.unsolved``).
 
 ``--gc on|off|freeze``: the cyclic garbage collector on (the default), off, or on with
 everything made before the loop frozen (``gc.freeze()`` after the warm-up, as ``swmr serve``
@@ -83,6 +84,8 @@ class Figures:
     steps: list[float] = field(default_factory=list)
     firsts: list[float] = field(default_factory=list)
     unsolved: int = 0
+    floors: list[float] = field(default_factory=list)  # each run's warm-up floor [ms]
+    over_floor: int = 0  # steps (the first included) over B plus their run's floor
     kinds: dict[str, list[float]] = field(default_factory=dict)
 
     def add(self, res: swmr.StepResult, first: bool) -> None:
@@ -102,7 +105,9 @@ def run(model: Model, ref: np.ndarray, start: str, fig: Figures) -> None:
     """One closed loop along ``ref`` on a new, warmed-up planner."""
     pose, nu0, angles = start_state(model, ref, start)
     planner = swmr.Planner(model, nu0, angles)
-    planner.warm_up()
+    floor = planner.warm_up().floor_ms
+    fig.floors.append(floor)
+    budget = model.time_budget_ms
     if GC == "freeze":
         gc.collect()
         gc.freeze()
@@ -112,6 +117,8 @@ def run(model: Model, ref: np.ndarray, start: str, fig: Figures) -> None:
             due += PERIOD
         res = planner.step(pose, swmr.window(ref, k, model.K))
         fig.add(res, k == 0)
+        if budget is not None and res.solve_ms > budget + floor:
+            fig.over_floor += 1
         pose = swmr.integrate(pose, res.nu[0], model.tau)
         left = due - time.perf_counter()
         if left > 0.0:
@@ -125,9 +132,10 @@ def describe_figures(name: str, fig: Figures, budget: float | None) -> str:
     p50, p99 = np.percentile(a, [50, 99])
     line = f"| {name} | {p50:.3f} | {p99:.3f} | {a.max():.3f} | {np.median(fig.firsts):.3f} |"
     if budget is None:
-        return line + " - | - | - | - |"
+        return line + " - | - | - | - | - | - |"
     over = [100.0 * np.count_nonzero(a > f * budget) / a.size for f in (1.0, 1.1, 1.5)]
-    return line + "".join(f" {o:.1f} % |" for o in over) + f" {fig.unsolved} |"
+    cells = "".join(f" {o:.1f} % |" for o in over)
+    return line + cells + f" {np.median(fig.floors):.2f} | {fig.over_floor} | {fig.unsolved} |"
 
 
 def circle(tau: float) -> np.ndarray:
@@ -218,8 +226,11 @@ def main() -> None:
     print(f"# {describe(args.condition, args.busy)}")
     if PERIOD:
         print(f"# paced: one step every {args.period:g} ms")
-    print("| configuration | p50 [ms] | p99 | max | first | > B | > 1.1 B | > 1.5 B | no solve |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print(
+        "| configuration | p50 [ms] | p99 | max | first | > B | > 1.1 B | > 1.5 B | floor "
+        "| > B + floor | no solve |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, fig in figs.items():
         print(describe_figures(name, fig, budgets[name]))
 
