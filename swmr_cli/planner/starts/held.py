@@ -201,23 +201,41 @@ def held_motion(
     return nu, why
 
 
-#: Scales of :func:`stand_in`, largest first.
-STAND_IN_SCALES = (0.75, 0.5, 0.25, 0.1)
+#: Halvings of :func:`stand_in`'s scale before it gives up (down to 1/1024 of the best motion).
+STAND_IN_HALVINGS = 10
+#: Bisection steps of :func:`stand_in` once a scale meets the terms (to within 1/4 of it).
+STAND_IN_REFINE = 2
 
 
 def stand_in(p: Period, step: StepData, best: Array) -> Array | None:
-    """The solver-free stand-in for a held motion whose small problem the budget cut: the
-    largest of :data:`STAND_IN_SCALES` times ``best`` (the best motion without the terms, or
-    within the wedge, which breaks a term) whose hold meets every term by
-    :data:`FREE_MARGIN`, or None. Each scale keeps ``best``'s direction (and so its wheel
-    headings and the wedge); the terms are convex and hold at rest, so scaling down reaches
-    them unless rest itself breaks one."""
+    """The solver-free stand-in for a held motion whose small problem the budget cut: ``best``
+    (the best motion without the terms, or within the wedge, which breaks a term) scaled
+    down until its hold meets every term by :data:`FREE_MARGIN`, or None.
+
+    The terms are convex and hold at rest, so the scales that meet them form an interval
+    [0, s*]: the scale is halved from 1/2 (at most :data:`STAND_IN_HALVINGS` checks) until one
+    meets them, then bisected :data:`STAND_IN_REFINE` times toward s* while time is left.
+    Scaling keeps ``best``'s direction, and so its wheel headings and the wedge."""
     m = p.model
-    for scale in STAND_IN_SCALES:
-        nu = scale * best
-        if terms_satisfied(m, step, np.repeat(nu[None], m.K, 0), FREE_MARGIN):
-            return nu
-    return None
+
+    def meets(scale: float) -> bool:
+        return terms_satisfied(m, step, np.repeat(scale * best[None], m.K, 0), FREE_MARGIN)
+
+    low, high = 0.0, 1.0  # low meets the terms (rest does), high does not (the caller checked)
+    scale = 0.5
+    for _ in range(STAND_IN_HALVINGS):
+        if meets(scale):
+            low = scale
+            break
+        high, scale = scale, 0.5 * scale
+    else:
+        return None
+    for _ in range(STAND_IN_REFINE):
+        if p.expired():
+            break
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if meets(middle) else (low, middle)
+    return low * best
 
 
 def nearest_hold(p: Period, step: StepData, directions: Array) -> Array | None:
