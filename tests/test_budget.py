@@ -188,6 +188,40 @@ def test_a_small_problem_cut_by_the_budget_is_a_budget_cut(
     assert Status.parse(res.status).first.value == "rest" and res.command[0] > 0.0
 
 
+def test_after_a_budget_brake_the_robot_waits_instead_of_driving_off_again(
+    imoro: Model, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every solve needs 5 ms of a 1 ms budget. From rest the solver-free stand-in drives off
+    (that period is a fresh plan: it does not count toward the brake); after BRAKE_AFTER_S of
+    moving periods without a solve the robot brakes down to rest, and there it waits
+    (``rest:time_budget:no_solve``, a zero command) instead of driving off on a stand-in
+    again, only to brake again."""
+    clock = fake_clock(monkeypatch)
+    backend = _GarbageWhenCut(clock, cost=5e-3)
+    model = _with_wheel_speed(imoro, 1.0).with_settings(time_budget_ms=1.0, max_iterations=3)
+    ref = _line(300, 10.0, model.tau)
+    planner = swmr.Planner(model, backend=backend)  # type: ignore[arg-type]
+    pose = ref[0, 1:4].copy()
+    seen: list[Status] = []
+    commands: list[np.ndarray] = []
+    for k in range(150):
+        res = planner.step(pose, swmr.window(ref, k, model.K))
+        seen.append(Status.parse(res.status))
+        commands.append(res.command)
+        pose = swmr.integrate(pose, res.nu[0], model.tau)
+    assert all(s.unsolved for s in seen)
+    assert seen[0].first.value == "rest" and commands[0][0] > 0.0  # the stand-in drove off
+    n = brake_after(model.tau)
+    braking = [k for k, s in enumerate(seen) if s.outcome is Outcome.BUDGET_BRAKE]
+    assert braking and braking[0] == n  # the n-th moving period, the rest period not counted
+    at_rest = [k for k in range(braking[0], len(seen)) if not np.any(commands[k])]
+    assert at_rest, "the brake never reached rest"
+    tail = range(at_rest[0] + 1, len(seen))
+    assert len(tail) > 20
+    assert all(not np.any(commands[k]) for k in tail)  # it never drives off again
+    assert all(str(seen[k]) == "rest:time_budget:no_solve" for k in tail)
+
+
 def test_a_solve_cut_before_its_first_point_is_no_solve(
     imoro: Model, monkeypatch: pytest.MonkeyPatch
 ) -> None:
