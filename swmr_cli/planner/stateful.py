@@ -28,7 +28,8 @@ from .starts.rest import warm_small
 from .states import VELOCITY_BOUNDS, _vector, check_window, continued_yaw
 from .wheel_state import WheelState
 
-#: The pause before each of :meth:`Planner.warm_up`'s made-up runs [s] (half of a 100 Hz period).
+#: The pause before each step of :meth:`Planner.warm_up`'s made-up runs [s] (half of a 100 Hz
+#: period).
 WARM_UP_PAUSE_S = 0.005
 
 
@@ -107,13 +108,14 @@ class Planner:
             self._mode = "free"
             moving = self._made_up_run(4)[1:]
             self._warm_small()
-            # the floor, driving off, turning in place (toward a motion sideways) and moving:
-            # the least of 3, 3 and 4 samples (a busy machine only ever adds time, and one
-            # preempted sample must not read as the floor)
+            # the floor, driving off, turning in place (toward a rotation) and moving: the
+            # median of 3, 3 and 4 samples, each after a pause (one preempted sample does
+            # not move a median, and the least of a few reads low: a paced loop's steps
+            # each pay for caches gone cold)
             self._mode = "none_left"
             at_rest = [self._made_up_run(1)[0] for _ in range(3)]
-            turning = [self._made_up_run(1, sideways=True)[0] for _ in range(3)]
-            floors = [min(at_rest), min(turning), min(self._made_up_run(5)[1:])]
+            turning = [self._made_up_run(1, turn=True)[0] for _ in range(3)]
+            floors = [float(np.median(s)) for s in (at_rest, turning, self._made_up_run(5)[1:])]
         finally:
             self._mode = None
             self._restart(*self._start, new_session=False)
@@ -126,11 +128,12 @@ class Planner:
             warnings.warn(warning, BudgetWarning, stacklevel=2)
         return WarmUp(floor, step_ms, warning)
 
-    def _made_up_ahead(self, sideways: bool = False) -> Array:
-        """A made-up reference window from the origin: 0.5 m/s forward (or to the left)."""
+    def _made_up_ahead(self, turn: bool = False) -> Array:
+        """A made-up reference window from the origin: 0.5 m/s forward, or (``turn``) a
+        rotation in place at 1 rad/s, toward which the wheels turn first."""
         m = self.model
         ahead = np.zeros((m.K + 1, 3))
-        ahead[:, 1 if sideways else 0] = np.linspace(0.0, 0.5 * m.K * m.tau, m.K + 1)
+        ahead[:, 2 if turn else 0] = np.linspace(0.0, (1.0 if turn else 0.5) * m.K * m.tau, m.K + 1)
         return ahead
 
     def _warm_small(self) -> None:
@@ -140,20 +143,21 @@ class Planner:
         self._restart(np.zeros(3), np.zeros(m.N), new_session=False)
         warm_small(self._period(np.zeros(3), self._made_up_ahead(), None))
 
-    def _made_up_run(self, steps: int, sideways: bool = False) -> list[float]:
-        """``steps`` steps from rest along a made-up motion (0.5 m/s forward, or to the left,
-        where the wheels turn first): their times [ms].
+    def _made_up_run(self, steps: int, turn: bool = False) -> list[float]:
+        """``steps`` steps from rest along a made-up motion (see :meth:`_made_up_ahead`):
+        their times [ms].
 
-        Each run starts after a pause of :data:`WARM_UP_PAUSE_S`, as a paced control loop's
-        steps do: a step after a pause costs more than one straight after another (the
-        caches went cold; 20-30 % more here), and the floor is what the loop will see."""
+        Each step comes after a pause of :data:`WARM_UP_PAUSE_S`, as a paced control loop's
+        steps do: a step after a pause finds its code and data out of the caches and costs
+        more than one straight after another (up to twice here), and the floor is what the
+        loop will see."""
         m = self.model
-        ahead = self._made_up_ahead(sideways)
+        ahead = self._made_up_ahead(turn)
         self._restart(np.zeros(3), np.zeros(m.N), new_session=False)
-        time.sleep(WARM_UP_PAUSE_S)
         pose = np.zeros(3)
         times = []
         for _ in range(steps):
+            time.sleep(WARM_UP_PAUSE_S)
             result = self.step(pose, ahead)
             times.append(result.solve_ms)
             pose = pose + m.tau * result.command
