@@ -310,7 +310,8 @@ class Planner:
         """The step once its inputs are checked: first iterate, Algorithm 1, pricing, commit."""
         m = self.model
         p = self._period(pose, reference, deadline)
-        s_moving = bool(self._state.moving.any())
+        # moving at the period's start (only a budget asks: the step without one skips it)
+        s_moving = deadline is not None and bool(self._state.moving.any())
         start = first_iterate(p)
         if start.final is not None:
             text = status(start.first, start.final, start.detail)
