@@ -33,8 +33,11 @@ class WheelAcceleration(ConstraintTerm):
 
     def cones(self, h: Horizon) -> Sequence[Cone]:
         # The wheels of u^1 carry -H_n nu^0, so the block changes every period; its matrix does
-        # not: build it once per horizon and refresh only the constant.
-        cache: dict[int, Cone] = self.__dict__.setdefault("_cache", {})
+        # not: build it once per horizon and refresh only the constant (the planner then
+        # reuses the matrix's conversion: same object, same entries).
+        cache: dict[int, tuple[Cone, np.ndarray, np.ndarray]] = self.__dict__.setdefault(
+            "_cache", {}
+        )
         if h.K not in cache:
             t = Affine.constant(np.array([self.options.max * h.tau]), h.n)
             cones = []
@@ -44,12 +47,14 @@ class WheelAcceleration(ConstraintTerm):
                     dx, dy = self.positions[n]
                     H = np.array([[1.0, 0.0, -dy], [0.0, 1.0, dx]])
                     cones.append(soc(t, u.__rmatmul__(H)))
-            cache[h.K] = soc_batch(cones)
-        block = cache[h.K]
+            # rows of H_n u^1 (step 1), and the wheels' lever arms (z_n = H_n nu: e_z x r_n)
+            first = 3 * np.arange(h.N)[:, None] + np.array([1, 2])
+            arms = np.column_stack([-self.positions[:, 1], self.positions[:, 0]])
+            cache[h.K] = (soc_batch(cones), first, arms)
+        block, first, arms = cache[h.K]
+        nu0 = h.nu0
         c = block.expr.c.copy()
-        z0 = h.nu0[:2] + h.nu0[2] * np.column_stack([-self.positions[:, 1], self.positions[:, 0]])
-        first = 3 * np.arange(h.N)[:, None] + np.array([1, 2])  # rows of H_n u^1, step 1
-        c[first] = -z0
+        c[first] = -(nu0[:2] + nu0[2] * arms)  # -z_n^0
         return [Cone("soc", Affine(block.expr.M, c), block.dim)]
 
     def relaxed(self, factor: float) -> WheelAcceleration:

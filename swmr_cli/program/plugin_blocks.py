@@ -46,9 +46,85 @@ class VaryingBlock:
     positions: np.ndarray
 
 
-def _blocks(cones: list[Cone] | tuple[Cone, ...], n: int) -> list[Block]:
+@dataclass(frozen=True)
+class _Seen:
+    """A cone block's matrix as a term returned it last, and its COO triplets: a term that
+    keeps its matrix and refreshes only the constant (most time-varying ones) returns the
+    same object every period, and converting it again costs more than the rest of its block.
+
+    Attributes:
+        M: The matrix object (kept, so that its id is not reused).
+        parts: Copies of what it held then (CSR data, indices, indptr; or the dense array):
+            a matrix changed in place since is converted again.
+        rows, cols, vals: Its COO triplets (read-only), ``vals`` negated as :class:`Block`
+            holds them.
+    """
+
+    M: object
+    parts: tuple[np.ndarray, ...]
+    rows: np.ndarray
+    cols: np.ndarray
+    vals: Array
+
+
+#: Memo of :func:`_blocks`: (term index, block index) -> the block's matrix seen last.
+Memo = dict[tuple[int, int], _Seen]
+
+
+def _matrix_parts(M: object) -> tuple[np.ndarray, ...] | None:
+    """The arrays that make up a CSR or dense matrix (None for another kind: not memoised)."""
+    if isinstance(M, sp.csr_array | sp.csr_matrix):
+        return (M.data, M.indices, M.indptr)
+    if isinstance(M, np.ndarray):
+        return (M,)
+    return None
+
+
+def _unchanged(seen: _Seen, M: object) -> bool:
+    """``M`` is the matrix ``seen`` holds, with the same entries."""
+    if M is not seen.M:
+        return False
+    parts = _matrix_parts(M)
+    return parts is not None and all(
+        a.shape == b.shape and np.array_equal(a, b) for a, b in zip(parts, seen.parts, strict=True)
+    )
+
+
+def _coo(
+    M: object, key: tuple[int, int] | None, memo: Memo | None
+) -> tuple[Array, Array, Array] | None:
+    """(rows, cols, -values) of ``M``, from the memo when it holds ``M`` unchanged; a new
+    conversion is checked finite (one sum: finite only if every entry is; None if not) and
+    memoised."""
+    if memo is not None and key is not None:
+        seen = memo.get(key)
+        if seen is not None and _unchanged(seen, M):
+            return seen.rows, seen.cols, seen.vals
+    coo = sp.coo_array(M)
+    if not math.isfinite(float(coo.data.sum())):
+        return None
+    rows, cols, vals = coo.row, coo.col, -coo.data
+    parts = _matrix_parts(M)
+    if memo is not None and key is not None and parts is not None:
+        # own copies (a CSR's COO shares its column indices with M), read-only: shared by
+        # every block made from the memo
+        rows, cols = rows.copy(), cols.copy()
+        for a in (rows, cols, vals):
+            a.flags.writeable = False
+        memo[key] = _Seen(M, tuple(np.array(a, copy=True) for a in parts), rows, cols, vals)
+    return rows, cols, vals
+
+
+def _blocks(
+    cones: list[Cone] | tuple[Cone, ...], n: int, term: int | None = None, memo: Memo | None = None
+) -> list[Block]:
     """The cones a term returned as COO blocks, checked: a Cone each, written on the whole
-    decision vector (n columns), its rows and constant agreeing, every number finite."""
+    decision vector (n columns), its rows and constant agreeing, every number finite.
+
+    Args:
+        term: The term's index, the memo's key with the block's (with ``memo``).
+        memo: Matrices seen before (see :class:`_Seen`), updated; None converts every one.
+    """
     out = []
     for j, cone in enumerate(cones):
         if not isinstance(cone, Cone):
@@ -63,14 +139,13 @@ def _blocks(cones: list[Cone] | tuple[Cone, ...], n: int) -> list[Block]:
             raise PluginError(
                 f"returned cone {j} with {M.shape[0]} rows but a constant of shape {c.shape}"
             )
-        coo = sp.coo_array(M)
-        # one sum per block: finite only if every entry is
-        if not math.isfinite(float(coo.data.sum()) + float(c.sum())):
-            what = "M" if not np.isfinite(coo.data).all() else "c"
+        triplets = _coo(M, None if term is None else (term, j), memo)
+        bad = "M" if triplets is None else None if math.isfinite(float(c.sum())) else "c"
+        if bad is not None or triplets is None:
             raise PluginError(
-                f"returned cone {j} with a NaN or infinite entry in its {what} from cones()"
+                f"returned cone {j} with a NaN or infinite entry in its {bad} from cones()"
             )
-        out.append(Block(cone.kind, cone.dim, coo.row, coo.col, -coo.data, c.copy()))
+        out.append(Block(cone.kind, cone.dim, *triplets, c.copy()))
     return out
 
 
@@ -180,10 +255,17 @@ def _check_invariance(model: Model, other: Horizon, blocks: list[list[Block]]) -
             )
 
 
-def term_blocks(model: Model, t: int, h: Horizon, nu_hat: Array | None = None) -> list[Block]:
+def term_blocks(
+    model: Model, t: int, h: Horizon, nu_hat: Array | None = None, memo: Memo | None = None
+) -> list[Block]:
     """Constraint term ``t``'s cones at ``h`` as COO blocks, checked (see :func:`_blocks`);
     with ``nu_hat`` its :meth:`~swmr_cli.terms.ConstraintTerm.about` blocks (empty when it
-    returns None: its period's blocks stand)."""
+    returns None: its period's blocks stand).
+
+    Args:
+        memo: The structure's memo of the cones' matrices (see :class:`_Seen`), for
+            ``cones()`` every period; None converts every matrix.
+    """
     term = model.constraints[t]
     inputs = Inputs()
     mine = h.guarded(inputs)
@@ -192,7 +274,7 @@ def term_blocks(model: Model, t: int, h: Horizon, nu_hat: Array | None = None) -
     def cones() -> list[Block] | str:
         try:
             if mine_nu is None:
-                return _blocks(list(term.cones(mine)), h.n)
+                return _blocks(list(term.cones(mine)), h.n, t, memo)
             got = term.about(mine, mine_nu)
             return [] if got is None else _blocks(list(got), h.n)
         except PluginError as err:  # what _blocks found wrong with the cones returned

@@ -71,15 +71,27 @@ def _write(
     A_data: Array,
     b: Array,
 ) -> None:
-    """Term ``t``'s blocks written into A's values and b (in place), in its compiled pattern."""
+    """Term ``t``'s blocks written into A's values and b (in place), in its compiled pattern.
+
+    A block made of the triplets written last (the same arrays, from the structure's memo:
+    :attr:`.structure.Structure.write_memo`) takes the positions found then."""
     if len(blocks) != len(metas):
         raise model.blame("constraint", t, "changed its number of cone blocks")
     for meta in metas:
         blk = blocks[meta.index]
-        new = (meta.row0 + blk.rows) * s.n + blk.cols
-        at = np.minimum(np.searchsorted(meta.keys, new), meta.keys.size - 1)
-        if blk.b.size != meta.b_size or np.any(meta.keys[at] != new):
+        if blk.b.size != meta.b_size:
             raise model.blame("constraint", t, "changed its sparsity between steps")
+        key = (t, meta.index)
+        seen = s.write_memo.get(key)
+        if seen is not None and seen[0] is blk.rows and seen[1] is blk.cols:
+            at = seen[2]  # the same (read-only) triplets: the same places
+        else:
+            new = (meta.row0 + blk.rows) * s.n + blk.cols
+            at = np.minimum(np.searchsorted(meta.keys, new), meta.keys.size - 1)
+            if np.any(meta.keys[at] != new):
+                raise model.blame("constraint", t, "changed its sparsity between steps")
+            if not (blk.rows.flags.writeable or blk.cols.flags.writeable):  # the memo's
+                s.write_memo[key] = (blk.rows, blk.cols, at)
         A_data[meta.positions] = 0.0  # entries this state leaves out are zeros
         A_data[meta.positions[at]] = blk.vals
         b[meta.row0 : meta.row0 + meta.b_size] = blk.b
@@ -143,7 +155,7 @@ def build_step(model: Model, s: Structure, h: Horizon, directions: Array) -> Ste
     b[:3] = h.pose0 - ref[1]
     b[:3] += first
     for t, metas in s.varying:
-        _write(model, s, t, metas, term_blocks(model, t, h), A_data, b)
+        _write(model, s, t, metas, term_blocks(model, t, h, memo=s.block_memo), A_data, b)
     squares = cost_squares(model, h)
     if len(squares) != len(s.cost_matrices):
         raise PluginError("a cost term changed its number of squares between steps")

@@ -3,7 +3,7 @@ refresh its numbers (built once per K)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, TypeAlias
 
 import numpy as np
@@ -15,7 +15,7 @@ from ..kinematics import steer_rotations
 from ..model.build import Model
 from ..terms import Array
 from .assembly import RowAssembler, ball_rows, dynamics_rows, step1_rows, tangent_rows
-from .plugin_blocks import VaryingBlock, checked_term_blocks, cost_squares, varying_layouts
+from .plugin_blocks import Memo, VaryingBlock, checked_term_blocks, cost_squares, varying_layouts
 
 #: Matrices with at most this many entries are kept dense: for the small blocks of a typical
 #: horizon a dense numpy product is several times faster than a scipy sparse one.
@@ -89,6 +89,11 @@ class Structure:
         hold_maps: (S_nu, S_e) with ``cost_map`` times the plans holding e_x, e_y, e_omega
             equal to ``S_nu + S_e @ move'`` for a step's pose map ``move`` (the errors of a
             held velocity grow by one move per period), each of shape (rows of cost_map, 3).
+        block_memo: The time-varying terms' matrices as they returned them last, with their
+            COO triplets (see :func:`.plugin_blocks.term_blocks`): filled as the periods run.
+        write_memo: Per time-varying block, (rows, cols, positions in its compiled pattern)
+            of the triplets written last (see :mod:`.step`): the same triplets
+            are placed without searching the pattern again.
     """
 
     K: int
@@ -127,6 +132,10 @@ class Structure:
     tangent_pos: np.ndarray
     tangent_maps: Array
     hold_maps: tuple[Array, Array]
+    block_memo: Memo = field(default_factory=dict, compare=False, repr=False)
+    write_memo: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = field(
+        default_factory=dict, compare=False, repr=False
+    )
 
 
 def horizon_for(
