@@ -13,13 +13,15 @@
  *                velocities Z, with the stopped-wheel rule of _only_stopped_fail;
  *   max_hypot    the largest wheel speed (constraints/wheel_speed.py's satisfied);
  *   within       planner.states.check_window's physical bounds;
- *   first_changed errors.Inputs.changed: which guarded input a plugin changed in place.
+ *   first_changed errors.Inputs.changed: which guarded input a plugin changed in place;
+ *   wedge_qp     planner.starts.wedge._wedge_qp: the QP over the wedge, by its candidates.
  *
  * Same numbers as the Python: every formula is evaluated in the order the Python writes it
  * (Python floats and numpy's element-wise operations are IEEE double operations, one
  * rounding each), with the same libm (sin, cos, hypot), and built with -ffp-contract=off
  * (setup.py) so that no multiply-add is fused. rollout, decision and relinearise therefore
- * give the Python's results bit for bit. steer_ok evaluates the products (R_i a)'b with two
+ * give the Python's results bit for bit, and so does wedge_qp (its Python twin writes every
+ * product as element-wise operations in a fixed order, never a matmul). steer_ok evaluates the products (R_i a)'b with two
  * roundings per dot product where numpy's matmul (BLAS) may fuse them: the products agree
  * to about 1e-16 relative, so the verdict can differ only for a product within rounding of
  * zero (tests/test_kernels.py).
@@ -35,6 +37,7 @@
 
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
 
 typedef Py_ssize_t idx;
@@ -515,6 +518,153 @@ static PyObject *k_first_changed(PyObject *self, PyObject *arg) {
     return PyLong_FromLong(-1);
 }
 
+/* -- the wedge QP (planner/starts/wedge.py) ------------------------------------------------ */
+
+/* Row-wise helpers in _wedge_qp's order: dot(a, b) = (a0 b0 + a1 b1) + a2 b2; apply(P, x)_i
+ * = (P_i0 x0 + P_i1 x1) + P_i2 x2; cross as wedge._cross; norm3 = hypot(hypot(x0, x1), x2). */
+static double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+static void apply3(const double *P, const double *x, double *out) {
+    for (int i = 0; i < 3; i++) out[i] = P[3 * i] * x[0] + P[3 * i + 1] * x[1] + P[3 * i + 2] * x[2];
+}
+static void cross3(const double *a, const double *b, double *out) {
+    out[0] = a[1] * b[2] - a[2] * b[1];
+    out[1] = a[2] * b[0] - a[0] * b[2];
+    out[2] = a[0] * b[1] - a[1] * b[0];
+}
+static double norm3(const double *x) { return hypot(hypot(x[0], x[1]), x[2]); }
+
+/* One candidate x: 0 when it is not a point of the wedge (not finite, or a row's G_r x +
+ * (1e-12 |G_r|) |x| < 0), 1 when it is (its cost 1/2 x'Px + q'x in *cost). */
+static int wedge_candidate(const double *x, const double *P, const double *q, const double *G,
+                           const double *norms, idx m, double *cost) {
+    if (!(isfinite(x[0]) && isfinite(x[1]) && isfinite(x[2]))) return 0;
+    double xn = norm3(x);
+    for (idx r = 0; r < m; r++)
+        if (!(dot3(x, G + 3 * r) + 1e-12 * norms[r] * xn >= 0.0)) return 0;
+    double Px[3];
+    apply3(P, x, Px);
+    *cost = 0.5 * dot3(x, Px) + dot3(x, q);
+    return 1;
+}
+
+/* wedge_qp(out, P, q, G, free) -> bool: _wedge_qp's minimiser into out (3,), False for its
+ * None (a non-finite input, no candidate, or a NaN cost: numpy's argmin takes the first
+ * NaN). P is 3 x 3, q (3,), G (m, 3), free (3,) or None. Candidates in the Python's order:
+ * the apex, free, each nonzero row's plane, each pair's line where the planes meet; the
+ * first of least cost wins (argmin's tie rule). */
+static PyObject *k_wedge_qp(PyObject *self, PyObject *args) {
+    PyObject *po, *pP, *pq, *pG, *pf;
+    if (!PyArg_ParseTuple(args, "OOOOO", &po, &pP, &pq, &pG, &pf)) return NULL;
+    Py_buffer vo, vP, vq, vG, vf;
+    idx nG;
+    int has_free = pf != Py_None;
+    if (!get_buffer(po, &vo, 3, 1, 1, "out", NULL)) return NULL;
+    if (!get_buffer(pP, &vP, 9, 1, 0, "P", NULL)) goto fail_o;
+    if (!get_buffer(pq, &vq, 3, 1, 0, "q", NULL)) goto fail_P;
+    if (!get_buffer(pG, &vG, -1, 1, 0, "G", &nG)) goto fail_q;
+    if (nG % 3) {
+        PyErr_SetString(PyExc_ValueError, "G: expected rows of 3");
+        goto fail_G;
+    }
+    if (has_free && !get_buffer(pf, &vf, 3, 1, 0, "free", NULL)) goto fail_G;
+    double *out = vo.buf;
+    const double *P = vP.buf, *q = vq.buf, *G0 = vG.buf, *fr = has_free ? vf.buf : NULL;
+    idx m0 = nG / 3;
+    int finite = 1;
+    for (int i = 0; i < 9; i++) finite = finite && isfinite(P[i]);
+    for (int i = 0; i < 3; i++) finite = finite && isfinite(q[i]);
+    for (idx i = 0; i < nG; i++) finite = finite && isfinite(G0[i]);
+    int found = 0;
+    double *G = NULL, *norms = NULL;
+    if (finite) {
+        G = malloc(sizeof(double) * (size_t)(3 * m0 + 1));
+        norms = malloc(sizeof(double) * (size_t)(m0 + 1));
+        if (!G || !norms) {
+            free(G);
+            free(norms);
+            PyErr_NoMemory();
+            goto fail_f;
+        }
+        idx m = 0;  /* rows with a nonzero norm: a zero row bounds nothing */
+        for (idx r = 0; r < m0; r++) {
+            double nr = norm3(G0 + 3 * r);
+            if (nr > 0.0) {
+                memcpy(G + 3 * m, G0 + 3 * r, 3 * sizeof(double));
+                norms[m++] = nr;
+            }
+        }
+        double best[3] = {0.0, 0.0, 0.0}, best_cost = 0.0, x[3], c;
+        int nan_cost = 0;
+        found = wedge_candidate(best, P, q, G, norms, m, &best_cost);
+        if (found && isnan(best_cost)) nan_cost = 1;
+#define WEDGE_TRY(X)                                                        \
+    if (!nan_cost && wedge_candidate(X, P, q, G, norms, m, &c)) {           \
+        if (isnan(c)) nan_cost = 1;                                         \
+        else if (!found || c < best_cost) {                                 \
+            memcpy(best, X, sizeof best);                                   \
+            best_cost = c;                                                  \
+            found = 1;                                                      \
+        }                                                                   \
+    }
+        if (fr) {
+            memcpy(x, fr, sizeof x);
+            WEDGE_TRY(x)
+        }
+        for (idx r = 0; r < m; r++) {  /* the plane G_r x = 0: x = B y, B = (b1, b2) */
+            double n[3], e[3] = {0.0, 0.0, 0.0}, b1[3], b2[3], Pb1[3], Pb2[3];
+            for (int i = 0; i < 3; i++) n[i] = G[3 * r + i] / norms[r];
+            int k = 0;  /* argmin |n_i|, the first of equals */
+            for (int i = 1; i < 3; i++)
+                if (fabs(n[i]) < fabs(n[k])) k = i;
+            e[k] = 1.0;
+            cross3(n, e, b1);
+            double nb = norm3(b1);
+            for (int i = 0; i < 3; i++) b1[i] /= nb;
+            cross3(n, b1, b2);
+            apply3(P, b1, Pb1);
+            apply3(P, b2, Pb2);
+            double M00 = dot3(b1, Pb1), M01 = dot3(b1, Pb2), M11 = dot3(b2, Pb2);
+            double r0 = -dot3(b1, q), r1 = -dot3(b2, q);
+            double det = M00 * M11 - M01 * M01;
+            double y0 = (M11 * r0 - M01 * r1) / det, y1 = (M00 * r1 - M01 * r0) / det;
+            for (int i = 0; i < 3; i++) x[i] = b1[i] * y0 + b2[i] * y1;
+            WEDGE_TRY(x)
+        }
+        for (idx i = 0; i < m; i++)  /* the line where the planes of rows i < j meet */
+            for (idx j = i + 1; j < m; j++) {
+                double U[3], PU[3];
+                cross3(G + 3 * i, G + 3 * j, U);
+                if (!(norm3(U) > 1e-12 * norms[i] * norms[j])) continue;
+                apply3(P, U, PU);
+                double t = -dot3(U, q) / dot3(U, PU);
+                for (int d = 0; d < 3; d++) x[d] = U[d] * t;
+                WEDGE_TRY(x)
+            }
+#undef WEDGE_TRY
+        if (nan_cost || !isfinite(best_cost)) found = 0;
+        if (found) memcpy(out, best, sizeof best);
+        free(G);
+        free(norms);
+    }
+    if (has_free) PyBuffer_Release(&vf);
+    PyBuffer_Release(&vG);
+    PyBuffer_Release(&vq);
+    PyBuffer_Release(&vP);
+    PyBuffer_Release(&vo);
+    return PyBool_FromLong(found);
+fail_f:
+    if (has_free) PyBuffer_Release(&vf);
+fail_G:
+    PyBuffer_Release(&vG);
+fail_q:
+    PyBuffer_Release(&vq);
+fail_P:
+    PyBuffer_Release(&vP);
+fail_o:
+    PyBuffer_Release(&vo);
+    return NULL;
+}
+
 /* -- module ------------------------------------------------------------------------------- */
 
 static PyMethodDef methods[] = {
@@ -537,6 +687,8 @@ static PyMethodDef methods[] = {
     {"first_changed", k_first_changed, METH_O,
      "first_changed(entries) -> int: first (name, x, y) whose x and y differ; -1 none, -2 "
      "cannot tell."},
+    {"wedge_qp", k_wedge_qp, METH_VARARGS,
+     "wedge_qp(out, P, q, G, free) -> bool: the wedge QP's minimiser into out; False: none."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -16,12 +16,15 @@ kernel                  Python twin (used when the kernel is missing or refuses 
 ``max_hypot``           the wheel-speed term's check (``constraints/wheel_speed.py``)
 ``within``              :func:`swmr_cli.planner.states.check_window`'s physical bounds
 ``first_changed``       :meth:`swmr_cli.errors.Inputs.changed` (the plugin guard's comparison)
+``wedge_qp``            :func:`swmr_cli.planner.starts.wedge.wedge_qp`'s candidates
+                        (``_wedge_qp``: the first iterate of a start from rest)
 ======================  =================================================================
 
 The kernels evaluate every formula in the Python's order with IEEE double operations and the
 same libm, compiled without fused multiply-adds (``-ffp-contract=off``): ``rollout``,
-``decision``, ``relinearise``, ``finite_sum``, ``max_hypot`` and ``within`` give the Python's
-results bit for bit (so plans do not change with the build). ``steer_ok`` forms the cone
+``decision``, ``relinearise``, ``finite_sum``, ``max_hypot``, ``within`` and ``wedge_qp`` (whose
+twin writes every product element-wise, never as a matmul) give the Python's results bit for
+bit (so plans do not change with the build). ``steer_ok`` forms the cone
 products with one rounding per operation where numpy's matmul (BLAS) may fuse a multiply-add:
 the products agree to about 1e-16 relative, and a verdict can differ only for a product within
 rounding of zero (of the cone tightened by ``CHECK_TIGHTEN``, which the true cone contains).

@@ -190,6 +190,48 @@ def test_wheel_speed_and_window_same(monkeypatch):
             same(a[1], b[1])
 
 
+def test_wedge_qp_bit_for_bit(monkeypatch):
+    """The wedge QP (the first iterate of a start from rest) from the kernel and from its
+    numpy twin: the same minimiser bit for bit, or None from both, on the wedges of every
+    shipped layout at random headings, random rows (zero and repeated ones among them, so
+    that candidates tie), costs that hardly weigh a direction, and non-finite numbers."""
+    from swmr_cli.planner.starts.wedge import wedge, wedge_qp
+
+    rng = np.random.default_rng(23)
+    models = [load_layout(p) for p in LAYOUTS]
+    answers = {True: 0, False: 0}
+    for trial in range(400):
+        m = models[trial % len(models)]
+        if trial % 4 == 3:  # rows of no layout, some zero, some repeated
+            G = awkward(rng, (int(rng.integers(0, 9)), 3), 1.0)
+            if G.shape[0] > 1:
+                G[-1] = G[0]
+        else:
+            angles = rng.uniform(-np.pi, np.pi, m.N)
+            if trial % 4 == 1:
+                angles[:] = angles[0]  # aligned wheels: a wide face
+            G = wedge(m, np.column_stack([np.cos(angles), np.sin(angles)]))
+        L = rng.normal(size=(3, 3))
+        P = L @ L.T + 0.1 * np.eye(3)
+        if trial % 5 == 2:  # a cost blind to one direction but for the ridge
+            F = rng.normal(size=(5, 3)) @ np.diag([1.0, 1.0, 0.0])
+            P = F.T @ F + 1e-6 * np.eye(3)
+        q = rng.normal(size=3) * 10.0 ** rng.uniform(-3, 3)
+        free = None if trial % 3 == 0 else np.linalg.solve(P, -q)
+        a, b = both(monkeypatch, wedge_qp, P, q, G, free)
+        assert (a is None) == (b is None), trial
+        if a is not None:
+            same(a, b)
+            answers[bool(np.any(a))] += 1
+    assert answers[True] and answers[False]  # the apex and other candidates both won
+    G = wedge(models[0], np.tile([1.0, 0.0], (models[0].N, 1)))
+    for bad in (np.nan, np.inf):
+        for where in ("P", "q", "G"):
+            P, q, GG = np.eye(3), -np.ones(3), G.copy()
+            {"P": P, "q": q, "G": GG}[where].flat[1] = bad
+            assert both(monkeypatch, wedge_qp, P, q, GG, None) == (None, None)
+
+
 def test_first_changed_same(monkeypatch):
     rng = np.random.default_rng(0)
 

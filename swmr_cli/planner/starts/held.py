@@ -243,7 +243,8 @@ def nearest_hold(p: Period, step: StepData, directions: Array) -> Array | None:
     its heading and meets every constraint term, if it passes the exact check."""
     m = p.model
     G = wedge(m, directions)
-    sol = wedge_qp(np.eye(3), -p.state.nu0, G)  # the answer when it meets every term
+    # the answer when it meets every term (the free minimiser of 1/2 |x|^2 - nu0'x is nu0)
+    sol = wedge_qp(np.eye(3), -p.state.nu0, G, p.state.nu0)
     if sol is None or not terms_satisfied(m, step, np.tile(sol, (m.K, 1)), FREE_MARGIN):
         x0, T = plan_map(step, hold_basis(m.K))
         extra = [(-G, np.zeros(G.shape[0]))]

@@ -4,11 +4,11 @@ solved exactly without a solver."""
 from __future__ import annotations
 
 import contextlib
-import math
 from functools import lru_cache
 
 import numpy as np
 
+from ... import kernels
 from ...kinematics import stacked_rotations
 from ...model.build import Model
 from ...terms import Array
@@ -37,6 +37,24 @@ def _cross(a: Array, b: Array) -> Array:
     return out
 
 
+def _dot(a: Array, b: Array) -> Array:
+    """Row-wise a . b of (m, 3) arrays (b may be one row), as (a0 b0 + a1 b1) + a2 b2."""
+    return np.asarray(a[:, 0] * b[..., 0] + a[:, 1] * b[..., 1] + a[:, 2] * b[..., 2])
+
+
+def _apply(P: Array, x: Array) -> Array:
+    """Row-wise P x of (m, 3) rows x, each entry (P_i0 x0 + P_i1 x1) + P_i2 x2."""
+    out = np.empty(x.shape)
+    for i in range(3):
+        out[:, i] = P[i, 0] * x[:, 0] + P[i, 1] * x[:, 1] + P[i, 2] * x[:, 2]
+    return out
+
+
+def _norms(x: Array) -> Array:
+    """Row-wise Euclidean norms of (m, 3) rows, as hypot(hypot(x0, x1), x2)."""
+    return np.asarray(np.hypot(np.hypot(x[:, 0], x[:, 1]), x[:, 2]))
+
+
 def wedge_qp(P: Array, q: Array, G: Array, free: Array | None = None) -> Array | None:
     """argmin 1/2 x'Px + q'x over velocities x (3,) with G x >= 0, P positive definite.
 
@@ -44,59 +62,76 @@ def wedge_qp(P: Array, q: Array, G: Array, free: Array | None = None) -> Array |
     of its heading, :func:`wedge`), so the minimiser is the apex, the free minimiser, or the
     minimiser on one row's plane or on the line where two rows' planes meet (in three
     dimensions a face of the cone lies in at most two of them). Every such candidate is
-    computed at once and the feasible one of least cost is the answer: no solver, no
-    iterations. Each candidate meets its own rows by construction (on a plane x = B y, B an
-    orthonormal basis of it; on a line x = t (G_i x G_j)), never through P^-1, so a P that
-    hardly weighs one direction (a cost blind to it, the held QP's 1e-6 ridge alone) leaves
-    them exact; the other rows are checked to rounding (G x >= -1e-12 |G_i| |x|).
+    computed and the feasible one of least cost is the answer (the first of equals): no
+    solver, no iterations. Each candidate meets its own rows by construction (on a plane
+    x = B y, B an orthonormal basis of it; on a line x = t (G_i x G_j)), never through P^-1,
+    so a P that hardly weighs one direction (a cost blind to it, the held QP's 1e-6 ridge
+    alone) leaves them exact; the other rows are checked to rounding (G x >= -1e-12 |G_i| |x|).
+
+    Compiled (``swmr_cli.kernels``: ``wedge_qp``, the same operations in the same order, so
+    the same bits) where the kernels are built; :func:`_wedge_qp` otherwise.
 
     Args:
-        free: -P^-1 q, if the caller has it.
+        P: Symmetric, shape (3, 3).
+        free: -P^-1 q, if the caller has it (else solved here; left out when P is singular).
 
     Returns:
         The minimiser, or None when the numbers are not finite or no candidate is.
     """
-    if not math.isfinite(float(P.sum() + q.sum() + G.sum())):  # finite only if every entry is
+    if free is None:
+        # singular: the faces still answer
+        with contextlib.suppress(np.linalg.LinAlgError), np.errstate(all="ignore"):
+            free = np.asarray(np.linalg.solve(P, -q), dtype=float)
+    C = kernels.compiled
+    if C is not None:
+        out = np.empty(3)
+        try:
+            return out if C.wedge_qp(out, P, q, G, free) else None
+        except kernels.REFUSED:  # not float64 or not contiguous: the Python below
+            pass
+    return _wedge_qp(P, q, G, free)
+
+
+def _wedge_qp(P: Array, q: Array, G: Array, free: Array | None) -> Array | None:
+    """:func:`wedge_qp`'s candidates in numpy, every product element-wise in a fixed order
+    (the compiled kernel's twin)."""
+    if not (np.isfinite(P).all() and np.isfinite(q).all() and np.isfinite(G).all()):
         return None
-    norms = np.hypot.reduce(G, axis=1)
+    norms = _norms(G)
     rows = norms > 0.0  # a zero row holds everywhere: it bounds nothing
     G, norms = G[rows], norms[rows]
     cands: list[Array] = [np.zeros((1, 3))]
     if free is not None:
-        cands.append(free[None])
-    else:
-        with contextlib.suppress(np.linalg.LinAlgError):  # singular: the faces still answer
-            cands.append(np.asarray(np.linalg.solve(P, -q), dtype=float)[None])
-    if G.shape[0]:
-        # each row's plane: an orthonormal basis (b1, b2) of the vectors it is zero on
-        n = G / norms[:, None]
-        b1 = _cross(n, np.eye(3)[np.argmin(np.abs(n), axis=1)])
-        b1 /= np.hypot.reduce(b1, axis=1)[:, None]
-        B = np.stack([b1, _cross(n, b1)], axis=2)  # (m, 3, 2)
-        M = B.transpose(0, 2, 1) @ P @ B  # B'PB, positive definite
-        r = -(q @ B)  # (m, 2)
-        det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] ** 2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            y = np.stack(
-                [
-                    (M[:, 1, 1] * r[:, 0] - M[:, 0, 1] * r[:, 1]) / det,
-                    (M[:, 0, 0] * r[:, 1] - M[:, 0, 1] * r[:, 0]) / det,
-                ],
-                axis=1,
-            )
-        cands.append((B @ y[:, :, None])[:, :, 0])
-        # each pair of rows whose planes meet in a line: the minimiser on that line
-        i, j = _pairs(G.shape[0])
-        U = _cross(G[i], G[j])
-        meet = np.hypot.reduce(U, axis=1) > 1e-12 * norms[i] * norms[j]
-        U = U[meet]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = -(U @ q) / ((U @ P) * U).sum(axis=1)
-        cands.append(U * t[:, None])
-    X = np.concatenate(cands)
-    tol = 1e-12 * norms * np.hypot.reduce(X, axis=1)[:, None]
-    ok = np.isfinite(X).all(axis=1) & np.all(X @ G.T + tol >= 0.0, axis=1)
-    cost = 0.5 * ((X @ P) * X).sum(axis=1) + X @ q
+        cands.append(np.asarray(free, dtype=float).reshape(1, 3))
+    with np.errstate(all="ignore"):
+        if G.shape[0]:
+            # each row's plane: an orthonormal basis (b1, b2) of the vectors it is zero on
+            n = G / norms[:, None]
+            b1 = _cross(n, np.eye(3)[np.argmin(np.abs(n), axis=1)])
+            b1 /= _norms(b1)[:, None]
+            b2 = _cross(n, b1)
+            Pb1, Pb2 = _apply(P, b1), _apply(P, b2)
+            M00, M01, M11 = _dot(b1, Pb1), _dot(b1, Pb2), _dot(b2, Pb2)  # B'PB
+            r0, r1 = -_dot(b1, q), -_dot(b2, q)
+            det = M00 * M11 - M01 * M01
+            y0 = (M11 * r0 - M01 * r1) / det
+            y1 = (M00 * r1 - M01 * r0) / det
+            cands.append(b1 * y0[:, None] + b2 * y1[:, None])
+            # each pair of rows whose planes meet in a line: the minimiser on that line
+            i, j = _pairs(G.shape[0])
+            U = _cross(G[i], G[j])
+            U = U[_norms(U) > 1e-12 * norms[i] * norms[j]]
+            t = -_dot(U, q) / _dot(U, _apply(P, U))
+            cands.append(U * t[:, None])
+        X = np.concatenate(cands)
+        tol = 1e-12 * norms * _norms(X)[:, None]
+        XG = (
+            X[:, None, 0] * G[None, :, 0]
+            + X[:, None, 1] * G[None, :, 1]
+            + X[:, None, 2] * G[None, :, 2]
+        )
+        ok = np.isfinite(X).all(axis=1) & np.all(XG + tol >= 0.0, axis=1)
+        cost = 0.5 * _dot(X, _apply(P, X)) + _dot(X, q)
     cost[~ok] = np.inf
-    best = int(np.argmin(cost))
+    best = int(np.argmin(cost))  # the first of equals, or the first NaN
     return X[best] if np.isfinite(cost[best]) else None
