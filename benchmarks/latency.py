@@ -87,12 +87,16 @@ class Figures:
     floors: list[float] = field(default_factory=list)  # each run's warm-up floor [ms]
     over_floor: int = 0  # steps (the first included) over B plus their run's floor
     kinds: dict[str, list[float]] = field(default_factory=dict)
+    over_kinds: dict[str, int] = field(default_factory=dict)  # over B + floor, by first iterate
 
-    def add(self, res: swmr.StepResult, first: bool) -> None:
+    def add(self, res: swmr.StepResult, first: bool, limit: float | None) -> None:
         (self.firsts if first else self.steps).append(res.solve_ms)
         status = swmr.Status.parse(res.status)
         self.unsolved += status.unsolved
         self.kinds.setdefault(status.first.value, []).append(res.solve_ms)
+        if limit is not None and res.solve_ms > limit:
+            self.over_floor += 1
+            self.over_kinds[status.first.value] = self.over_kinds.get(status.first.value, 0) + 1
 
 
 #: Seconds from the start of one step to the start of the next (0: back to back).
@@ -116,9 +120,7 @@ def run(model: Model, ref: np.ndarray, start: str, fig: Figures) -> None:
         if PERIOD:
             due += PERIOD
         res = planner.step(pose, swmr.window(ref, k, model.K))
-        fig.add(res, k == 0)
-        if budget is not None and res.solve_ms > budget + floor:
-            fig.over_floor += 1
+        fig.add(res, k == 0, None if budget is None else budget + floor)
         pose = swmr.integrate(pose, res.nu[0], model.tau)
         left = due - time.perf_counter()
         if left > 0.0:
@@ -233,6 +235,18 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, fig in figs.items():
         print(describe_figures(name, fig, budgets[name]))
+    print()
+    print("Per first iterate (budgeted configurations): steps, p50 / max [ms], over B + floor")
+    print()
+    print("| configuration | first iterate | steps | p50 [ms] | max | > B + floor |")
+    print("|---|---|---|---|---|---|")
+    for name, fig in figs.items():
+        if budgets[name] is None:
+            continue
+        for kind, times in sorted(fig.kinds.items()):
+            a = np.array(times)
+            over = fig.over_kinds.get(kind, 0)
+            print(f"| {name} | {kind} | {a.size} | {np.median(a):.3f} | {a.max():.3f} | {over} |")
 
 
 if __name__ == "__main__":
