@@ -118,18 +118,21 @@ class PluginTimeout(BaseException):
 
 
 class Watchdog:
-    """A deadline on plugin code, kept with SIGALRM (so main thread only, and armed only while
-    plugin code runs: never inside a solver call, where a Python handler would land inside
-    the solver's own callback).
+    """A deadline on plugin code, kept with SIGALRM (so main thread only, and the timer runs
+    only while plugin code runs: never inside a solver call, where a Python handler would land
+    inside the solver's own callback).
 
-    A budgeted step :meth:`arm` s it for its length; every :func:`plugin_call` then sets a timer
-    for the longest of: the time left to the step's deadline, one budget, and
-    :data:`MIN_CALL` (so that a step already late, or a machine that pauses the process for a
-    moment, never blames a plugin whose own call was short), and clears it after the call.
-    When the timer fires the handler raises :class:`PluginTimeout` in the plugin's code, and
-    again every millisecond until the call returns (a plugin that catches it once still
-    stops; one that swallows every BaseException in a loop cannot be stopped in-process).
-    Cost: two ``setitimer`` calls per plugin call while armed, a few microseconds.
+    A budgeted step :meth:`arm` s it for its length, which installs the SIGALRM handler until
+    :meth:`disarm`; every :func:`plugin_call` then sets a timer for the longest of: the time
+    left to the step's deadline, one budget, and :data:`MIN_CALL` (so that a step already
+    late, or a machine that pauses the process for a moment, never blames a plugin whose own
+    call was short), and clears it after the call. When the timer fires the handler raises
+    :class:`PluginTimeout` in the plugin's code, and again every millisecond until the call
+    returns (a plugin that catches it once still stops; one that swallows every BaseException
+    in a loop cannot be stopped in-process); a signal that lands outside a plugin call (the
+    timer firing as the call returns) raises nothing. Cost: two ``setitimer`` calls per plugin
+    call while armed, and the handler swapped once per step (``signal.signal`` costs ten
+    times a ``setitimer``: per call it was most of the guard's cost).
     """
 
     #: Re-fire interval after the first [s].
@@ -140,16 +143,26 @@ class Watchdog:
     def __init__(self) -> None:
         self.deadline: float | None = None  # perf_counter() value, or None: no watchdog
         self.budget = 0.0  # [s]
+        self._running: str | None = None  # the plugin method running under the timer
+        self._previous: Any = None  # the SIGALRM handler before arm()
 
     def arm(self, length: float, budget: float) -> None:
         """Watch the plugin calls of the next ``length`` seconds (from now, on this module's
-        clock), each given at least ``budget`` seconds."""
+        clock), each given at least ``budget`` seconds (the caller checked :meth:`usable`)."""
+        if self.deadline is None:
+            self._previous = signal.signal(signal.SIGALRM, self._fire)
         self.deadline = time.perf_counter() + length
         self.budget = budget
 
     def disarm(self) -> None:
-        """No deadline: plugin calls run unwatched."""
+        """No deadline: plugin calls run unwatched; the timer is off and the previous SIGALRM
+        handler back."""
+        if self.deadline is None:
+            return
         self.deadline = None
+        self._running = None
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, self._previous)
 
     def usable(self) -> bool:
         """SIGALRM exists here and this is the main thread (where Python runs handlers)."""
@@ -157,30 +170,29 @@ class Watchdog:
             threading.current_thread() is threading.main_thread()
         )
 
+    def _fire(self, signum: int, frame: object) -> None:
+        method = self._running
+        if method is not None:  # never once the call is over: its clean-up must run whole
+            raise PluginTimeout(method)
+
     def run(self, call: Callable[[], T], method: str) -> T:
-        """``call()`` under the deadline (the caller checked :meth:`usable`)."""
+        """``call()`` under the deadline (armed)."""
         assert self.deadline is not None
         left = max(self.deadline - time.perf_counter(), self.budget, self.MIN_CALL)
-
-        running = [True]
-
-        def fire(signum: int, frame: object) -> None:
-            if running[0]:  # never once the call is over: the clean-up below must run whole
-                raise PluginTimeout(method)
-
-        previous = signal.signal(signal.SIGALRM, fire)
+        outer = self._running
         try:
+            self._running = method
             signal.setitimer(signal.ITIMER_REAL, left, self.REPEAT)
             try:
                 return call()
             finally:
                 # the handler may still raise before this store (the call ran late: a timeout)
-                running[0] = False
+                self._running = None
         finally:
-            # reached whatever happened above, and nothing raises in here any more: the timer
-            # is cleared and the handler put back even when the timer fired during the return
+            # reached whatever happened above, and nothing raises in here any more (the
+            # handler raises only while a call runs): the timer is cleared
             signal.setitimer(signal.ITIMER_REAL, 0.0)
-            signal.signal(signal.SIGALRM, previous)
+            self._running = outer
 
 
 #: The planner's watchdog on plugin code (see :class:`Watchdog`).

@@ -571,5 +571,9 @@ def test_the_watchdog_cleans_up_when_its_timer_fires_as_the_call_returns(
     dog.arm(10.0, 1.0)
     assert dog.run(lambda: 42, "evaluate()") == 42  # the call was in time: its answer
     assert fired
-    assert signal.getsignal(signal.SIGALRM) is before
     assert real_setitimer(signal.ITIMER_REAL, 0.0) == (0.0, 0.0)  # no timer left running
+    signal.raise_signal(signal.SIGALRM)  # armed, between plugin calls: nothing is raised
+    assert dog.run(lambda: 43, "satisfied()") == 43  # the next call is watched as before
+    dog.disarm()
+    assert signal.getsignal(signal.SIGALRM) is before  # the step's end puts the handler back
+    assert real_setitimer(signal.ITIMER_REAL, 0.0) == (0.0, 0.0)
