@@ -188,6 +188,55 @@ def test_a_small_problem_cut_by_the_budget_is_a_budget_cut(
     assert Status.parse(res.status).first.value == "rest" and res.command[0] > 0.0
 
 
+def test_the_stand_in_is_the_best_motion_scaled_into_the_terms_or_none(
+    imoro: Model, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The budget's solver-free stand-in on random motions over a wheel-speed cap: its hold
+    meets every term, it keeps the motion's direction, and it is within a quarter of the
+    largest scale that meets the cap (1/2 tried first, then the search over 2^-e and two
+    bisections); a motion that no scale fixes (a wheel's velocity direction, a cone through
+    rest) is refused after two checks instead of ten."""
+    from types import SimpleNamespace
+
+    import swmr_cli.planner.starts.held as held
+    from swmr_cli.program.step import build_step
+    from swmr_cli.program.structure import build_structure, horizon_for
+
+    cap = 1.0
+    model = _with_wheel_speed(imoro, cap)
+    ref = np.zeros((model.K + 1, 3))
+    h = horizon_for(model, np.zeros(3), np.zeros(3), ref, None)
+    step = build_step(model, build_structure(model, h), h, np.tile([1.0, 0.0], (model.N, 1)))
+    p = SimpleNamespace(model=model, expired=lambda: False)
+    checks: list[int] = []
+    real = held.terms_satisfied
+    monkeypatch.setattr(held, "terms_satisfied", lambda *a: checks.append(1) or real(*a))
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        best = rng.normal(size=3) * 10.0 ** rng.uniform(0.2, 2.8)
+        fastest = float(np.hypot.reduce((best @ model.wheel_map).reshape(model.N, 2), axis=1).max())
+        s_star = cap * (1.0 - held.FREE_MARGIN) / fastest  # the largest scale the cap allows
+        if s_star >= 1.0 or s_star < 2.0**-held.STAND_IN_HALVINGS:
+            continue
+        checks.clear()
+        got = held.stand_in(p, step, best)  # type: ignore[arg-type]
+        assert got is not None
+        scale = float(got @ best / (best @ best))
+        assert np.allclose(got, scale * best, rtol=0, atol=1e-12 * np.abs(best).max())
+        assert 0.75 * s_star <= scale <= s_star
+        assert real(model, step, np.repeat(got[None], model.K, 0), held.FREE_MARGIN)
+        assert len(checks) <= 2 + 4 + held.STAND_IN_REFINE
+    # octo8: l1's ground velocity must not point rearward, so a motion backwards breaks it
+    # at any scale
+    model = swmr.load_layout(LAYOUT.parent / "octo8.toml")
+    h = horizon_for(model, np.zeros(3), np.zeros(3), np.zeros((model.K + 1, 3)), None)
+    step = build_step(model, build_structure(model, h), h, np.tile([1.0, 0.0], (model.N, 1)))
+    p = SimpleNamespace(model=model, expired=lambda: False)
+    checks.clear()
+    assert held.stand_in(p, step, np.array([-0.5, 0.0, 0.0])) is None  # type: ignore[arg-type]
+    assert len(checks) == 2
+
+
 def test_after_a_budget_brake_the_robot_waits_instead_of_driving_off_again(
     imoro: Model, monkeypatch: pytest.MonkeyPatch
 ) -> None:

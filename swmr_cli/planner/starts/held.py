@@ -201,7 +201,8 @@ def held_motion(
     return nu, why
 
 
-#: Halvings of :func:`stand_in`'s scale before it gives up (down to 1/1024 of the best motion).
+#: :func:`stand_in`'s scales are 2^-e for e = 1 .. STAND_IN_HALVINGS (down to 1/1024 of the
+#: best motion), then refined.
 STAND_IN_HALVINGS = 10
 #: Bisection steps of :func:`stand_in` once a scale meets the terms (to within 1/4 of it).
 STAND_IN_REFINE = 2
@@ -213,23 +214,28 @@ def stand_in(p: Period, step: StepData, best: Array) -> Array | None:
     down until its hold meets every term by :data:`FREE_MARGIN`, or None.
 
     The terms are convex and hold at rest, so the scales that meet them form an interval
-    [0, s*]: the scale is halved from 1/2 (at most :data:`STAND_IN_HALVINGS` checks) until one
-    meets them, then bisected :data:`STAND_IN_REFINE` times toward s* while time is left.
-    Scaling keeps ``best``'s direction, and so its wheel headings and the wedge."""
+    [0, s*]. The scale 1/2 is tried first (the common case: a motion a little over a cap),
+    then the least, 2^-STAND_IN_HALVINGS: when that fails too no scale worth driving at
+    meets them (a term that a scale cannot fix, e.g. a wheel's velocity direction, has
+    s* = 0), and the search ends after two checks. Otherwise the largest 2^-e that meets
+    them is bisected for over e, then the scale is bisected :data:`STAND_IN_REFINE` times
+    toward s* while time is left. Scaling keeps ``best``'s direction, and so its wheel
+    headings and the wedge."""
     m = p.model
 
     def meets(scale: float) -> bool:
         return terms_satisfied(m, step, np.repeat(scale * best[None], m.K, 0), FREE_MARGIN)
 
-    low, high = 0.0, 1.0  # low meets the terms (rest does), high does not (the caller checked)
-    scale = 0.5
-    for _ in range(STAND_IN_HALVINGS):
-        if meets(scale):
-            low = scale
-            break
-        high, scale = scale, 0.5 * scale
-    else:
+    if meets(0.5):
+        low, high = 0.5, 1.0  # low meets the terms, high does not (the caller checked)
+    elif not meets(0.5**STAND_IN_HALVINGS):
         return None
+    else:
+        fails, holds = 1, STAND_IN_HALVINGS  # 2^-fails breaks a term, 2^-holds meets them
+        while holds - fails > 1:
+            e = (fails + holds) // 2
+            fails, holds = (fails, e) if meets(0.5**e) else (e, holds)
+        low, high = 0.5**holds, 0.5**fails
     for _ in range(STAND_IN_REFINE):
         if p.expired():
             break
