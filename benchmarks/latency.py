@@ -13,7 +13,10 @@ each ``--budgets`` value ("default" is ``swmr serve``'s: half of tau). Each conf
 once untimed first; rounds are interleaved in a shuffled order. Per configuration: p50 / p99 /
 max of ``solve_ms``, the share of steps over B, over 1.1 B and over 1.5 B, the floor the
 warm-up measured (median over the runs), the steps over B plus their run's floor, and the
-periods the budget kept from a solve (``Status.unsolved``).
+periods the budget kept from a solve (``Status.unsolved``). Then, for the budgeted ones, the
+same per first iterate, and the steps over both 1.5 B and B plus the floor with what the
+operating system saw during them (``getrusage``: an involuntary context switch, a page fault;
+/proc/stat: steal time in the step's period, the hypervisor running something else).
 
 ``--gc on|off|freeze``: the cyclic garbage collector on (the default), off, or on with
 everything made before the loop frozen (``gc.freeze()`` after the warm-up, as ``swmr serve``
@@ -31,6 +34,7 @@ import argparse
 import gc
 import platform
 import random
+import resource
 import subprocess
 import sys
 import tempfile
@@ -88,6 +92,10 @@ class Figures:
     over_floor: int = 0  # steps (the first included) over B plus their run's floor
     kinds: dict[str, list[float]] = field(default_factory=dict)
     over_kinds: dict[str, int] = field(default_factory=dict)  # over B + floor, by first iterate
+    # steps over both 1.5 B and B + floor, and of them how many the process was preempted in
+    # (an involuntary context switch), took a page fault in, or shared with steal time
+    long: int = 0
+    causes: dict[str, int] = field(default_factory=dict)
 
     def add(self, res: swmr.StepResult, first: bool, limit: float | None) -> None:
         (self.firsts if first else self.steps).append(res.solve_ms)
@@ -116,17 +124,45 @@ def run(model: Model, ref: np.ndarray, start: str, fig: Figures) -> None:
         gc.collect()
         gc.freeze()
     due = time.perf_counter()
+    steal = _steal()
     for k in range(ref.shape[0] - 1):
         if PERIOD:
             due += PERIOD
+        before = resource.getrusage(resource.RUSAGE_SELF)
         res = planner.step(pose, swmr.window(ref, k, model.K))
+        after = resource.getrusage(resource.RUSAGE_SELF)
         fig.add(res, k == 0, None if budget is None else budget + floor)
+        # steal time is counted in clock ticks (10 ms): this step's period, the sleep before
+        # it included
+        steal, stolen = _steal(), steal
+        if budget is not None and res.solve_ms > max(1.5 * budget, budget + floor):
+            fig.long += 1
+            for cause, seen in (
+                ("preempted", after.ru_nivcsw > before.ru_nivcsw),
+                (
+                    "page fault",
+                    after.ru_minflt + after.ru_majflt > before.ru_minflt + before.ru_majflt,
+                ),
+                ("steal", steal > stolen),
+            ):
+                fig.causes[cause] = fig.causes.get(cause, 0) + int(seen)
         pose = swmr.integrate(pose, res.nu[0], model.tau)
         left = due - time.perf_counter()
         if left > 0.0:
             time.sleep(left)
     if GC == "freeze":
         gc.unfreeze()
+
+
+def _steal() -> int:
+    """The machine's steal time so far (the hypervisor running something else on its CPUs)
+    [clock ticks], from /proc/stat; 0 where there is none."""
+    try:
+        with open("/proc/stat") as fh:
+            fields = fh.readline().split()
+        return int(fields[8]) if fields[0] == "cpu" and len(fields) > 8 else 0
+    except OSError:
+        return 0
 
 
 def describe_figures(name: str, fig: Figures, budget: float | None) -> str:
@@ -247,6 +283,22 @@ def main() -> None:
             a = np.array(times)
             over = fig.over_kinds.get(kind, 0)
             print(f"| {name} | {kind} | {a.size} | {np.median(a):.3f} | {a.max():.3f} | {over} |")
+    print()
+    print(
+        "Steps over both 1.5 B and B + floor, and of them those preempted (an involuntary "
+        "context switch), with a page fault, or in a period with steal time (hypervisor)"
+    )
+    print()
+    print("| configuration | steps | preempted | page fault | steal |")
+    print("|---|---|---|---|---|")
+    for name, fig in figs.items():
+        if budgets[name] is None or not fig.long:
+            continue
+        c = fig.causes
+        print(
+            f"| {name} | {fig.long} | {c.get('preempted', 0)} | {c.get('page fault', 0)} "
+            f"| {c.get('steal', 0)} |"
+        )
 
 
 if __name__ == "__main__":
