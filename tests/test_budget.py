@@ -237,6 +237,32 @@ def test_the_stand_in_is_the_best_motion_scaled_into_the_terms_or_none(
     assert len(checks) == 2
 
 
+def test_a_turn_in_place_leaves_time_after_its_small_problems(
+    imoro: Model, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Wheels parked in an X, a reference too fast for a lowered wheel-speed cap: the start
+    from rest solves small problems (0.4 ms each of a 1 ms budget) and then checks standing
+    still (0.7 ms) before it turns the wheels. The first such period learns what follows
+    its small problems and runs over; from then on the small problems end that much before
+    the deadline (or are not started), and the turns end within the budget."""
+    clock = fake_clock(monkeypatch)
+    _costly_checks(monkeypatch, clock, [0.7e-3])
+    backend = SlowBackend(clock, cost=0.4e-3, honour=True)
+    model = _with_wheel_speed(imoro, 0.3).with_settings(time_budget_ms=1.0, max_iterations=1)
+    angles = np.arctan2(model.positions[:, 1], model.positions[:, 0])
+    ref = _line(50, 1.0, model.tau)
+    planner = swmr.Planner(model, np.zeros(3), angles, backend=backend)  # type: ignore[arg-type]
+    times, statuses = [], []
+    for _ in range(6):
+        planner.reset(np.zeros(3), angles)
+        res = planner.step(ref[0, 1:4], swmr.window(ref, 0, model.K))
+        times.append(res.solve_ms)
+        statuses.append(Status.parse(res.status))
+    assert all(s.first.value == "turn" for s in statuses), [str(s) for s in statuses]
+    assert times[0] > 1.0  # nothing known yet of what follows the small problems
+    assert all(t <= 1.0 + 1e-9 for t in times[1:]), times
+
+
 def test_after_a_budget_brake_the_robot_waits_instead_of_driving_off_again(
     imoro: Model, monkeypatch: pytest.MonkeyPatch
 ) -> None:

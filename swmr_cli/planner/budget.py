@@ -63,6 +63,11 @@ class BudgetState:
         #: What the budget brake (its checked ramps) cost of late [s]: kept free of
         #: Algorithm 1 in a period that may end with it.
         self.brake_s = 0.0
+        #: What a period's first iterate cost after its last small problem (solved, or
+        #: refused for want of time) of late: the checks, the stand-ins, the turn or the
+        #: drive-off profile; a running estimate [s]. The small problems end 1.5 times it
+        #: (with the commit's cost) before the deadline.
+        self.after_small_s = 0.0
 
     def floor_over(self, budget_ms: float | None) -> bool:
         """The known floor exceeds ``budget_ms`` [ms] (False without a budget or a floor)."""
@@ -95,6 +100,11 @@ class BudgetState:
         """A small problem took ``elapsed_s`` [s] to build and solve."""
         cost = self.small_s
         self.small_s = elapsed_s if cost is None else running_estimate(cost, elapsed_s)
+
+    def sample_after_small(self, elapsed_s: float) -> None:
+        """A first iterate took ``elapsed_s`` [s] after its last small problem."""
+        cost = self.after_small_s
+        self.after_small_s = running_estimate(cost, elapsed_s) if cost else elapsed_s
 
     def sample_floor(self, elapsed_s: float) -> None:
         """A moving period took ``elapsed_s`` [s] besides its solves: a sample of the floor."""

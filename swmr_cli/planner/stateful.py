@@ -313,6 +313,8 @@ class Planner:
         # moving at the period's start (only a budget asks: the step without one skips it)
         s_moving = deadline is not None and bool(self._state.moving.any())
         start = first_iterate(p)
+        if p.small_ended is not None:  # what the first iterate cost after its small problems
+            self._budget.sample_after_small(time.perf_counter() - p.small_ended)
         if start.final is not None:
             text = status(start.first, start.final, start.detail)
             result = self._finish(start.plan, None, text, t0, start.angles)
@@ -373,9 +375,12 @@ class Planner:
         m, s = self.model, self._state
         h = horizon_for(m, s.nu0, pose, reference, s.turn_rates())
         floor_over = self._mode is None and self._budget.floor_over(m.time_budget_ms)
+        # the small problems leave time for what follows them: the rest of the first
+        # iterate, and the commit (1.5 times their recent cost, as for Algorithm 1)
+        reserve = 1.5 * (self._budget.after_small_s + self._tail_s)
         return Period(
             m, self._structure, h, s, pose, reference, deadline, self.backend, floor_over,
-            self._budget,
+            self._budget, reserve,
         )  # fmt: skip
 
     def _braked(self, p: Period, solution: Solution) -> Solution | None:

@@ -195,7 +195,7 @@ def held_motion(
     if best is not None and terms_satisfied(m, step, np.repeat(best[None], m.K, 0), FREE_MARGIN):
         return best, None
     extra = [] if wedge_rows is None else [(-wedge_rows, np.zeros(wedge_rows.shape[0]))]
-    nu, why = small_program(p, step, qp.x0, qp.T, P, q, extra, p.deadline)
+    nu, why = small_program(p, step, qp.x0, qp.T, P, q, extra, p.small_deadline)
     if nu is None and why == BUDGET_CUT and best is not None and p.solver_free_start():
         return stand_in(p, step, best), BUDGET_CUT
     return nu, why
@@ -254,7 +254,7 @@ def nearest_hold(p: Period, step: StepData, directions: Array) -> Array | None:
     if sol is None or not terms_satisfied(m, step, np.tile(sol, (m.K, 1)), FREE_MARGIN):
         x0, T = plan_map(step, hold_basis(m.K))
         extra = [(-G, np.zeros(G.shape[0]))]
-        sol, _ = small_program(p, step, x0, T, np.eye(3), -p.state.nu0, extra, p.deadline)
+        sol, _ = small_program(p, step, x0, T, np.eye(3), -p.state.nu0, extra, p.small_deadline)
     if sol is None:
         return None
     cand = np.tile(sol, (m.K, 1))
@@ -273,7 +273,7 @@ def brake_profile(p: Period, step: StepData, directions: Array) -> Array | None:
     nu0 = p.state.nu0
     x0, T = plan_map(step, np.eye(K)[:, :, None] * nu0)  # theta = alpha
     bounds = [(-np.eye(K), np.zeros(K)), (np.eye(K), np.ones(K))]  # 0 <= alpha <= 1
-    sol, _ = small_program(p, step, x0, T, np.eye(K), -np.ones(K), bounds, p.deadline)
+    sol, _ = small_program(p, step, x0, T, np.eye(K), -np.ones(K), bounds, p.small_deadline)
     if sol is None:
         return None
     cand = np.clip(sol, 0.0, 1.0)[:, None] * nu0
@@ -306,6 +306,7 @@ def small_program(
     """
     if deadline is not None and (time.perf_counter() >= deadline or not p.small_fits()):
         p.failures.append(BUDGET_CUT)  # the solver-free candidates go on
+        p.small_ended = time.perf_counter()  # what follows is timed as after a solve
         return None, BUDGET_CUT
     started = time.perf_counter()  # what the problem costs: building it and solving it
     program = small_program_data(p.structure, step, x0, T, P, q, extra, SMALL_MARGIN)
@@ -316,7 +317,8 @@ def small_program(
         p.failures.append("raised")
         return None, "raised"
     finally:
-        spent = time.perf_counter() - started
+        p.small_ended = time.perf_counter()
+        spent = p.small_ended - started
         p.solver_s += spent
         if p.budget is not None:
             p.budget.sample_small(spent)

@@ -37,6 +37,9 @@ class Period:
             budget: a robot at rest stays at rest (see :func:`.rest.from_rest`).
         budget: The planner's budget memory (what a small problem costs of late, whether
             the robot braked for want of a solve), or None (no small problem is refused).
+        small_reserve: Time kept after the small problems for the work that follows them
+            in the period [s] (see :attr:`.budget.BudgetState.after_small_s`): their
+            deadline is ``deadline`` less it.
     """
 
     model: Model
@@ -49,7 +52,10 @@ class Period:
     backend: Backend
     floor_over_budget: bool = False
     budget: BudgetState | None = None
+    small_reserve: float = 0.0
     solver_s: float = 0.0  # time in the small problems (building and solving them) [s]
+    # perf_counter() at the end of the last small problem, or where one was refused
+    small_ended: float | None = None
     _step: StepData | None = None
     _dirs: Array | None = None
     failures: list[str] = field(default_factory=list)  # why small problems went unsolved
@@ -67,10 +73,16 @@ class Period:
         """Seconds left before the deadline (None without one)."""
         return None if self.deadline is None else self.deadline - time.perf_counter()
 
+    @property
+    def small_deadline(self) -> float | None:
+        """The small problems' deadline: the period's less :attr:`small_reserve` (so that
+        the checks and the turn or drive-off after them end by the period's), or None."""
+        return None if self.deadline is None else self.deadline - self.small_reserve
+
     def small_fits(self) -> bool:
-        """A small problem started now would end before the deadline, going by what one
-        cost of late (see :meth:`.budget.BudgetState.small_fits`)."""
-        return self.budget is None or self.budget.small_fits(self.deadline)
+        """A small problem started now would end before :attr:`small_deadline`, going by
+        what one cost of late (see :meth:`.budget.BudgetState.small_fits`)."""
+        return self.budget is None or self.budget.small_fits(self.small_deadline)
 
     def solver_free_start(self) -> bool:
         """A start from rest may drive off on a solver-free stand-in for a small problem the
