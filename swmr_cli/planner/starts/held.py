@@ -218,8 +218,8 @@ def stand_in(p: Period, step: StepData, best: Array) -> Array | None:
     then the least, 2^-STAND_IN_HALVINGS: when that fails too no scale worth driving at
     meets them (a term that a scale cannot fix, e.g. a wheel's velocity direction, has
     s* = 0), and the search ends after two checks. Otherwise the largest 2^-e that meets
-    them is bisected for over e, then the scale is bisected :data:`STAND_IN_REFINE` times
-    toward s* while time is left. Scaling keeps ``best``'s direction, and so its wheel
+    them is found by bisection over e, then the scale is bisected :data:`STAND_IN_REFINE`
+    times toward s* while time is left. Scaling keeps ``best``'s direction, and so its wheel
     headings and the wedge."""
     m = p.model
 
