@@ -14,12 +14,18 @@ Two conditions besides ``quiet`` (nothing done):
   Needs root and a writable cgroup file system; without one it says so and stops.
 
 Usage from a benchmark: ``with condition("contend", busy=1): ...``.
+
+Nothing the emulator starts outlives the benchmark: a busy process asks the kernel to kill
+it when its parent dies (``prctl(PR_SET_DEATHSIG)``, Linux; elsewhere it watches its parent
+once a second), and while a condition is on, SIGTERM ends the benchmark through its clean-up
+(the busy processes killed, the cgroup's tasks moved back) instead of killing it outright.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -28,7 +34,27 @@ from pathlib import Path
 #: The CFS bandwidth period of ``share:F`` [us]: the quota F * period is granted per period.
 SHARE_PERIOD_US = 10_000
 
-_SPIN = "while True:\n    pass\n"
+#: The busy process: pure Python spinning, until its parent (the benchmark, pid argv[1]) is
+#: gone. PR_SET_PDEATHSIG (1) makes the kernel send SIGKILL at the parent's death (even a
+#: SIGKILL of the parent); the parent may have died before it was set, hence the first check;
+#: without prctl (not Linux), the parent is polled about once a second.
+_SPIN = """
+import ctypes, os, signal, sys, time
+parent = int(sys.argv[1])
+try:
+    ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))
+    watch = False
+except (AttributeError, OSError):
+    watch = True
+if os.getppid() != parent:
+    sys.exit(0)
+last = time.monotonic()
+while True:
+    if watch and time.monotonic() - last > 1.0:
+        if os.getppid() != parent:
+            sys.exit(0)
+        last = time.monotonic()
+"""
 
 
 def describe(name: str, busy: int) -> str:
@@ -61,6 +87,7 @@ def condition(name: str, busy: int = 1) -> Iterator[None]:
     before = os.sched_getaffinity(0)
     cpu = _cpu()
     os.sched_setaffinity(0, {cpu})
+    terminate = signal.signal(signal.SIGTERM, _terminated)  # the clean-up below runs
     try:
         if name == "contend":
             with _busy(cpu, busy):
@@ -72,12 +99,19 @@ def condition(name: str, busy: int = 1) -> Iterator[None]:
             raise SystemExit(f"unknown condition {name!r}: quiet, contend or share:F")
     finally:
         os.sched_setaffinity(0, before)
+        signal.signal(signal.SIGTERM, terminate)
+
+
+def _terminated(signum: int, frame: object) -> None:
+    """SIGTERM while a condition is on: leave through the clean-up (exit status 143, as the
+    signal's own would be)."""
+    raise SystemExit(128 + signum)
 
 
 @contextlib.contextmanager
 def _busy(cpu: int, count: int) -> Iterator[None]:
     procs = [
-        subprocess.Popen(["taskset", "-c", str(cpu), sys.executable, "-c", _SPIN])
+        subprocess.Popen(["taskset", "-c", str(cpu), sys.executable, "-c", _SPIN, str(os.getpid())])
         for _ in range(count)
     ]
     try:
