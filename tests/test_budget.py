@@ -5,6 +5,7 @@ file and ``swmr plan``'s exit code carry it."""
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -453,3 +454,46 @@ def test_serve_warns_of_a_budget_below_the_floor_before_its_ready_line() -> None
     assert len(lines) == 2, lines
     assert lines[0].startswith("warning: the time budget of 0.001 ms is below")
     assert lines[1].startswith("swmr serve: ready:") and "floor" in lines[1]
+
+
+def test_the_warm_up_keeps_a_warm_small_problem_s_cost(
+    imoro: Model, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The first small problem of a process is cold (its code, the solver's first set-up):
+    the budget's estimate after the warm-up is a later one's cost, not that one's (kept, it
+    would keep small problems out of a budget of a few milliseconds). The durations are made
+    up: the first solve "takes" 5 ms, every later one 0.7 ms."""
+    seen: list[float] = []
+    sample = BudgetState.sample_small
+
+    def made_up(self: BudgetState, elapsed_s: float) -> None:
+        seen.append(elapsed_s)
+        sample(self, 5e-3 if len(seen) == 1 else 0.7e-3)
+
+    monkeypatch.setattr(BudgetState, "sample_small", made_up)
+    planner = swmr.Planner(imoro.with_settings(time_budget_ms=2.0))
+    planner.warm_up()
+    assert len(seen) >= 2
+    assert planner._budget.small_s == pytest.approx(0.7e-3)
+    assert planner._budget.small_least_s == pytest.approx(0.7e-3)
+
+
+def test_a_refused_small_problem_relaxes_the_estimate_toward_the_least_seen() -> None:
+    """One slow solve raises the estimate; without a solve nothing would lower it again, so
+    each refusal moves it toward the least cost seen (never below), until one fits again."""
+    budget = BudgetState(0.01)
+    budget.refused_small()  # nothing known yet: nothing to relax
+    assert budget.small_s is None
+    budget.sample_small(0.1)
+    budget.sample_small(0.4)  # a spike: halfway up
+    assert budget.small_s == pytest.approx(0.25)
+    deadline = time.perf_counter() + 100.0  # 100 s away, whatever the machine
+    budget.small_s = 200.0  # so slow of late that a problem would end past the deadline
+    assert not budget.small_fits(deadline)
+    estimates = []
+    for _ in range(200):
+        budget.refused_small()
+        estimates.append(budget.small_s)
+    assert all(b < a for a, b in zip([200.0, *estimates], estimates[:60], strict=False))
+    assert min(e for e in estimates if e is not None) >= 0.1  # never below the least seen
+    assert budget.small_fits(deadline)  # tried again

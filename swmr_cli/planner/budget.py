@@ -57,6 +57,9 @@ class BudgetState:
         #: What one small problem of the first-iterate strategies costs (building it and
         #: solving it), a running estimate [s]; None until one was solved.
         self.small_s: float | None = None
+        #: The least small problem seen [s] (None before the first): a refused one relaxes
+        #: :attr:`small_s` toward it (see :meth:`refused_small`).
+        self.small_least_s: float | None = None
         #: The robot braked for want of a solve and has not solved since: a start from rest
         #: does not drive off on a solver-free stand-in (it would only brake again).
         self.stalled = False
@@ -100,6 +103,17 @@ class BudgetState:
         """A small problem took ``elapsed_s`` [s] to build and solve."""
         cost = self.small_s
         self.small_s = elapsed_s if cost is None else running_estimate(cost, elapsed_s)
+        least = self.small_least_s
+        self.small_least_s = elapsed_s if least is None else min(least, elapsed_s)
+
+    def refused_small(self) -> None:
+        """A small problem was refused for want of time: the estimate moves toward the least
+        one seen as a shorter sample would (a tenth of the way). Only a solved problem is a
+        sample, so without this one slow solve (a collector pause, the machine) would keep
+        every later small problem out of a tight budget for good; after some refusals one is
+        tried again, and its own cost is the next sample."""
+        if self.small_s is not None and self.small_least_s is not None:
+            self.small_s = running_estimate(self.small_s, self.small_least_s)
 
     def sample_after_small(self, elapsed_s: float) -> None:
         """A first iterate took ``elapsed_s`` [s] after its last small problem."""

@@ -137,11 +137,16 @@ class Planner:
         return ahead
 
     def _warm_small(self) -> None:
-        """Solve a small problem of the start from rest once (the made-up motion's), so that
-        its code paths are warm and the budget knows what one costs here."""
+        """Solve a small problem of the start from rest (the made-up motion's) twice, so that
+        its code paths are warm and the budget knows what one costs here: the second solve's
+        cost. The first in a process pays for cold code and the solver's first set-up (3.4
+        to 3.8 ms on imoro here, against 0.6 to 0.8 ms warm); kept as the estimate, it would
+        keep small problems out of a budget of a few milliseconds."""
         m = self.model
-        self._restart(np.zeros(3), np.zeros(m.N), new_session=False)
-        warm_small(self._period(np.zeros(3), self._made_up_ahead(), None))
+        for _ in range(2):
+            self._restart(np.zeros(3), np.zeros(m.N), new_session=False)
+            self._budget.small_s = self._budget.small_least_s = None  # the last one's cost
+            warm_small(self._period(np.zeros(3), self._made_up_ahead(), None))
 
     def _made_up_run(self, steps: int, turn: bool = False) -> list[float]:
         """``steps`` steps from rest along a made-up motion (see :meth:`_made_up_ahead`):

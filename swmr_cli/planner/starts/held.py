@@ -305,6 +305,8 @@ def small_program(
         or :data:`~swmr_cli.status.BUDGET_CUT`).
     """
     if deadline is not None and (time.perf_counter() >= deadline or not p.small_fits()):
+        if p.budget is not None:
+            p.budget.refused_small()
         p.failures.append(BUDGET_CUT)  # the solver-free candidates go on
         p.small_ended = time.perf_counter()  # what follows is timed as after a solve
         return None, BUDGET_CUT
