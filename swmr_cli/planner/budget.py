@@ -13,7 +13,8 @@ checks; what it cuts is the solving. Two things must then not go unnoticed:
 The first-iterate strategies' small problems are not started when what they cost of late
 (:attr:`BudgetState.small_s`) would take the step past its deadline: the solver-free
 candidates stand in (see :func:`.starts.held.held_motion`), so a budget below one solve
-still gives a command within the budget plus the floor.
+still gives a command within the budget plus the floor. A refused one relaxes the estimate
+toward the least seen (:meth:`BudgetState.refused_small`): only a solve is a sample.
 """
 
 from __future__ import annotations

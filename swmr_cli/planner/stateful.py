@@ -87,7 +87,7 @@ class Planner:
         A real-time program calls it after construction, before its loop, so that the first
         real step costs about what later ones do (Python and numpy fill their caches on first
         use, the solver sets up its session, a small problem of the start from rest is
-        solved once). It measures the step with its solves and the step without one (the
+        solved twice: the budget keeps the second's cost). It measures the step with its solves and the step without one (the
         floor: no time left for any subproblem, driving off, turning in place and moving);
         when the layout's ``time_budget_ms`` is below the floor it warns once
         (:class:`BudgetWarning`). While the moving periods' floor is over the budget the
