@@ -16,7 +16,7 @@ Two conditions besides ``quiet`` (nothing done):
 Usage from a benchmark: ``with condition("contend", busy=1): ...``.
 
 Nothing the emulator starts outlives the benchmark: a busy process asks the kernel to kill
-it when its parent dies (``prctl(PR_SET_DEATHSIG)``, Linux; elsewhere it watches its parent
+it when its parent dies (``prctl(PR_SET_PDEATHSIG)``, Linux; elsewhere it watches its parent
 once a second), and while a condition is on, SIGTERM ends the benchmark through its clean-up
 (the busy processes killed, the cgroup's tasks moved back) instead of killing it outright.
 """

@@ -87,11 +87,11 @@ class Planner:
         A real-time program calls it after construction, before its loop, so that the first
         real step costs about what later ones do (Python and numpy fill their caches on first
         use, the solver sets up its session, a small problem of the start from rest is
-        solved twice: the budget keeps the second's cost). It measures the step with its solves and the step without one (the
-        floor: no time left for any subproblem, driving off, turning in place and moving);
-        when the layout's ``time_budget_ms`` is below the floor it warns once
-        (:class:`BudgetWarning`). While the moving periods' floor is over the budget the
-        planner keeps a robot at rest from driving off.
+        solved twice: the budget keeps the second's cost). It measures the step with its
+        solves and the step without one (the floor: no time left for any subproblem, driving
+        off, turning in place and moving); when the layout's ``time_budget_ms`` is below the
+        floor it warns once (:class:`BudgetWarning`). While the moving periods' floor is over
+        the budget the planner keeps a robot at rest from driving off.
 
         The solver session is kept: with the compiled backend its answers depend only on the
         numbers sent, so the plans are those of a planner that never warmed up; Clarabel's
