@@ -18,7 +18,7 @@ from swmr_cli.backends import ConicProgram, SolveResult, SolverOptions, SolveSta
 from swmr_cli.model.build import Model
 from swmr_cli.planner.budget import BRAKE_AFTER_S, BudgetState, brake_after
 from swmr_cli.references.samples import paper_bezier, resample
-from swmr_cli.status import Outcome, Status
+from swmr_cli.status import BUDGET_CUT, Outcome, Status
 
 from .conftest import LAYOUT, FakeClock, SlowBackend, fake_clock, patch_planner, run_cli
 
@@ -497,3 +497,23 @@ def test_a_refused_small_problem_relaxes_the_estimate_toward_the_least_seen() ->
     assert all(b < a for a, b in zip([200.0, *estimates], estimates[:60], strict=False))
     assert min(e for e in estimates if e is not None) >= 0.1  # never below the least seen
     assert budget.small_fits(deadline)  # tried again
+
+
+def test_a_small_problem_the_budget_refuses_relaxes_the_planner_s_estimate(imoro: Model) -> None:
+    """A small problem refused for want of time (its estimate would pass the deadline) moves
+    the planner's estimate toward the least seen, and solves nothing."""
+    from swmr_cli.planner.starts.held import held_qp, small_program
+
+    planner = swmr.Planner(imoro.with_settings(time_budget_ms=2.0))
+    budget = planner._budget
+    budget.sample_small(1e-3)
+    budget.small_s = 100.0  # far longer than the deadline below leaves
+    ahead = planner._made_up_ahead()
+    p = planner._period(np.zeros(3), ahead, time.perf_counter() + 10.0)
+    step = p.step_for(planner._state.directions(None))
+    f = step.cost_map @ step.x_stop + step.cost_c
+    qp = held_qp(p.structure, step, 1.0, f)
+    nu, why = small_program(p, step, qp.x0, qp.T, qp.P, qp.q, [], p.small_deadline)
+    assert nu is None and why == BUDGET_CUT
+    assert budget.small_s == pytest.approx(100.0 + 0.1 * (1e-3 - 100.0))
+    assert p.solver_s == 0.0  # nothing was built or solved
